@@ -1,0 +1,3 @@
+from silri_envs.copilots.base import Copilot
+
+__all__ = ["Copilot"]

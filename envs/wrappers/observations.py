@@ -1,0 +1,55 @@
+"""Camera observations for MuJoCo tasks, so that image policies see what the paper's arms see."""
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+#: Fetch cameras: a fixed view from the side of the table and the camera in the gripper.
+FETCH_CAMERAS = {"side_image": "external_camera_0", "wrist_image": "gripper_camera_rgb"}
+
+
+class CameraObservation(gym.ObservationWrapper):
+    """
+    Add offscreen-rendered camera images (uint8, channel-first, ``size × size``) to a Dict observation.
+    Needs an offscreen GL backend (``MUJOCO_GL=egl`` on a headless machine).
+
+    :param env: A MuJoCo env with a Dict observation space (Fetch tasks)
+    :param cameras: Observation key → MuJoCo camera name
+    :param size: Height and width of every image
+    :param keep_state: Keep the env's own observation keys next to the images (image + state)
+    """
+
+    def __init__(self, env: gym.Env, cameras: dict[str, str] | None = None, size: int = 84, keep_state: bool = True):
+        super().__init__(env)
+        self.cameras = dict(FETCH_CAMERAS if cameras is None else cameras)
+        model = env.unwrapped.model  # type: ignore[attr-defined]
+        known = {model.camera(index).name for index in range(model.ncam)}
+        unknown = set(self.cameras.values()) - known
+        if unknown:
+            raise ValueError(f"camera(s) {sorted(unknown)} are not in this MuJoCo model; it has {sorted(known)}")
+        self.size = size
+        self.keep_state = keep_state
+        self._renderer: mujoco.Renderer | None = None
+        image_space = spaces.Box(0, 255, (3, size, size), dtype=np.uint8)
+        state_spaces = dict(env.observation_space.spaces) if keep_state else {}  # type: ignore[attr-defined]
+        self.observation_space = spaces.Dict({**state_spaces, **{key: image_space for key in self.cameras}})
+
+    def _render(self, camera: str) -> np.ndarray:
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.env.unwrapped.model, self.size, self.size)  # type: ignore[attr-defined]
+        self._renderer.update_scene(self.env.unwrapped.data, camera=camera)  # type: ignore[attr-defined]
+        return np.ascontiguousarray(self._renderer.render().transpose(2, 0, 1))
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        images = {key: self._render(camera) for key, camera in self.cameras.items()}
+        state = dict(observation) if self.keep_state else {}
+        return {**state, **images}
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

@@ -1,0 +1,12 @@
+"""sb3-silri: human-in-the-loop reinforcement learning for robot arms on Stable-Baselines3."""
+
+from importlib.metadata import PackageNotFoundError, version
+
+from sb3_silri.silri import SiLRI
+
+try:
+    __version__ = version("sb3-silri")
+except PackageNotFoundError:  # running from a source tree that was not installed
+    __version__ = "0.0.0"
+
+__all__ = ["SiLRI", "__version__"]

@@ -1,0 +1,117 @@
+"""Helpers around SB3 replay buffers for the two-buffer (online D_R + intervention D_I) scheme."""
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
+from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
+
+Samples = ReplayBufferSamples | DictReplayBufferSamples
+
+
+def make_intervention_buffer(
+    buffer_size: int, observation_space: spaces.Space, action_space: spaces.Box, device: th.device | str
+) -> ReplayBuffer:
+    """
+    Create the intervention buffer D_I. It has one env column whatever the number of training envs, since
+    interventions arrive one env at a time, and never uses ``optimize_memory_usage`` (an intervened
+    transition's next observation is not the next row's observation).
+
+    :param buffer_size: Capacity in transitions
+    :param observation_space: Observation space (Box or Dict; images stay uint8)
+    :param action_space: Action space
+    :param device: Device the sampled tensors go to
+    :return: A ``ReplayBuffer`` or ``DictReplayBuffer``
+    """
+    buffer_class = DictReplayBuffer if isinstance(observation_space, spaces.Dict) else ReplayBuffer
+    return buffer_class(
+        buffer_size,
+        observation_space,
+        action_space,
+        device=device,
+        n_envs=1,
+        optimize_memory_usage=False,
+        handle_timeout_termination=True,
+    )
+
+
+def select_env_row(obs: np.ndarray | dict[str, np.ndarray], index: int) -> np.ndarray | dict[str, np.ndarray]:
+    """
+    :param obs: A batch of observations with the env index first (array or dict of arrays)
+    :param index: The env to keep
+    :return: The same structure with a leading dimension of one
+    """
+    if isinstance(obs, dict):
+        return {key: value[index : index + 1] for key, value in obs.items()}
+    return obs[index : index + 1]
+
+
+class InterventionSplitter:
+    """
+    Stands in for the online buffer during one ``_store_transition`` call: every transition goes to D_R,
+    and the rows of intervened envs go to D_I as well. It receives exactly what SB3 would store (terminal
+    observations restored, VecNormalize undone), so both buffers see the same transition.
+
+    :param online_buffer: D_R
+    :param intervention_buffer: D_I
+    :param intervened: One flag per env: whether the human executed this step's action
+    """
+
+    def __init__(self, online_buffer: ReplayBuffer, intervention_buffer: ReplayBuffer, intervened: np.ndarray):
+        self.online_buffer = online_buffer
+        self.intervention_buffer = intervention_buffer
+        self.intervened = intervened
+
+    def add(
+        self,
+        obs: np.ndarray | dict[str, np.ndarray],
+        next_obs: np.ndarray | dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        self.online_buffer.add(obs, next_obs, action, reward, done, infos)  # type: ignore[arg-type]
+        for env_index in np.flatnonzero(self.intervened):
+            self.intervention_buffer.add(
+                select_env_row(obs, env_index),  # type: ignore[arg-type]
+                select_env_row(next_obs, env_index),  # type: ignore[arg-type]
+                action[env_index : env_index + 1],
+                reward[env_index : env_index + 1],
+                done[env_index : env_index + 1],
+                [infos[env_index]],
+            )
+
+
+def _cat(first: th.Tensor | dict[str, th.Tensor], second: th.Tensor | dict[str, th.Tensor]):
+    if isinstance(first, dict):
+        assert isinstance(second, dict)
+        return {key: th.cat([first[key], second[key]], dim=0) for key in first}
+    assert isinstance(second, th.Tensor)
+    return th.cat([first, second], dim=0)
+
+
+def concatenate_samples(first: Samples, second: Samples, gamma: float) -> Samples:
+    """
+    Concatenate two replay samples along the batch dimension (D_R's batch, then D_I's).
+
+    :param first: Samples from one buffer
+    :param second: Samples from the other
+    :param gamma: Discount used for a side that carries no per-sample discounts (n-step buffers do)
+    :return: One sample of the same type, of the summed batch size
+    """
+    discounts = None
+    if first.discounts is not None or second.discounts is not None:
+        discounts = th.cat(
+            [part.discounts if part.discounts is not None else th.full_like(part.rewards, gamma) for part in (first, second)]
+        )
+    return type(first)(
+        observations=_cat(first.observations, second.observations),  # type: ignore[arg-type]
+        actions=th.cat([first.actions, second.actions]),
+        next_observations=_cat(first.next_observations, second.next_observations),  # type: ignore[arg-type]
+        dones=th.cat([first.dones, second.dones]),
+        rewards=th.cat([first.rewards, second.rewards]),
+        discounts=discounts,
+    )

@@ -1,0 +1,391 @@
+"""Policies for SiLRI: TD3's actor and twin critics plus the behavior network β, the Lagrange network λ(s)
+and an optional discrete gripper head, each with its own features extractor and optimizer."""
+
+import math
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.policies import BaseModel
+from stable_baselines3.common.torch_layers import (
+    BaseFeaturesExtractor,
+    CombinedExtractor,
+    FlattenExtractor,
+    NatureCNN,
+    create_mlp,
+)
+from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
+from stable_baselines3.td3.policies import TD3Policy
+from torch import nn
+
+#: Bounds of β's standard deviation in the normalised action space [-1, 1]. The ceiling matters: without
+#: it a few outlying interventions inflate σβ, and with it the tolerance κ·σ̄β, without limit.
+BEHAVIOR_STD_MIN = 1e-5
+BEHAVIOR_STD_MAX = 2.0
+
+
+class BehaviorNetwork(BaseModel):
+    """
+    Gaussian reference policy β(a|s) fitted to human interventions: a ``tanh`` mean μβ(s) and a learned,
+    state-dependent diagonal standard deviation σβ(s), both over the continuous action dimensions.
+
+    :param observation_space: Observation space
+    :param action_space: Action space (only its continuous dimensions are modelled)
+    :param net_arch: Hidden layer sizes
+    :param features_extractor: Features extractor of this network alone
+    :param features_dim: Number of features it outputs
+    :param n_continuous_actions: Number of continuous action dimensions that β models
+    :param activation_fn: Activation function
+    :param normalize_images: Whether to divide images by 255
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        n_continuous_actions: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+    ):
+        super().__init__(
+            observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
+        )
+        self.net_arch = net_arch
+        self.features_dim = features_dim
+        self.n_continuous_actions = n_continuous_actions
+        self.activation_fn = activation_fn
+        self.latent = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
+        latent_dim = net_arch[-1] if len(net_arch) > 0 else features_dim
+        self.mean_head = nn.Linear(latent_dim, n_continuous_actions)
+        self.log_std_head = nn.Linear(latent_dim, n_continuous_actions)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                features_dim=self.features_dim,
+                n_continuous_actions=self.n_continuous_actions,
+                activation_fn=self.activation_fn,
+                features_extractor=self.features_extractor,
+            )
+        )
+        return data
+
+    def forward(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
+        """
+        :param obs: Observations
+        :return: Mean μβ(s) in (-1, 1) and standard deviation σβ(s), each of shape (batch, n_continuous_actions)
+        """
+        latent = self.latent(self.extract_features(obs, self.features_extractor))
+        log_std = self.log_std_head(latent).clamp(math.log(BEHAVIOR_STD_MIN), math.log(BEHAVIOR_STD_MAX))
+        return th.tanh(self.mean_head(latent)), log_std.exp()
+
+
+class LagrangeNetwork(BaseModel):
+    """
+    State-wise Lagrange multiplier λ(s) ≥ 0 (Softplus output). The last layer starts at zero so that every
+    state starts from the same multiplier, softplus(0) = ln 2.
+
+    :param observation_space: Observation space
+    :param action_space: Action space
+    :param net_arch: Hidden layer sizes
+    :param features_extractor: Features extractor of this network alone
+    :param features_dim: Number of features it outputs
+    :param activation_fn: Activation function
+    :param normalize_images: Whether to divide images by 255
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+    ):
+        super().__init__(
+            observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
+        )
+        self.net_arch = net_arch
+        self.features_dim = features_dim
+        self.activation_fn = activation_fn
+        layers = create_mlp(features_dim, 1, net_arch, activation_fn)
+        output_layer = layers[-1]
+        assert isinstance(output_layer, nn.Linear)
+        nn.init.zeros_(output_layer.weight)
+        nn.init.zeros_(output_layer.bias)
+        self.net = nn.Sequential(*layers, nn.Softplus())
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                features_dim=self.features_dim,
+                activation_fn=self.activation_fn,
+                features_extractor=self.features_extractor,
+            )
+        )
+        return data
+
+    def forward(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        :param obs: Observations
+        :return: λ(s) of shape (batch, 1)
+        """
+        return self.net(self.extract_features(obs, self.features_extractor))
+
+
+class GripperNetwork(BaseModel):
+    """
+    Discrete gripper head: logits over (open, close) for the last action dimension, trained only by
+    behavior cloning on the intervention buffer; the executed command is the argmax, mapped to -1 / +1.
+
+    :param observation_space: Observation space
+    :param action_space: Action space
+    :param net_arch: Hidden layer sizes
+    :param features_extractor: Features extractor of this network alone
+    :param features_dim: Number of features it outputs
+    :param activation_fn: Activation function
+    :param normalize_images: Whether to divide images by 255
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        net_arch: list[int],
+        features_extractor: BaseFeaturesExtractor,
+        features_dim: int,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        normalize_images: bool = True,
+    ):
+        super().__init__(
+            observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
+        )
+        self.net_arch = net_arch
+        self.features_dim = features_dim
+        self.activation_fn = activation_fn
+        self.net = nn.Sequential(*create_mlp(features_dim, 2, net_arch, activation_fn))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                net_arch=self.net_arch,
+                features_dim=self.features_dim,
+                activation_fn=self.activation_fn,
+                features_extractor=self.features_extractor,
+            )
+        )
+        return data
+
+    def forward(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        :param obs: Observations
+        :return: Logits of shape (batch, 2): index 0 is -1 (open), index 1 is +1 (close)
+        """
+        return self.net(self.extract_features(obs, self.features_extractor))
+
+    def command(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        :param obs: Observations
+        :return: The argmax gripper command in the normalised action space, -1 or +1, shape (batch, 1)
+        """
+        return self(obs).argmax(dim=1, keepdim=True).float() * 2.0 - 1.0
+
+
+class SiLRIPolicy(TD3Policy):
+    """
+    Policy class for SiLRI: TD3's deterministic ``tanh`` actor and twin critics (with targets), plus the
+    behavior network β, the Lagrange network λ(s) and, optionally, a discrete gripper head.
+
+    :param observation_space: Observation space
+    :param action_space: Action space
+    :param lr_schedule: Learning rate schedule of the actor and the critics
+    :param net_arch: Hidden layer sizes of the actor and critics (list, or dict with ``pi`` and ``qf``)
+    :param activation_fn: Activation function
+    :param features_extractor_class: Features extractor class, instantiated once per network
+    :param features_extractor_kwargs: Keyword arguments for the features extractor
+    :param normalize_images: Whether to divide images by 255
+    :param optimizer_class: Optimizer class of every network
+    :param optimizer_kwargs: Keyword arguments of the optimizers, excluding the learning rate
+    :param n_critics: Number of critics
+    :param share_features_extractor: Must stay False: SiLRI gives every network its own extractor
+    :param behavior_net_arch: Hidden layer sizes of β and of the gripper head
+    :param lagrange_net_arch: Hidden layer sizes of λ
+    :param behavior_learning_rate: Learning rate of β and of the gripper head (fixed, paper: 3e-4)
+    :param lagrange_learning_rate: Learning rate of λ, slow on purpose (paper: 0.01 × the critic's, 3e-6)
+    :param discrete_gripper: Whether the last action dimension is a binary gripper command from its own head
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        normalize_images: bool = True,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        n_critics: int = 2,
+        share_features_extractor: bool = False,
+        behavior_net_arch: list[int] | None = None,
+        lagrange_net_arch: list[int] | None = None,
+        behavior_learning_rate: float = 3e-4,
+        lagrange_learning_rate: float = 3e-6,
+        discrete_gripper: bool = False,
+    ):
+        if share_features_extractor:
+            raise ValueError(
+                "SiLRI gives the actor, critic, β and λ their own features extractors: "
+                "remove share_features_extractor=True from policy_kwargs."
+            )
+        if net_arch is None:
+            net_arch = [256, 256]
+        self.behavior_net_arch = behavior_net_arch
+        self.lagrange_net_arch = lagrange_net_arch
+        self.behavior_learning_rate = behavior_learning_rate
+        self.lagrange_learning_rate = lagrange_learning_rate
+        self.discrete_gripper = discrete_gripper
+        if discrete_gripper and action_space.shape[0] < 2:
+            raise ValueError("discrete_gripper=True needs at least one continuous action dimension besides the gripper")
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch=net_arch,
+            activation_fn=activation_fn,
+            features_extractor_class=features_extractor_class,
+            features_extractor_kwargs=features_extractor_kwargs,
+            normalize_images=normalize_images,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+            n_critics=n_critics,
+            share_features_extractor=False,
+        )
+
+    @property
+    def n_continuous_actions(self) -> int:
+        """Number of action dimensions trained by the actor loss (all but the gripper when it is discrete)."""
+        return self.action_space.shape[0] - int(self.discrete_gripper)
+
+    def _head_kwargs(self, net_arch: list[int] | None) -> dict[str, Any]:
+        kwargs = self._update_features_extractor(self.net_args, None)
+        kwargs["net_arch"] = list(self.actor_kwargs["net_arch"]) if net_arch is None else list(net_arch)
+        return kwargs
+
+    def _build(self, lr_schedule: Schedule) -> None:
+        super()._build(lr_schedule)
+        self.behavior = BehaviorNetwork(
+            **self._head_kwargs(self.behavior_net_arch), n_continuous_actions=self.n_continuous_actions
+        ).to(self.device)
+        self.behavior.optimizer = self.optimizer_class(
+            self.behavior.parameters(), lr=self.behavior_learning_rate, **self.optimizer_kwargs
+        )
+        self.lagrange = LagrangeNetwork(**self._head_kwargs(self.lagrange_net_arch)).to(self.device)
+        self.lagrange.optimizer = self.optimizer_class(
+            self.lagrange.parameters(), lr=self.lagrange_learning_rate, **self.optimizer_kwargs
+        )
+        self.gripper: GripperNetwork | None = None
+        if self.discrete_gripper:
+            self.gripper = GripperNetwork(**self._head_kwargs(self.behavior_net_arch)).to(self.device)
+            self.gripper.optimizer = self.optimizer_class(
+                self.gripper.parameters(), lr=self.behavior_learning_rate, **self.optimizer_kwargs
+            )
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                behavior_net_arch=self.behavior_net_arch,
+                lagrange_net_arch=self.lagrange_net_arch,
+                behavior_learning_rate=self.behavior_learning_rate,
+                lagrange_learning_rate=self.lagrange_learning_rate,
+                discrete_gripper=self.discrete_gripper,
+            )
+        )
+        return data
+
+    def with_gripper_command(self, actions: th.Tensor, obs: PyTorchObs) -> th.Tensor:
+        """
+        Replace the last action dimension by the gripper head's argmax command (no-op without a gripper head).
+
+        :param actions: Normalised actions from the actor, shape (batch, action_dim)
+        :param obs: The observations they were computed from
+        :return: Actions whose last dimension is -1 or +1 when the gripper is discrete
+        """
+        if self.gripper is None:
+            return actions
+        return th.cat([actions[:, :-1], self.gripper.command(obs)], dim=1)
+
+    def _predict(self, observation: PyTorchObs, deterministic: bool = False) -> th.Tensor:
+        return self.with_gripper_command(self.actor(observation), observation)
+
+    def set_training_mode(self, mode: bool) -> None:
+        super().set_training_mode(mode)
+        self.behavior.set_training_mode(mode)
+        self.lagrange.set_training_mode(mode)
+        if self.gripper is not None:
+            self.gripper.set_training_mode(mode)
+
+
+MlpPolicy = SiLRIPolicy
+
+
+class CnnPolicy(SiLRIPolicy):
+    """
+    SiLRI policy for image observations: :class:`SiLRIPolicy` with a NatureCNN per network.
+
+    :param observation_space: Observation space
+    :param action_space: Action space
+    :param lr_schedule: Learning rate schedule of the actor and the critics
+    :param features_extractor_class: Features extractor class (NatureCNN)
+    :param kwargs: Every other argument of :class:`SiLRIPolicy`
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        features_extractor_class: type[BaseFeaturesExtractor] = NatureCNN,
+        **kwargs: Any,
+    ):
+        super().__init__(
+            observation_space, action_space, lr_schedule, features_extractor_class=features_extractor_class, **kwargs
+        )
+
+
+class MultiInputPolicy(SiLRIPolicy):
+    """
+    SiLRI policy for dict observations (state vectors and camera images together): :class:`SiLRIPolicy` with
+    a CombinedExtractor (NatureCNN per image key, flatten per vector key) per network.
+
+    :param observation_space: Dict observation space
+    :param action_space: Action space
+    :param lr_schedule: Learning rate schedule of the actor and the critics
+    :param features_extractor_class: Features extractor class (CombinedExtractor)
+    :param kwargs: Every other argument of :class:`SiLRIPolicy`
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        action_space: spaces.Box,
+        lr_schedule: Schedule,
+        features_extractor_class: type[BaseFeaturesExtractor] = CombinedExtractor,
+        **kwargs: Any,
+    ):
+        super().__init__(
+            observation_space, action_space, lr_schedule, features_extractor_class=features_extractor_class, **kwargs
+        )

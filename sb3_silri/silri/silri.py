@@ -1,0 +1,660 @@
+"""SiLRI: State-wise Lagrangian Reinforcement learning from suboptimal Interventions, on SB3's TD3."""
+
+import io
+import pathlib
+from collections import defaultdict
+from collections.abc import Iterable, Mapping
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.td3 import TD3
+
+from sb3_silri.common.buffers import (
+    InterventionSplitter,
+    Samples,
+    concatenate_samples,
+    make_intervention_buffer,
+    select_env_row,
+)
+from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
+from sb3_silri.silri.policies import (
+    BehaviorNetwork,
+    CnnPolicy,
+    GripperNetwork,
+    LagrangeNetwork,
+    MlpPolicy,
+    MultiInputPolicy,
+    SiLRIPolicy,
+)
+
+SelfSiLRI = TypeVar("SelfSiLRI", bound="SiLRI")
+
+
+def td_loss(
+    current_q_values: tuple[th.Tensor, ...],
+    next_q_values: tuple[th.Tensor, ...],
+    rewards: th.Tensor,
+    dones: th.Tensor,
+    discounts: th.Tensor | float,
+) -> th.Tensor:
+    """
+    Temporal-difference loss of the twin critics, Eq. (9) (``eqn:q_loss``):
+    ``Σ_k mean[(r + γ(1 − d)·min_j Q̂_j(s', π̂(s')) − Q_k(s, a))²]``.
+
+    The paper prints the minimum over the online critics inside the square and no ``(1 − d)``; like the
+    public implementations we regress every online critic onto the clipped double-Q target and stop
+    bootstrapping at terminations (successes end the episode).
+
+    :param current_q_values: Q_k(s, a) of each online critic, each of shape (batch, 1)
+    :param next_q_values: Q̂_j(s', π̂(s')) of each target critic, each of shape (batch, 1)
+    :param rewards: Rewards, shape (batch, 1)
+    :param dones: Termination flags (time-limit truncations already masked out), shape (batch, 1)
+    :param discounts: γ, or per-sample discounts of shape (batch, 1) for n-step returns
+    :return: The scalar loss
+    """
+    with th.no_grad():
+        next_q = th.min(th.cat(next_q_values, dim=1), dim=1, keepdim=True).values
+        target = rewards + (1.0 - dones) * discounts * next_q
+    return sum(F.mse_loss(current_q, target) for current_q in current_q_values)  # type: ignore[return-value]
+
+
+def actor_loss(
+    q_values: th.Tensor,
+    actions: th.Tensor,
+    behavior_mean: th.Tensor,
+    lagrange: th.Tensor,
+    rl_term: bool = True,
+) -> th.Tensor:
+    """
+    Actor loss, Eq. (10) (``eqn:actor_loss``):
+    ``mean_s[(−Q(s, π(s)) + λ(s)·‖π(s) − μβ(s)‖²) / (λ(s) + 1)]``, λ and β held fixed.
+
+    With λ = 0 it is TD3's ``−Q`` (the "w/o BC" ablation); with ``rl_term=False`` the Q term is dropped and
+    the loss is plain behavior cloning towards μβ, ``mean ‖π − μβ‖²`` (the "w/o RL" ablation).
+
+    :param q_values: Q(s, π(s)), the minimum over the twin critics, shape (batch, 1)
+    :param actions: π(s) over the continuous action dimensions, shape (batch, n)
+    :param behavior_mean: μβ(s), shape (batch, n)
+    :param lagrange: λ(s) ≥ 0, shape (batch, 1)
+    :param rl_term: Whether the Q term takes part
+    :return: The scalar loss
+    """
+    lagrange = lagrange.detach()
+    distance = ((actions - behavior_mean.detach()) ** 2).sum(dim=1, keepdim=True)
+    if not rl_term:
+        return distance.mean()
+    return ((-q_values + lagrange * distance) / (lagrange + 1.0)).mean()
+
+
+def lagrange_loss(
+    lagrange: th.Tensor,
+    distance: th.Tensor,
+    behavior_std_mean: th.Tensor,
+    kappa: float,
+    relaxation: float,
+) -> th.Tensor:
+    """
+    Loss of the state-wise Lagrange multiplier, Eq. (11) (``eqn:lag_loss``):
+    ``mean_s[−λ(s)·(‖π(s) − μβ(s)‖² − κ·σ̄β(s) − c)]``, π and β held fixed. Gradient descent raises λ(s)
+    where the constraint is violated and lowers it where it holds.
+
+    :param lagrange: λ(s), shape (batch, 1)
+    :param distance: ‖π(s) − μβ(s)‖², shape (batch, 1)
+    :param behavior_std_mean: σ̄β(s), β's standard deviation averaged over the continuous dims, (batch, 1)
+    :param kappa: κ, the tightness of the constraint (paper: the number of continuous action dims)
+    :param relaxation: c, the constant relaxing the constraint (paper: 0.1)
+    :return: The scalar loss
+    """
+    slack = (distance - kappa * behavior_std_mean - relaxation).detach()
+    return (-lagrange * slack).mean()
+
+
+def behavior_nll_loss(mean: th.Tensor, std: th.Tensor, actions: th.Tensor) -> th.Tensor:
+    """
+    Behavior-policy loss, Eq. (12) (``eqn:beta_loss``): ``−mean_{(s,a)∈D_I} log β(a|s)`` for the diagonal
+    Gaussian β = N(μβ(s), σβ(s)²), summed over the continuous action dimensions.
+
+    :param mean: μβ(s), shape (batch, n)
+    :param std: σβ(s), shape (batch, n)
+    :param actions: Human actions (normalised to [-1, 1]), shape (batch, n)
+    :return: The scalar loss
+    """
+    return -th.distributions.Normal(mean, std).log_prob(actions).sum(dim=1).mean()
+
+
+def gripper_bc_loss(logits: th.Tensor, gripper_actions: th.Tensor) -> th.Tensor:
+    """
+    Cross-entropy of the discrete gripper head against the human's gripper commands (spec §1: trained only by
+    behavior cloning on D_I). A command above zero counts as class 1 (+1), anything else as class 0 (-1).
+
+    :param logits: Gripper logits, shape (batch, 2)
+    :param gripper_actions: The last (normalised) action dimension of the human actions, shape (batch,)
+    :return: The scalar loss
+    """
+    return F.cross_entropy(logits, (gripper_actions > 0).long())
+
+
+class SiLRI(TD3):
+    """
+    SiLRI (Real-world Reinforcement Learning from Suboptimal Interventions): TD3-style actor-critic whose
+    actor is held close to a Gaussian model β of the human's interventions wherever the human is consistent
+    (small σβ), by a state-wise Lagrange multiplier λ(s), and left free to improve by RL where the human is
+    not. Two buffers: D_R (every transition) and D_I (interventions and demonstrations).
+
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy, or a SiLRIPolicy subclass)
+    :param env: The environment to learn from (if registered in Gym, can be str)
+    :param learning_rate: Learning rate of the actor and critics (a schedule is accepted)
+    :param buffer_size: Capacity of the online buffer D_R
+    :param learning_starts: How many steps of the model to collect transitions for before learning starts
+    :param batch_size: Minibatch size drawn from D_R for each update
+    :param tau: Polyak coefficient of the target actor and critics
+    :param gamma: Discount factor
+    :param train_freq: Update the model every ``train_freq`` steps (int or tuple such as ``(5, "step")``)
+    :param gradient_steps: Learner steps per rollout (the update-to-data ratio); -1 means as many as env steps
+    :param action_noise: Exploration noise; when None, Gaussian noise of ``exploration_noise_std``
+    :param replay_buffer_class: Class of D_R (for instance ``HerReplayBuffer``); D_I is always a plain buffer
+    :param replay_buffer_kwargs: Keyword arguments of D_R
+    :param optimize_memory_usage: Memory-efficient variant of D_R (never used for D_I)
+    :param n_steps: n-step returns for D_R (Box observations only)
+    :param target_policy_noise: Std of the Gaussian noise added to the target actor's action in the TD target
+    :param target_noise_clip: Clip of that noise; None leaves it unclipped, as the public code does
+    :param exploration_noise_std: Std of the Gaussian exploration noise (normalised units) when
+        ``action_noise`` is None; the discrete gripper dimension gets none
+    :param intervention_buffer_size: Capacity of the intervention buffer D_I
+    :param intervention_batch_size: Minibatch size drawn from D_I for each update and each β step
+    :param kappa: κ of Eq. (3) and (11); "auto" uses the number of continuous action dimensions
+    :param constraint_relaxation: c of Eq. (11)
+    :param behavior_pretrain_steps: β steps run once demonstrations have been added
+    :param behavior_update_interval: Run a round of β steps each time this many online intervention
+        transitions have entered D_I
+    :param behavior_gradient_steps: β steps per round
+    :param critic_updates_per_step: Critic steps per learner step (the extra ones are critic-only)
+    :param fixed_lambda: When set, λ(s) is this constant and the Lagrange network is not trained
+        (the paper's "constant λ" ablation)
+    :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
+    :param rl_term: When False, the actor loss is ‖π − μβ‖² alone (the "w/o RL" ablation)
+    :param stats_window_size: Window size for the rollout logging
+    :param tensorboard_log: The log location for TensorBoard (if None, no logging)
+    :param policy_kwargs: Additional arguments to be passed to the policy on creation
+    :param verbose: Verbosity level: 0 no output, 1 info, 2 debug
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    policy: SiLRIPolicy
+    behavior: BehaviorNetwork
+    lagrange: LagrangeNetwork
+    gripper: GripperNetwork | None
+    intervention_buffer: ReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[SiLRIPolicy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 128,
+        tau: float = 0.005,
+        gamma: float = 0.97,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        target_policy_noise: float = 0.05,
+        target_noise_clip: float | None = None,
+        exploration_noise_std: float = 0.05,
+        intervention_buffer_size: int = 200_000,
+        intervention_batch_size: int = 128,
+        kappa: float | str = "auto",
+        constraint_relaxation: float = 0.1,
+        behavior_pretrain_steps: int = 500,
+        behavior_update_interval: int = 50,
+        behavior_gradient_steps: int = 50,
+        critic_updates_per_step: int = 1,
+        fixed_lambda: float | None = None,
+        bc_term: bool = True,
+        rl_term: bool = True,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        if kappa != "auto" and not (isinstance(kappa, int | float) and kappa >= 0):
+            raise ValueError(f"kappa must be 'auto' or a non-negative number, got {kappa!r}")
+        if fixed_lambda is not None and fixed_lambda < 0:
+            raise ValueError(f"fixed_lambda must be >= 0 (it is a Lagrange multiplier), got {fixed_lambda}")
+        if not (bc_term or rl_term):
+            raise ValueError("bc_term and rl_term cannot both be False: the actor would have no loss")
+        for name, value in (
+            ("intervention_batch_size", intervention_batch_size),
+            ("behavior_update_interval", behavior_update_interval),
+            ("critic_updates_per_step", critic_updates_per_step),
+        ):
+            if value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            policy_delay=1,
+            target_policy_noise=target_policy_noise,
+            target_noise_clip=target_noise_clip,  # type: ignore[arg-type]
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.exploration_noise_std = exploration_noise_std
+        self.intervention_buffer_size = intervention_buffer_size
+        self.intervention_batch_size = intervention_batch_size
+        self.kappa = kappa
+        self.constraint_relaxation = constraint_relaxation
+        self.behavior_pretrain_steps = behavior_pretrain_steps
+        self.behavior_update_interval = behavior_update_interval
+        self.behavior_gradient_steps = behavior_gradient_steps
+        self.critic_updates_per_step = critic_updates_per_step
+        self.fixed_lambda = fixed_lambda
+        self.bc_term = bc_term
+        self.rl_term = rl_term
+        # β-schedule state, saved with the model.
+        self.n_online_interventions = 0
+        self.n_demonstration_transitions = 0
+        self.n_behavior_updates = 0
+        self._behavior_rounds_done = 0
+        self._behavior_pretrain_pending = False
+        if _init_setup_model:
+            self._setup_model()
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        assert isinstance(self.action_space, spaces.Box)
+        self.intervention_buffer = make_intervention_buffer(
+            self.intervention_buffer_size, self.observation_space, self.action_space, self.device
+        )
+        if self.action_noise is None and self.exploration_noise_std > 0:
+            sigma = np.full(self.action_space.shape, self.exploration_noise_std, dtype=np.float32)
+            if self.policy.discrete_gripper:
+                sigma[-1] = 0.0
+            self.action_noise = NormalActionNoise(np.zeros_like(sigma), sigma)
+
+    def _create_aliases(self) -> None:
+        super()._create_aliases()
+        self.behavior = self.policy.behavior
+        self.lagrange = self.policy.lagrange
+        self.gripper = self.policy.gripper
+
+    @property
+    def kappa_value(self) -> float:
+        """κ as used in the losses: the number of continuous action dims when ``kappa="auto"``."""
+        return float(self.policy.n_continuous_actions if self.kappa == "auto" else self.kappa)
+
+    @property
+    def imitation_ready(self) -> bool:
+        """Whether β has been fitted at least once, so that the constraint towards it means something."""
+        return self.bc_term and self.n_behavior_updates > 0
+
+    # ------------------------------------------------------------------ data
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        intervened = np.array([bool(info.get("intervened", False)) for info in infos])
+        if intervened.any():
+            assert isinstance(self.action_space, spaces.Box)
+            buffer_action = buffer_action.copy()
+            for env_index in np.flatnonzero(intervened):
+                buffer_action[env_index] = self.policy.scale_action(self._executed_human_action(infos[env_index]))
+            self.n_online_interventions += int(intervened.sum())
+            replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+
+    def _executed_human_action(self, info: dict[str, Any]) -> np.ndarray:
+        assert isinstance(self.action_space, spaces.Box)
+        if "intervene_action" not in info:
+            raise KeyError(
+                "info['intervened'] is True but info['intervene_action'] is missing: the intervention wrapper "
+                "must put the action it executed (env units) under 'intervene_action'"
+            )
+        action = np.asarray(info["intervene_action"], dtype=np.float32).reshape(-1)
+        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
+            raise ValueError(
+                f"info['intervene_action'] must be a finite action of shape {self.action_space.shape}, got {action}"
+            )
+        return np.clip(action, self.action_space.low, self.action_space.high)
+
+    def add_demonstration(
+        self,
+        observations: ObservationArray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        terminations: np.ndarray,
+        truncations: np.ndarray | None = None,
+    ) -> int:
+        """
+        Add one whole episode to the intervention buffer D_I (and schedule β's pre-training).
+
+        :param observations: T + 1 observations (a dict of arrays for Dict spaces), in the env's units
+        :param actions: T executed actions in the env's action units
+        :param rewards: T rewards
+        :param terminations: T termination flags
+        :param truncations: T truncation flags (all False when omitted)
+        :return: The number of transitions added
+        """
+        return self.add_demonstrations(
+            [
+                dict(
+                    observations=observations,
+                    actions=actions,
+                    rewards=rewards,
+                    terminations=terminations,
+                    truncations=truncations,
+                )
+            ]
+        )
+
+    def add_demonstrations(self, episodes: Iterable[Mapping[str, Any] | Episode]) -> int:
+        """
+        Add whole episodes to the intervention buffer D_I. Every episode is checked against the model's
+        spaces before any is added, so a bad one leaves the buffer as it was. β is pre-trained for
+        ``behavior_pretrain_steps`` at the next learner step.
+
+        :param episodes: Episodes as :class:`Episode` or mappings with the fields of :meth:`add_demonstration`
+        :return: The number of transitions added
+        """
+        assert isinstance(self.action_space, spaces.Box)
+        validated = []
+        for index, episode in enumerate(episodes):
+            fields = vars(episode) if isinstance(episode, Episode) else dict(episode)
+            try:
+                validated.append(validate_episode(self.observation_space, self.action_space, **fields))
+            except ValueError as error:
+                raise type(error)(f"episode {index}: {error}") from error
+        n_added = 0
+        for episode in validated:
+            scaled_actions = self.policy.scale_action(episode.actions)
+            for step in range(len(episode.actions)):
+                self.intervention_buffer.add(
+                    select_env_row(episode.observations, step),  # type: ignore[arg-type]
+                    select_env_row(episode.observations, step + 1),  # type: ignore[arg-type]
+                    scaled_actions[step : step + 1],
+                    episode.rewards[step : step + 1],
+                    episode.terminations[step : step + 1],
+                    [{"TimeLimit.truncated": bool(episode.truncations[step])}],
+                )
+            n_added += len(episode.actions)
+        if n_added > 0:
+            self.n_demonstration_transitions += n_added
+            self._behavior_pretrain_pending = True
+        return n_added
+
+    def save_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """
+        Save the intervention buffer D_I (kept out of the model zip, like SB3 keeps the replay buffer out).
+
+        :param path: Path to the file where D_I is saved (a ``.pkl`` suffix is added when missing)
+        """
+        save_to_pkl(path, self.intervention_buffer, self.verbose)
+
+    def load_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """
+        Load an intervention buffer saved by :meth:`save_intervention_buffer`. When β has never been trained,
+        its pre-training is scheduled as for demonstrations.
+
+        :param path: Path to the pickled buffer
+        """
+        buffer = load_from_pkl(path, self.verbose)
+        if not isinstance(buffer, ReplayBuffer):
+            raise TypeError(f"{path} holds a {type(buffer).__name__}, not an intervention buffer")
+        if buffer.observation_space != self.observation_space or buffer.action_space != self.action_space:
+            raise ValueError(
+                f"the intervention buffer in {path} was recorded with observation space {buffer.observation_space} "
+                f"and action space {buffer.action_space}, but the model has {self.observation_space} and "
+                f"{self.action_space}: load it into a model built for the same env"
+            )
+        buffer.device = self.device
+        self.intervention_buffer = buffer
+        if self.n_behavior_updates == 0 and buffer.size() > 0:
+            self._behavior_pretrain_pending = True
+
+    # ------------------------------------------------------------------ learning
+
+    def train_behavior(self, gradient_steps: int) -> None:
+        """
+        Fit β (Eq. 12) and the gripper head, if any, on the intervention buffer D_I alone.
+
+        :param gradient_steps: Number of β steps
+        """
+        if self.intervention_buffer.size() == 0:
+            return
+        n_continuous = self.policy.n_continuous_actions
+        losses, gripper_losses = [], []
+        for _ in range(gradient_steps):
+            data = self.intervention_buffer.sample(self.intervention_batch_size, env=self._vec_normalize_env)
+            mean, std = self.behavior(data.observations)
+            loss = behavior_nll_loss(mean, std, data.actions[:, :n_continuous])
+            self.behavior.optimizer.zero_grad()
+            loss.backward()
+            self.behavior.optimizer.step()
+            losses.append(loss.item())
+            if self.gripper is not None:
+                gripper_loss = gripper_bc_loss(self.gripper(data.observations), data.actions[:, -1])
+                self.gripper.optimizer.zero_grad()
+                gripper_loss.backward()
+                self.gripper.optimizer.step()
+                gripper_losses.append(gripper_loss.item())
+            self.n_behavior_updates += 1
+        self.logger.record("train/behavior_loss", np.mean(losses))
+        if gripper_losses:
+            self.logger.record("train/gripper_loss", np.mean(gripper_losses))
+
+    def _train_behavior_on_schedule(self) -> None:
+        if self.intervention_buffer.size() == 0:
+            return
+        if self._behavior_pretrain_pending:
+            self.train_behavior(self.behavior_pretrain_steps)
+            self._behavior_pretrain_pending = False
+            # Interventions already in D_I were part of the pre-training data.
+            self._behavior_rounds_done = self.n_online_interventions // self.behavior_update_interval
+        rounds_due = self.n_online_interventions // self.behavior_update_interval - self._behavior_rounds_done
+        for _ in range(rounds_due):
+            self.train_behavior(self.behavior_gradient_steps)
+            self._behavior_rounds_done += 1
+
+    def _sample_learner_batch(self, batch_size: int) -> Samples:
+        parts = [
+            buffer.sample(size, env=self._vec_normalize_env)
+            for buffer, size in ((self.replay_buffer, batch_size), (self.intervention_buffer, self.intervention_batch_size))
+            if buffer is not None and buffer.size() > 0
+        ]
+        return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
+
+    def _critic_step(self, data: Samples) -> float:
+        discounts = data.discounts if data.discounts is not None else self.gamma
+        with th.no_grad():
+            noise = th.randn_like(data.actions) * self.target_policy_noise
+            if self.target_noise_clip is not None:
+                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+            next_actions = self.policy.with_gripper_command(
+                self.actor_target(data.next_observations) + noise, data.next_observations
+            )
+            next_q_values = self.critic_target(data.next_observations, next_actions)
+        loss = td_loss(self.critic(data.observations, data.actions), next_q_values, data.rewards, data.dones, discounts)
+        self.critic.optimizer.zero_grad()
+        loss.backward()
+        self.critic.optimizer.step()
+        return loss.item()
+
+    def _imitation_targets(self, obs: Any) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """
+        :param obs: Observations of the learner batch
+        :return: μβ(s), σβ(s) and λ(s) (the constant one under ``fixed_lambda``), all without gradient
+        """
+        with th.no_grad():
+            behavior_mean, behavior_std = self.behavior(obs)
+            if self.fixed_lambda is None:
+                lagrange = self.lagrange(obs)
+            else:
+                lagrange = th.full((behavior_mean.shape[0], 1), self.fixed_lambda, device=behavior_mean.device)
+        return behavior_mean, behavior_std, lagrange
+
+    def _actor_step(self, obs: Any, behavior_mean: th.Tensor | None, lagrange: th.Tensor | None) -> dict[str, float]:
+        """
+        One actor update (Eq. 10). Without imitation targets (β not fitted yet, or D_I empty) it is TD3's −Q.
+
+        :param obs: Observations of the learner batch
+        :param behavior_mean: μβ(s), or None
+        :param lagrange: λ(s), or None
+        :return: Statistics to log
+        """
+        n_continuous = self.policy.n_continuous_actions
+        policy_actions = self.actor(obs)
+        q_input = self.policy.with_gripper_command(policy_actions, obs)
+        q_values = th.min(th.cat(self.critic(obs, q_input), dim=1), dim=1, keepdim=True).values
+        if behavior_mean is None or lagrange is None:
+            behavior_mean = policy_actions[:, :n_continuous].detach()
+            lagrange = th.zeros_like(q_values)
+        loss = actor_loss(q_values, policy_actions[:, :n_continuous], behavior_mean, lagrange, self.rl_term)
+        self.actor.optimizer.zero_grad()
+        loss.backward()
+        self.actor.optimizer.step()
+        return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
+
+    def _lagrange_step(self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> dict[str, float]:
+        """
+        One update of λ(s) (Eq. 11) against the actor as it is after its own update, as in Algorithm 1.
+        Under ``fixed_lambda`` nothing is trained and only the constraint statistics are returned.
+
+        :param obs: Observations of the learner batch
+        :param behavior_mean: μβ(s)
+        :param behavior_std: σβ(s)
+        :return: Statistics to log
+        """
+        with th.no_grad():
+            actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
+            distance = ((actions - behavior_mean) ** 2).sum(dim=1, keepdim=True)
+            std_mean = behavior_std.mean(dim=1, keepdim=True)
+            slack = distance - self.kappa_value * std_mean - self.constraint_relaxation
+        stats = {
+            "behavior_std_mean": std_mean.mean().item(),
+            "bc_distance": distance.mean().item(),
+            "constraint_slack": slack.mean().item(),
+        }
+        if self.fixed_lambda is None:
+            lagrange = self.lagrange(obs)
+            loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
+            self.lagrange.optimizer.zero_grad()
+            loss.backward()
+            self.lagrange.optimizer.step()
+            stats["lagrange_loss"] = loss.item()
+        return stats
+
+    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        self._train_behavior_on_schedule()
+        if (self.replay_buffer is None or self.replay_buffer.size() == 0) and self.intervention_buffer.size() == 0:
+            # Right after load() both buffers are empty: nothing to learn from yet.
+            return
+
+        stats: dict[str, list[float]] = defaultdict(list)
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            for _ in range(self.critic_updates_per_step):
+                data = self._sample_learner_batch(batch_size)
+                stats["critic_loss"].append(self._critic_step(data))
+
+            imitation = self.imitation_ready and self.intervention_buffer.size() > 0
+            if imitation:
+                behavior_mean, behavior_std, lagrange = self._imitation_targets(data.observations)
+                stats["lambda_mean"].append(lagrange.mean().item())
+                stats["lambda_max"].append(lagrange.max().item())
+                step_stats = self._actor_step(data.observations, behavior_mean, lagrange)
+                step_stats.update(self._lagrange_step(data.observations, behavior_mean, behavior_std))
+            elif self.rl_term:
+                step_stats = self._actor_step(data.observations, None, None)
+            else:
+                # "w/o RL" has nothing to imitate until β is fitted.
+                step_stats = {}
+            for key, value in step_stats.items():
+                stats[key].append(value)
+
+            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+            polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+            polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
+            polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, values in stats.items():
+            self.logger.record(f"train/{key}", float(np.mean(values)))
+        self.logger.record("train/online_buffer_size", self.replay_buffer.size() if self.replay_buffer else 0)
+        self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
+
+    def learn(
+        self: SelfSiLRI,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "SiLRI",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfSiLRI:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "behavior", "lagrange", "gripper", "intervention_buffer"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "actor.optimizer", "critic.optimizer", "behavior.optimizer", "lagrange.optimizer"]
+        if self.gripper is not None:
+            state_dicts.append("gripper.optimizer")
+        return state_dicts, []
