@@ -89,9 +89,7 @@ def test_fixed_lambda_never_trains_the_lagrange_network(fitted_model):
 
 
 def test_lambda_is_nonnegative_rises_where_violated_and_falls_where_satisfied():
-    model = SiLRI(
-        "MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs=dict(lagrange_learning_rate=1e-3), seed=0
-    )
+    model = SiLRI("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs=dict(lagrange_learning_rate=1e-3), seed=0)
     violated_states = th.tensor([[-0.9, 0.0, 0.0]]).repeat(64, 1) + 0.05 * th.randn(64, 3)
     satisfied_states = th.tensor([[0.9, 0.0, 0.0]]).repeat(64, 1) + 0.05 * th.randn(64, 3)
     states = th.cat([violated_states, satisfied_states])

@@ -63,9 +63,7 @@ def test_behavior_nll_eq12():
 def test_gripper_cross_entropy():
     logits = t([[0.0, math.log(3.0)], [0.0, math.log(3.0)]])
     # close (+0.7) has probability 3/4, open (-1) has 1/4
-    assert gripper_bc_loss(logits, t([0.7, -1.0])).item() == pytest.approx(
-        -(math.log(0.75) + math.log(0.25)) / 2, abs=1e-6
-    )
+    assert gripper_bc_loss(logits, t([0.7, -1.0])).item() == pytest.approx(-(math.log(0.75) + math.log(0.25)) / 2, abs=1e-6)
 
 
 def _set_output(layer: th.nn.Linear, bias: float | list[float]) -> None:

@@ -3,6 +3,7 @@
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
+import numpy as np
 
 
 class SparseRewardWrapper(gym.Wrapper):
@@ -29,3 +30,21 @@ class SparseRewardWrapper(gym.Wrapper):
         success = bool(info.get("is_success", False))
         reward = self.success_reward if success else self.step_reward
         return obs, reward, terminated or (success and self.terminate_on_success), truncated, info
+
+    def compute_reward(self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Any) -> np.ndarray:
+        """
+        The same reward for relabelled goals (hindsight experience replay), for goal-conditioned envs that
+        define success as a distance below ``distance_threshold`` (the Fetch tasks).
+
+        :param achieved_goal: Achieved goals, shape (..., goal_dim)
+        :param desired_goal: Desired goals, same shape
+        :param info: Ignored
+        :return: The reward of each pair
+        """
+        threshold = getattr(self.env.unwrapped, "distance_threshold", None)
+        if threshold is None:
+            raise AttributeError(
+                f"{self.env.unwrapped} defines no distance_threshold, so relabelled goals cannot be rewarded"
+            )
+        success = np.linalg.norm(achieved_goal - desired_goal, axis=-1) < threshold
+        return np.where(success, self.success_reward, self.step_reward).astype(np.float32)

@@ -1,0 +1,119 @@
+"""save → load round-trips every network, optimizer and schedule counter; buffers have their own save/load."""
+
+import numpy as np
+import pytest
+import torch as th
+from conftest import ScheduledCopilot, make_fetch_reach
+
+from sb3_silri import SiLRI
+from silri_envs.experts import FetchReachExpert
+from silri_envs.recording import record_episodes
+from silri_envs.wrappers import InterventionWrapper
+
+OPTIMIZERS = ("actor", "critic", "behavior", "lagrange", "gripper")
+
+
+def _assert_same_state(first: dict, second: dict) -> None:
+    assert first.keys() == second.keys()
+    for key in first:
+        if isinstance(first[key], th.Tensor):
+            assert th.equal(first[key], second[key]), key
+        elif isinstance(first[key], dict):
+            _assert_same_state(first[key], second[key])
+        elif isinstance(first[key], list):
+            assert len(first[key]) == len(second[key])
+            for a, b in zip(first[key], second[key], strict=True):
+                _assert_same_state(a, b) if isinstance(a, dict) else None
+                assert isinstance(a, dict) or a == b
+        else:
+            assert first[key] == second[key], key
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    env = InterventionWrapper(
+        make_fetch_reach(max_episode_steps=20), ScheduledCopilot({2, 3}, np.array([0.3, -0.2, 0.1, 1.0]))
+    )
+    model = SiLRI(
+        "MultiInputPolicy",
+        env,
+        learning_starts=20,
+        behavior_pretrain_steps=20,
+        behavior_update_interval=4,
+        behavior_gradient_steps=3,
+        policy_kwargs=dict(net_arch=[32, 32], discrete_gripper=True),
+        seed=0,
+    )
+    model.add_demonstrations(record_episodes(make_fetch_reach(), FetchReachExpert(gain=0.3), 2, seed=0))
+    model.learn(120)
+    path = tmp_path_factory.mktemp("model") / "silri"
+    model.save(path)
+    model.save_replay_buffer(path.with_name("online"))
+    model.save_intervention_buffer(path.with_name("interventions"))
+    return model, path, env
+
+
+def test_zip_does_not_hold_the_intervention_buffer(trained):
+    import zipfile
+
+    model, path, _ = trained
+    with zipfile.ZipFile(path.with_suffix(".zip")) as archive:
+        data = archive.read("data").decode()
+    assert '"intervention_buffer":' not in data
+    assert len(data) < 100_000
+    assert model.intervention_buffer.size() > 0
+
+
+def test_round_trip_predictions_networks_optimizers_and_counters(trained):
+    model, path, env = trained
+    loaded = SiLRI.load(path, env=env)
+    _assert_same_state(model.policy.state_dict(), loaded.policy.state_dict())
+    for name in OPTIMIZERS:
+        _assert_same_state(getattr(model, name).optimizer.state_dict(), getattr(loaded, name).optimizer.state_dict())
+    for name in (
+        "n_online_interventions",
+        "n_demonstration_transitions",
+        "n_behavior_updates",
+        "_behavior_rounds_done",
+        "num_timesteps",
+        "_n_updates",
+    ):
+        assert getattr(loaded, name) == getattr(model, name), name
+    assert model.n_behavior_updates == 20 + 3 * model._behavior_rounds_done > 20
+
+    obs = {key: np.stack([space.sample() for _ in range(16)]) for key, space in env.observation_space.spaces.items()}
+    actions, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(actions, loaded.predict(obs, deterministic=True)[0])
+    assert set(np.unique(actions[:, -1])) <= {-1.0, 1.0}  # the discrete gripper head decides the last dim
+
+
+def test_buffers_round_trip_and_learning_continues_after_load(trained):
+    model, path, env = trained
+    loaded = SiLRI.load(path, env=env)
+    assert loaded.replay_buffer.size() == 0 and loaded.intervention_buffer.size() == 0
+    loaded.learn(5, reset_num_timesteps=False)  # must not crash on the empty buffers
+    assert loaded.num_timesteps == model.num_timesteps + 5
+
+    loaded = SiLRI.load(path, env=env)
+    loaded.load_replay_buffer(path.with_name("online"))
+    loaded.load_intervention_buffer(path.with_name("interventions"))
+    for saved, restored in (
+        (model.replay_buffer, loaded.replay_buffer),
+        (model.intervention_buffer, loaded.intervention_buffer),
+    ):
+        assert restored.size() == saved.size()
+        np.testing.assert_array_equal(restored.actions, saved.actions)
+        for key in saved.observations:
+            np.testing.assert_array_equal(restored.observations[key], saved.observations[key])
+    assert not loaded._behavior_pretrain_pending  # β was trained before saving: no second pre-training
+    loaded.learn(10, reset_num_timesteps=False)
+
+
+def test_loading_a_buffer_of_another_env_is_refused(trained, tmp_path):
+    import gymnasium as gym
+
+    _, path, _ = trained
+    other = SiLRI("MlpPolicy", gym.make("Pendulum-v1"))
+    with pytest.raises(ValueError, match="was recorded with observation space"):
+        other.load_intervention_buffer(path.with_name("interventions"))
+    assert other.intervention_buffer.size() == 0
