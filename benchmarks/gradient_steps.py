@@ -15,15 +15,15 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import silri_envs  # noqa: F401  (registers the Fetch ids)
 import torch as th
-from silri_envs.experts import FetchReachExpert
-from silri_envs.recording import record_episodes
-from silri_envs.wrappers import SparseRewardWrapper
 from stable_baselines3 import TD3
 from stable_baselines3.common.logger import configure
 
+import silri_envs  # noqa: F401  (registers the Fetch ids)
 from sb3_silri import SiLRI
+from silri_envs.experts import FetchReachExpert
+from silri_envs.recording import record_episodes
+from silri_envs.wrappers import SparseRewardWrapper
 
 
 def _fill(model: TD3, n_steps: int) -> None:

@@ -2,13 +2,13 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
-import pytest  # noqa: E402
-import torch as th  # noqa: E402
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
 
-import silri_envs  # noqa: E402,F401  (registers the Fetch ids)
-from silri_envs.copilots import Copilot  # noqa: E402
+import silri_envs  # noqa: F401  (registers the Fetch ids)
+from silri_envs.copilots import Copilot
 
 # Two cores: one torch thread per test process keeps timings steady and leaves a core for MuJoCo.
 th.set_num_threads(1)
@@ -22,7 +22,7 @@ class ScheduledCopilot(Copilot):
         self.action = np.asarray(action, dtype=np.float32)
         self.t = 0
 
-    def reset(self, observation, info) -> None:
+    def reset(self, observation, info, seed=None) -> None:
         self.t = 0
 
     def act(self, observation, policy_action):

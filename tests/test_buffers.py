@@ -3,9 +3,9 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-from conftest import ScheduledCopilot, make_fetch_reach
 from stable_baselines3.common.vec_env import DummyVecEnv
 
+from conftest import ScheduledCopilot, make_fetch_reach
 from sb3_silri import SiLRI
 from sb3_silri.common.demonstrations import DemonstrationError
 from silri_envs.wrappers import InterventionWrapper

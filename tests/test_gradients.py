@@ -82,10 +82,10 @@ def test_full_learner_step_moves_targets_but_not_beta(fitted_model):
 
 
 def test_fixed_lambda_never_trains_the_lagrange_network(fitted_model):
-    fitted_model.fixed_lambda = 0.5
+    fitted_model.fixed_lambda = 1  # an int, as a YAML file may give it
     moved = _moved_by(fitted_model, lambda: fitted_model.train(2, 32))
     assert "lagrange" not in moved
-    assert fitted_model.logger.name_to_value["train/lambda_mean"] == pytest.approx(0.5)
+    assert fitted_model.logger.name_to_value["train/lambda_mean"] == pytest.approx(1.0)
 
 
 def test_lambda_is_nonnegative_rises_where_violated_and_falls_where_satisfied():

@@ -4,9 +4,9 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch as th
-from conftest import ScheduledCopilot, make_fetch_reach
 from stable_baselines3.common.env_util import make_vec_env
 
+from conftest import ScheduledCopilot, make_fetch_reach
 from sb3_silri import SiLRI
 from silri_envs.wrappers import InterventionWrapper
 from silri_envs.wrappers.observations import CameraObservation

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import torch as th
-from conftest import ScheduledCopilot, make_fetch_reach
 
+from conftest import ScheduledCopilot, make_fetch_reach
 from sb3_silri import SiLRI
 from silri_envs.experts import FetchReachExpert
 from silri_envs.recording import record_episodes

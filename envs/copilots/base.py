@@ -12,12 +12,13 @@ class Copilot(abc.ABC):
     human implement the same three calls, so the intervention wrapper cannot tell them apart.
     """
 
-    def reset(self, observation: Any, info: dict[str, Any]) -> None:  # noqa: B027 (optional hook)
+    def reset(self, observation: Any, info: dict[str, Any], seed: int | None = None) -> None:  # noqa: B027 (optional hook)
         """
         Called at the start of every episode.
 
         :param observation: First observation of the episode
         :param info: Reset info
+        :param seed: The seed the env was reset with, if any: a simulated copilot reseeds itself from it
         """
 
     @abc.abstractmethod

@@ -4,6 +4,7 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+
 from silri_envs.copilots.base import Copilot
 
 #: Keys of the info contract (compatible with HIL-SERL's): whether the executed action was the human's,
@@ -35,7 +36,7 @@ class InterventionWrapper(gym.Wrapper):
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs, self._intervention_steps, self._steps = obs, 0, 0
-        self.copilot.reset(obs, info)
+        self.copilot.reset(obs, info, seed=seed)
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:

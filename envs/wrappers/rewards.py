@@ -43,8 +43,6 @@ class SparseRewardWrapper(gym.Wrapper):
         """
         threshold = getattr(self.env.unwrapped, "distance_threshold", None)
         if threshold is None:
-            raise AttributeError(
-                f"{self.env.unwrapped} defines no distance_threshold, so relabelled goals cannot be rewarded"
-            )
+            raise AttributeError(f"{self.env.unwrapped} defines no distance_threshold, so relabelled goals cannot be rewarded")
         success = np.linalg.norm(achieved_goal - desired_goal, axis=-1) < threshold
         return np.where(success, self.success_reward, self.step_reward).astype(np.float32)

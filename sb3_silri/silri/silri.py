@@ -25,6 +25,7 @@ from sb3_silri.common.buffers import (
     make_intervention_buffer,
     select_env_row,
 )
+from sb3_silri.common.datasets import minari_episodes
 from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
@@ -430,6 +431,16 @@ class SiLRI(TD3):
             self._behavior_pretrain_pending = True
         return n_added
 
+    def add_minari_dataset(self, dataset: Any) -> int:
+        """
+        Add every episode of a Minari dataset to D_I, after checking its spaces against the model's.
+
+        :param dataset: A ``MinariDataset`` or the id of a local one
+        :return: The number of transitions added
+        """
+        assert isinstance(self.action_space, spaces.Box)
+        return self.add_demonstrations(minari_episodes(dataset, self.observation_space, self.action_space))
+
     def save_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
         """
         Save the intervention buffer D_I (kept out of the model zip, like SB3 keeps the replay buffer out).
@@ -537,7 +548,7 @@ class SiLRI(TD3):
             if self.fixed_lambda is None:
                 lagrange = self.lagrange(obs)
             else:
-                lagrange = th.full((behavior_mean.shape[0], 1), self.fixed_lambda, device=behavior_mean.device)
+                lagrange = th.full_like(behavior_mean[:, :1], float(self.fixed_lambda))
         return behavior_mean, behavior_std, lagrange
 
     def _actor_step(self, obs: Any, behavior_mean: th.Tensor | None, lagrange: th.Tensor | None) -> dict[str, float]:

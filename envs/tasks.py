@@ -1,0 +1,100 @@
+"""Registered human-in-the-loop tasks: a Fetch env composed with the wrappers of this package."""
+
+from typing import Any
+
+import gymnasium as gym
+
+from silri_envs.copilots.base import Copilot
+from silri_envs.copilots.simulated import SimulatedCopilot
+from silri_envs.wrappers.disturbance import ObjectDisturbance
+from silri_envs.wrappers.intervention import InterventionWrapper
+from silri_envs.wrappers.observations import CameraObservation
+from silri_envs.wrappers.rewards import SparseRewardWrapper
+from silri_envs.wrappers.workspace import WorkspaceClip
+
+TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
+#: The translational workspace of every Fetch task: the table top in front of the robot and 40 cm above it.
+FETCH_WORKSPACE = ((1.05, 0.40, 0.41), (1.55, 1.10, 0.80))
+OBSERVATION_MODES = ("state", "image")
+REWARD_MODES = ("sparse", "env", "classifier")
+
+
+def make_task(
+    task: str,
+    copilot_profile: str | None = "unskilled",
+    gating: str = "sop",
+    observation_mode: str = "state",
+    reward_mode: str = "sparse",
+    disturbance: bool = False,
+    workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = FETCH_WORKSPACE,
+    image_size: int = 84,
+    copilot: Copilot | None = None,
+    copilot_seed: int | None = None,
+    reward_classifier: Any = None,
+    max_episode_steps: int | None = None,
+    render_mode: str | None = None,
+) -> gym.Env:
+    """
+    Build a human-in-the-loop Fetch task (innermost first): the gymnasium-robotics env with its time limit,
+    the object disturbance, the workspace clip, camera observations, the reward, and the copilot's takeovers.
+
+    :param task: "FetchReach", "FetchPush" or "FetchPickAndPlace"
+    :param copilot_profile: "skilled", "unskilled" or "noiseless" simulated human; None for no copilot
+    :param gating: When the simulated human takes over: "sop", "always" or "distance"
+    :param observation_mode: "state" (the Fetch dict) or "image" (plus side and wrist cameras)
+    :param reward_mode: "sparse" (+10 on success, which ends the episode, -0.05 per step), "env" (Fetch's
+        own -1/0 reward) or "classifier" (a learned success classifier on the camera images; needs
+        ``observation_mode="image"`` and ``reward_classifier``)
+    :param disturbance: Move the object once per episode (the paper's robustness study)
+    :param workspace: (low, high) corners of the box the gripper target is clipped to, or None
+    :param image_size: Height and width of the camera images
+    :param copilot: A copilot (a teleop device, say) that replaces the simulated human
+    :param copilot_seed: Seed of the simulated human
+    :param reward_classifier: A ``SuccessClassifier`` for ``reward_mode="classifier"``
+    :param max_episode_steps: Time limit; the gymnasium-robotics default (50) when None
+    :param render_mode: Passed to the Fetch env
+    :return: The composed env
+    """
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; known tasks: {list(TASKS)}")
+    if observation_mode not in OBSERVATION_MODES:
+        raise ValueError(f"unknown observation_mode {observation_mode!r}; use one of {list(OBSERVATION_MODES)}")
+    if reward_mode not in REWARD_MODES:
+        raise ValueError(f"unknown reward_mode {reward_mode!r}; use one of {list(REWARD_MODES)}")
+    if reward_mode == "classifier" and (observation_mode != "image" or reward_classifier is None):
+        raise ValueError("reward_mode='classifier' needs observation_mode='image' and a reward_classifier")
+    kwargs: dict[str, Any] = {"render_mode": render_mode}
+    if max_episode_steps is not None:
+        kwargs["max_episode_steps"] = max_episode_steps
+    env = gym.make(f"{task}-v4", **kwargs)
+    if disturbance:
+        env = ObjectDisturbance(env, seed=copilot_seed)
+    if workspace is not None:
+        env = WorkspaceClip(env, *workspace)
+    if observation_mode == "image":
+        env = CameraObservation(env, size=image_size)
+    if reward_mode == "sparse":
+        env = SparseRewardWrapper(env)
+    elif reward_mode == "classifier":
+        from silri_envs.wrappers.classifier_reward import ClassifierReward
+
+        env = ClassifierReward(env, reward_classifier)
+    if copilot is None and copilot_profile is not None:
+        copilot = SimulatedCopilot(task, copilot_profile, gating, seed=copilot_seed)
+    if copilot is not None:
+        env = InterventionWrapper(env, copilot)
+    return env
+
+
+def register_tasks() -> None:
+    """Register ``silri/<Task>-v0`` (state) and ``silri/<Task>Image-v0`` for every Fetch task."""
+    for task in TASKS:
+        for suffix, mode in (("", "state"), ("Image", "image")):
+            env_id = f"silri/{task}{suffix}-v0"
+            if env_id not in gym.registry:
+                gym.register(
+                    env_id,
+                    entry_point="silri_envs.tasks:make_task",
+                    kwargs={"task": task, "observation_mode": mode},
+                    disable_env_checker=True,
+                )

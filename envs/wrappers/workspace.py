@@ -1,0 +1,72 @@
+"""The paper's "space constraint": the commanded end-effector target never leaves an xyz box."""
+
+from collections.abc import Callable, Sequence
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+
+
+def fetch_gripper_position(env: gym.Env) -> np.ndarray:
+    """
+    :param env: A gymnasium-robotics Fetch env (any wrapper around it)
+    :return: The gripper's current xyz position (m)
+    """
+    base = env.unwrapped
+    return base._utils.get_site_xpos(base.model, base.data, "robot0:grip").copy()  # type: ignore[attr-defined]
+
+
+class WorkspaceClip(gym.ActionWrapper):
+    """
+    Clip end-effector position increments so that the commanded target ``position + scale · action[:3]``
+    stays inside the box ``[low, high]``, and, for 6-DoF arms, rotation increments ``action[3:6]`` to
+    ``rotation_limit``. Works for any arm whose action starts with xyz increments: the current position
+    comes from ``get_position``.
+
+    :param env: The arm env
+    :param low: Lower corner of the box (m)
+    :param high: Upper corner of the box (m)
+    :param get_position: Returns the end effector's current xyz position
+    :param translation_scale: Metres per unit of action (Fetch: 0.05)
+    :param rotation_limit: Bound on each rotation increment (action units), or None when the action has none
+    """
+
+    def __init__(
+        self,
+        env: gym.Env,
+        low: Sequence[float],
+        high: Sequence[float],
+        get_position: Callable[[gym.Env], np.ndarray] = fetch_gripper_position,
+        translation_scale: float = 0.05,
+        rotation_limit: float | None = None,
+    ):
+        super().__init__(env)
+        self.low = np.asarray(low, dtype=np.float64)
+        self.high = np.asarray(high, dtype=np.float64)
+        if self.low.shape != (3,) or self.high.shape != (3,) or np.any(self.low >= self.high):
+            raise ValueError(f"the workspace box needs three lower bounds below three upper bounds, got {low} and {high}")
+        self.get_position = get_position
+        self.translation_scale = translation_scale
+        self.rotation_limit = rotation_limit
+        if rotation_limit is not None and env.action_space.shape[0] < 6:  # type: ignore[index]
+            raise ValueError("rotation_limit needs an action with rotation increments in dims 3:6")
+
+    def action(self, action: np.ndarray) -> np.ndarray:
+        action = np.array(action, dtype=np.float64)
+        position = self.get_position(self.env)
+        target = np.clip(position + self.translation_scale * action[:3], self.low, self.high)
+        # From outside the box (after a reset or a push) the way back may be longer than one action allows.
+        action[:3] = np.clip((target - position) / self.translation_scale, -1.0, 1.0)
+        if self.rotation_limit is not None:
+            action[3:6] = np.clip(action[3:6], -self.rotation_limit, self.rotation_limit)
+        return action.astype(self.env.action_space.dtype)  # type: ignore[union-attr]
+
+    def commanded_target(self, action: np.ndarray) -> np.ndarray:
+        """
+        :param action: A policy action
+        :return: Where the clipped action sends the end effector
+        """
+        return self.get_position(self.env) + self.translation_scale * self.action(action)[:3]
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        return self.env.step(self.action(action))

@@ -1,0 +1,53 @@
+"""SiLRI learns FetchReach from 20 scripted demonstrations.
+
+Budget: at most 5,000 env steps and 5,000 learner steps (about two minutes on 2 CPU cores). The policy is
+evaluated deterministically on 30 fixed-seed episodes every 1,000 steps from 2,000 on; the test passes
+as soon as one evaluation reaches 90 % success.
+"""
+
+import numpy as np
+import pytest
+
+from conftest import make_fetch_reach
+from sb3_silri import SiLRI
+from silri_envs.experts import FetchReachExpert
+from silri_envs.recording import record_episodes
+
+BUDGET = 5_000
+EVAL_EPISODES = 30
+
+
+def _success_rate(model: SiLRI) -> float:
+    env = make_fetch_reach()
+    successes = []
+    for episode in range(EVAL_EPISODES):
+        obs, _ = env.reset(seed=10_000 + episode)
+        done, info = False, {}
+        while not done:
+            action, _ = model.predict(obs, deterministic=True)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+        successes.append(bool(info["is_success"]))
+    return float(np.mean(successes))
+
+
+@pytest.mark.slow
+def test_silri_reaches_90_percent_on_fetch_reach_from_20_demonstrations():
+    env = make_fetch_reach()
+    # A slow, careful expert (gain 0.15: about 10 steps an episode), as a person on a device would be.
+    demonstrations = record_episodes(make_fetch_reach(), FetchReachExpert(gain=0.15), 20, seed=0)
+    model = SiLRI("MultiInputPolicy", env, learning_starts=0, seed=0)
+    model.add_demonstrations(demonstrations)
+    assert model.intervention_buffer.size() == sum(len(episode["actions"]) for episode in demonstrations)
+
+    history = []
+    while model.num_timesteps < BUDGET:
+        model.learn(1_000, reset_num_timesteps=False)
+        if model.num_timesteps >= 2_000:
+            history.append((model.num_timesteps, _success_rate(model)))
+            if history[-1][1] >= 0.9:
+                break
+    print(f"FetchReach success by env step: {history}")
+    assert history[-1][1] >= 0.9, history
+    # β was pre-trained once on the demonstrations and never again (no online interventions here).
+    assert model.n_behavior_updates == model.behavior_pretrain_steps
