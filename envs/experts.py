@@ -23,7 +23,7 @@ class FetchReachExpert:
 
     phases = ("reach", "align")
 
-    def __init__(self, gain: float = 1.0, precision_radius: float = 0.03):
+    def __init__(self, gain: float = 1.0, precision_radius: float = 0.08):
         self.gain = gain
         self.precision_radius = precision_radius
 
@@ -137,7 +137,7 @@ class FetchPickAndPlaceExpert:
 
     phases = ("approach", "descend", "grasp", "transport", "place")
 
-    def __init__(self, gain: float = 1.0, hover: float = 0.05, place_radius: float = 0.04):
+    def __init__(self, gain: float = 1.0, hover: float = 0.05, place_radius: float = 0.08):
         self.gain = gain
         self.hover = hover
         self.place_radius = place_radius
@@ -153,11 +153,13 @@ class FetchPickAndPlaceExpert:
         held = np.linalg.norm(offset) < 0.02 and finger_width < 0.06
         if held:
             return "place" if np.linalg.norm(goal - block) < self.place_radius else "transport"
+        # Once the fingers close around the block, keep closing: a person does not let go to re-align.
+        closing = np.linalg.norm(offset) < 0.03 and finger_width < 0.08
+        if closing or np.linalg.norm(offset) < 0.012:
+            return "grasp"
         if np.linalg.norm(offset[:2]) > 0.01:
             return "approach"
-        if abs(offset[2]) > 0.01:
-            return "descend"
-        return "grasp"
+        return "descend"
 
     def __call__(self, obs: dict[str, Any]) -> np.ndarray:
         grip, block, goal, _ = self._parts(obs)

@@ -13,8 +13,9 @@ from silri_envs.wrappers.rewards import SparseRewardWrapper
 from silri_envs.wrappers.workspace import WorkspaceClip
 
 TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
-#: The translational workspace of every Fetch task: the table top in front of the robot and 40 cm above it.
-FETCH_WORKSPACE = ((1.05, 0.40, 0.41), (1.55, 1.10, 0.80))
+#: The translational workspace of every Fetch task: the table top in front of the robot and 50 cm above it
+#: (FetchPickAndPlace puts goals up to 45 cm above the table).
+FETCH_WORKSPACE = ((1.05, 0.40, 0.41), (1.55, 1.10, 0.90))
 OBSERVATION_MODES = ("state", "image")
 REWARD_MODES = ("sparse", "env", "classifier")
 

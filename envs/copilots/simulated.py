@@ -55,13 +55,13 @@ class HumanProfile:
 
 PROFILES = {
     "skilled": HumanProfile(
-        "skilled", coarse=PhaseNoise(std=0.05), precise=PhaseNoise(std=0.2, bias=0.05, hesitation=0.1), speed=0.7
+        "skilled", coarse=PhaseNoise(std=0.05), precise=PhaseNoise(std=0.15, bias=0.03, hesitation=0.05), speed=0.7
     ),
     "unskilled": HumanProfile(
         "unskilled",
-        coarse=PhaseNoise(std=0.1, hesitation=0.05),
-        precise=PhaseNoise(std=0.45, bias=0.15, hesitation=0.3, gripper_error=0.1),
-        speed=0.5,
+        coarse=PhaseNoise(std=0.08),
+        precise=PhaseNoise(std=0.25, bias=0.05, hesitation=0.2, gripper_error=0.01),
+        speed=0.6,
     ),
     "noiseless": HumanProfile("noiseless", coarse=PhaseNoise(std=0.0), precise=PhaseNoise(std=0.0), speed=1.0),
 }

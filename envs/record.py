@@ -1,0 +1,111 @@
+"""Record successful episodes from any copilot into a local Minari dataset.
+
+    python -m silri_envs.record --env-id silri/FetchPush-v0 --profile unskilled --episodes 20 \\
+        --dataset-id silri/FetchPush-unskilled-v0
+
+Datasets go under ``MINARI_DATASETS_PATH`` (Minari's default: ~/.minari/datasets); nothing is uploaded.
+"""
+
+import argparse
+import dataclasses
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from silri_envs.copilots.base import Copilot
+from silri_envs.recording import record_episodes
+
+
+def record_demonstrations(
+    env: gym.Env,
+    n_episodes: int = 20,
+    dataset_id: str | None = None,
+    seed: int | None = 0,
+    description: str | None = None,
+) -> Any:
+    """
+    Record ``n_episodes`` successful episodes in which the env's copilot drives: the robot's own command
+    is zero motion, so whatever moves the arm is the copilot's (``info["intervene_action"]`` is what is
+    stored). With ``dataset_id`` the episodes are written to a local Minari dataset.
+
+    :param env: A task whose outermost wrapper is an ``InterventionWrapper`` (gating "always" for a
+        simulated human; a person engages the device for the whole episode)
+    :param n_episodes: Successful episodes to keep
+    :param dataset_id: Minari dataset id ("namespace/name-v0"); None returns the episodes only
+    :param seed: Seed of the first reset
+    :param description: Dataset description
+    :return: The Minari dataset, or the list of episodes without ``dataset_id``
+    """
+    assert isinstance(env.action_space, gym.spaces.Box)
+    idle = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    episodes = record_episodes(env, lambda obs: idle, n_episodes, successful_only=True, seed=seed)
+    if dataset_id is None:
+        return episodes
+    import minari
+    from minari.data_collector.episode_buffer import EpisodeBuffer
+
+    buffers = [
+        EpisodeBuffer(
+            id=index,
+            observations=episode["observations"],
+            actions=episode["actions"],
+            rewards=list(episode["rewards"]),
+            terminations=list(episode["terminations"]),
+            truncations=list(episode["truncations"]),
+            infos={},
+        )
+        for index, episode in enumerate(episodes)
+    ]
+    # The spec names the task for whoever loads the dataset; a copilot object is no part of it.
+    spec = env.spec
+    if spec is not None:
+        kwargs = {key: value for key, value in spec.kwargs.items() if key != "copilot"}
+        # make_task builds its wrappers itself: they are no extra wrappers to apply again on recovery.
+        spec = dataclasses.replace(spec, kwargs=kwargs, additional_wrappers=())
+    return minari.create_dataset_from_buffers(
+        dataset_id=dataset_id,
+        buffer=buffers,
+        env=spec,
+        eval_env=spec,
+        observation_space=env.observation_space,
+        action_space=env.action_space,
+        algorithm_name="silri_envs.record",
+        description=description or f"{n_episodes} successful copilot episodes",
+        data_format="hdf5",
+    )
+
+
+def _copilot_for(args: argparse.Namespace, task: str) -> Copilot:
+    if args.device == "simulated":
+        from silri_envs.copilots.simulated import SimulatedCopilot
+
+        return SimulatedCopilot(task, args.profile, "always", seed=args.seed)
+    from silri_envs.copilots.teleop import make_teleop_copilot
+
+    return make_teleop_copilot(args.device)
+
+
+def main(argv: list[str] | None = None) -> None:
+    import silri_envs  # noqa: F401  (registers the ids)
+
+    parser = argparse.ArgumentParser(description="Record successful copilot episodes into a local Minari dataset.")
+    parser.add_argument("--env-id", default="silri/FetchPush-v0", help="a registered silri/ task id")
+    parser.add_argument("--device", default="simulated", choices=["simulated", "keyboard", "gamepad", "spacemouse"])
+    parser.add_argument("--profile", default="unskilled", help="simulated human: skilled, unskilled or noiseless")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--dataset-id", required=True, help="e.g. silri/FetchPush-unskilled-v0")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--env-kwargs", default="{}", help="JSON dict of extra make_task keyword arguments")
+    args = parser.parse_args(argv)
+    import json
+
+    spec = gym.spec(args.env_id)
+    task = spec.kwargs["task"]
+    env = gym.make(args.env_id, copilot=_copilot_for(args, task), **json.loads(args.env_kwargs))
+    dataset = record_demonstrations(env, args.episodes, args.dataset_id, seed=args.seed)
+    print(f"recorded {dataset.total_episodes} episodes ({dataset.total_steps} steps) into Minari dataset {args.dataset_id}")
+
+
+if __name__ == "__main__":
+    main()
