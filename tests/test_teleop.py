@@ -33,7 +33,7 @@ def keyboard():
 
 def test_keyboard_hold_to_engage_drives_a_fetch_arm(keyboard):
     env = InterventionWrapper(gym.make("FetchReach-v4"), TeleopCopilot(keyboard))
-    obs, _ = env.reset(seed=0)
+    env.reset(seed=0)
     policy_down = np.array([0.0, 0.0, -1.0, 0.0], dtype=np.float32)
 
     _, _, _, _, info = env.step(policy_down)

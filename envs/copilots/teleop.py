@@ -10,7 +10,7 @@ pedal is configured as the device's engage key or button.
 import struct
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -68,8 +68,22 @@ class KeyboardDevice(TeleopDevice):
     :param gripper_key: pygame key name that toggles the gripper
     """
 
-    TRANSLATION_KEYS = {"w": (0, 1.0), "s": (0, -1.0), "a": (1, 1.0), "d": (1, -1.0), "r": (2, 1.0), "f": (2, -1.0)}
-    ROTATION_KEYS = {"u": (0, 1.0), "o": (0, -1.0), "i": (1, 1.0), "k": (1, -1.0), "j": (2, 1.0), "l": (2, -1.0)}
+    TRANSLATION_KEYS: ClassVar[dict[str, tuple[int, float]]] = {
+        "w": (0, 1.0),
+        "s": (0, -1.0),
+        "a": (1, 1.0),
+        "d": (1, -1.0),
+        "r": (2, 1.0),
+        "f": (2, -1.0),
+    }
+    ROTATION_KEYS: ClassVar[dict[str, tuple[int, float]]] = {
+        "u": (0, 1.0),
+        "o": (0, -1.0),
+        "i": (1, 1.0),
+        "k": (1, -1.0),
+        "j": (2, 1.0),
+        "l": (2, -1.0),
+    }
 
     def __init__(self, engage_key: str = "space", engage_mode: str = "hold", gripper_key: str = "g"):
         if engage_mode not in ("hold", "toggle"):
