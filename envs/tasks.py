@@ -29,9 +29,11 @@ def make_task(
     disturbance: bool = False,
     workspace: tuple[tuple[float, float, float], tuple[float, float, float]] | None = FETCH_WORKSPACE,
     image_size: int = 84,
+    cameras: dict[str, Any] | None = None,
     copilot: Copilot | None = None,
     copilot_seed: int | None = None,
     reward_classifier: Any = None,
+    reward_classifier_kwargs: dict[str, Any] | None = None,
     max_episode_steps: int | None = None,
     render_mode: str | None = None,
 ) -> gym.Env:
@@ -49,9 +51,11 @@ def make_task(
     :param disturbance: Move the object once per episode (the paper's robustness study)
     :param workspace: (low, high) corners of the box the gripper target is clipped to, or None
     :param image_size: Height and width of the camera images
+    :param cameras: Observation key → camera (see ``CameraObservation``); None for the side and wrist cameras
     :param copilot: A copilot (a teleop device, say) that replaces the simulated human
     :param copilot_seed: Seed of the simulated human
     :param reward_classifier: A ``SuccessClassifier`` for ``reward_mode="classifier"``
+    :param reward_classifier_kwargs: Keyword arguments of ``ClassifierReward`` (label buffer, corrections)
     :param max_episode_steps: Time limit; the gymnasium-robotics default (50) when None
     :param render_mode: Passed to the Fetch env
     :return: The composed env
@@ -73,13 +77,13 @@ def make_task(
     if workspace is not None:
         env = WorkspaceClip(env, *workspace)
     if observation_mode == "image":
-        env = CameraObservation(env, size=image_size)
+        env = CameraObservation(env, cameras=cameras, size=image_size)
     if reward_mode == "sparse":
         env = SparseRewardWrapper(env)
     elif reward_mode == "classifier":
         from silri_envs.wrappers.classifier_reward import ClassifierReward
 
-        env = ClassifierReward(env, reward_classifier)
+        env = ClassifierReward(env, reward_classifier, **(reward_classifier_kwargs or {}))
     if copilot is None and copilot_profile is not None:
         copilot = SimulatedCopilot(task, copilot_profile, gating, seed=copilot_seed)
     if copilot is not None:

@@ -7,8 +7,15 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
-#: Fetch cameras: a fixed view from the side of the table and the camera in the gripper.
-FETCH_CAMERAS = {"side_image": "external_camera_0", "wrist_image": "gripper_camera_rgb"}
+CameraSpec = str | dict[str, Any]
+
+#: Fetch cameras: a view of the table from the robot's side, a little above and behind the gripper's
+#: workspace, and the camera in the gripper. A dict is a free camera (MuJoCo's lookat, distance, azimuth
+#: and elevation); a string names a camera of the model.
+FETCH_CAMERAS: dict[str, CameraSpec] = {
+    "side_image": {"lookat": (1.3, 0.75, 0.42), "distance": 1.0, "azimuth": 90.0, "elevation": -45.0},
+    "wrist_image": "gripper_camera_rgb",
+}
 
 
 class CameraObservation(gym.ObservationWrapper):
@@ -17,7 +24,8 @@ class CameraObservation(gym.ObservationWrapper):
     Needs an offscreen GL backend (``MUJOCO_GL=egl`` on a headless machine).
 
     :param env: A MuJoCo env with a Dict observation space (Fetch tasks)
-    :param cameras: Observation key → MuJoCo camera name
+    :param cameras: Observation key → MuJoCo camera name, or free-camera settings (lookat, distance,
+        azimuth, elevation)
     :param size: Height and width of every image
     :param keep_state: Keep the env's own observation keys next to the images (image + state)
     """
@@ -27,7 +35,7 @@ class CameraObservation(gym.ObservationWrapper):
         self.cameras = dict(FETCH_CAMERAS if cameras is None else cameras)
         model = env.unwrapped.model  # type: ignore[attr-defined]
         known = {model.camera(index).name for index in range(model.ncam)}
-        unknown = set(self.cameras.values()) - known
+        unknown = {camera for camera in self.cameras.values() if isinstance(camera, str)} - known
         if unknown:
             raise ValueError(f"camera(s) {sorted(unknown)} are not in this MuJoCo model; it has {sorted(known)}")
         self.size = size
@@ -37,13 +45,25 @@ class CameraObservation(gym.ObservationWrapper):
         state_spaces = dict(env.observation_space.spaces) if keep_state else {}  # type: ignore[attr-defined]
         self.observation_space = spaces.Dict({**state_spaces, **{key: image_space for key in self.cameras}})
 
-    def _render(self, camera: str) -> np.ndarray:
+    def _render(self, camera: CameraSpec) -> np.ndarray:
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.env.unwrapped.model, self.size, self.size)  # type: ignore[attr-defined]
-        self._renderer.update_scene(self.env.unwrapped.data, camera=camera)  # type: ignore[attr-defined]
+        if isinstance(camera, dict):
+            free = mujoco.MjvCamera()
+            free.type = mujoco.mjtCamera.mjCAMERA_FREE
+            free.lookat[:] = camera["lookat"]
+            free.distance, free.azimuth, free.elevation = camera["distance"], camera["azimuth"], camera["elevation"]
+            self._renderer.update_scene(self.env.unwrapped.data, camera=free)  # type: ignore[attr-defined]
+        else:
+            self._renderer.update_scene(self.env.unwrapped.data, camera=camera)  # type: ignore[attr-defined]
         return np.ascontiguousarray(self._renderer.render().transpose(2, 0, 1))
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        # Fetch moves its goal marker only when rendering through env.render(); without this the images
+        # would never show where the goal is.
+        render_callback = getattr(self.env.unwrapped, "_render_callback", None)
+        if render_callback is not None:
+            render_callback()
         images = {key: self._render(camera) for key, camera in self.cameras.items()}
         state = dict(observation) if self.keep_state else {}
         return {**state, **images}

@@ -1,0 +1,104 @@
+"""False-positive / false-negative rates of the success classifier before and after online corrections.
+
+1. Label the frames of ``--initial-episodes`` episodes with the env's true success and train the classifier.
+2. Run ``--online-episodes`` episodes with ``ClassifierReward`` and a simulated person who corrects the
+   classifier's mistakes (missing each with probability ``--miss-rate``); the classifier is retrained
+   after every episode that brought corrections.
+3. Measure both error rates on ``--test-episodes`` held-out episodes, before and after.
+
+    python benchmarks/classifier_corrections.py --env-id silri/FetchPushImage-v0 --output benchmarks/results/classifier
+"""
+
+import argparse
+import json
+import pathlib
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+import silri_envs  # noqa: F401
+from silri_envs.classifier import LabelBuffer, SuccessClassifier, collect_labelled_frames, error_rates, train_classifier
+from silri_envs.wrappers.classifier_reward import ClassifierReward, simulated_corrections
+from silri_envs.wrappers.observations import FETCH_CAMERAS
+
+CAMERAS = {"side_image": FETCH_CAMERAS["side_image"]}
+
+
+def run(args: argparse.Namespace) -> dict:
+    th.manual_seed(args.seed)
+
+    def make(**kwargs) -> gym.Env:
+        return gym.make(
+            args.env_id, copilot_profile=args.profile, gating="always", image_size=args.image_size, cameras=CAMERAS, **kwargs
+        )
+
+    keys = list(CAMERAS)
+    frames, labels = collect_labelled_frames(make(reward_mode="env", copilot_seed=1), args.initial_episodes, keys, seed=0)
+    test_frames, test_labels = collect_labelled_frames(
+        make(reward_mode="env", copilot_seed=2), args.test_episodes, keys, seed=10_000
+    )
+    classifier = SuccessClassifier(keys, args.image_size)
+    train_classifier(classifier, frames, labels, epochs=args.epochs, seed=args.seed)
+    before = error_rates(classifier, test_frames, test_labels)
+
+    buffer = LabelBuffer(keys)
+    for index in range(len(labels)):
+        buffer.add({key: frames[key][index] for key in keys}, bool(labels[index]))
+    env = ClassifierReward(
+        make(reward_mode="env", copilot_seed=3),
+        classifier,
+        label_buffer=buffer,
+        corrections=simulated_corrections(args.miss_rate, seed=args.seed),
+        retrain_epochs=args.epochs,
+    )
+    idle = np.zeros(4, dtype=np.float32)
+    for episode in range(args.online_episodes):
+        env.reset(seed=20_000 + episode)
+        done = False
+        while not done:
+            _, _, terminated, truncated, _ = env.step(idle)
+            done = terminated or truncated
+    after = error_rates(classifier, test_frames, test_labels)
+    env.close()
+    return {
+        "env_id": args.env_id,
+        "image_size": args.image_size,
+        "initial_frames": len(labels),
+        "test_frames": len(test_labels),
+        "test_successes": int(test_labels.sum()),
+        "corrections": buffer.n_corrections,
+        "retrains": env.n_retrains,
+        "miss_rate": args.miss_rate,
+        "before": before,
+        "after": after,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--env-id", default="silri/FetchPushImage-v0")
+    parser.add_argument("--profile", default="unskilled")
+    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--initial-episodes", type=int, default=2)
+    parser.add_argument("--online-episodes", type=int, default=8)
+    parser.add_argument("--test-episodes", type=int, default=6)
+    parser.add_argument("--miss-rate", type=float, default=0.1)
+    parser.add_argument("--epochs", type=int, default=15)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--output", type=pathlib.Path, default=None)
+    args = parser.parse_args()
+    result = run(args)
+    print(
+        f"{result['env_id']}: before corrections FP {result['before']['false_positive_rate']:.3f} "
+        f"FN {result['before']['false_negative_rate']:.3f}; after {result['corrections']} corrections "
+        f"({result['retrains']} retrains) FP {result['after']['false_positive_rate']:.3f} "
+        f"FN {result['after']['false_negative_rate']:.3f} on {result['test_frames']} held-out frames"
+    )
+    if args.output is not None:
+        args.output.mkdir(parents=True, exist_ok=True)
+        (args.output / "classifier_corrections.json").write_text(json.dumps(result, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,243 @@
+"""A learned success classifier on camera images, and the data it learns from.
+
+    python -m silri_envs.classifier --env-id silri/FetchReachImage-v0 --episodes 20 --output classifier.pt
+
+trains one from frames that a simulated human's episodes label with the env's own success signal; on a
+real robot the labels come from a person instead (see ``LabelBuffer`` and ``ClassifierReward``).
+"""
+
+import argparse
+import pathlib
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from torch import nn
+
+
+class SuccessClassifier(nn.Module):
+    """
+    A small CNN: the given uint8 channel-first camera images, stacked along channels, to a success logit.
+
+    :param image_keys: Observation keys of the cameras it looks at
+    :param image_size: Height and width of the images
+    :param threshold: Probability above which a frame counts as success
+    """
+
+    def __init__(self, image_keys: Sequence[str], image_size: int, threshold: float = 0.5):
+        super().__init__()
+        self.image_keys = list(image_keys)
+        self.image_size = image_size
+        self.threshold = threshold
+        channels = 3 * len(self.image_keys)
+        self.net = nn.Sequential(
+            nn.Conv2d(channels, 16, 5, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(16, 32, 3, stride=2),
+            nn.ReLU(),
+            nn.Conv2d(32, 32, 3, stride=2),
+            nn.ReLU(),
+            nn.AdaptiveAvgPool2d(4),
+            nn.Flatten(),
+            nn.Linear(32 * 16, 64),
+            nn.ReLU(),
+            nn.Linear(64, 1),
+        )
+
+    def stack(self, frames: dict[str, np.ndarray]) -> th.Tensor:
+        """
+        :param frames: key → uint8 images of shape (batch, 3, H, W) or (3, H, W)
+        :return: Float tensor (batch, 3·keys, H, W) in [0, 1]
+        """
+        arrays = [np.asarray(frames[key]) for key in self.image_keys]
+        stacked = np.concatenate([a[None] if a.ndim == 3 else a for a in arrays], axis=1)
+        return th.as_tensor(stacked, dtype=th.float32) / 255.0
+
+    def forward(self, images: th.Tensor) -> th.Tensor:
+        return self.net(images).squeeze(-1)
+
+    @th.no_grad()
+    def success_probability(self, frames: dict[str, np.ndarray]) -> np.ndarray:
+        """
+        :param frames: key → uint8 images
+        :return: Success probability per frame
+        """
+        self.eval()
+        return th.sigmoid(self(self.stack(frames))).numpy()
+
+    def predict(self, frames: dict[str, np.ndarray]) -> np.ndarray:
+        """
+        :param frames: key → uint8 images
+        :return: Whether each frame is a success
+        """
+        return self.success_probability(frames) > self.threshold
+
+    def save(self, path: str | pathlib.Path) -> None:
+        """:param path: File to write the weights and settings to"""
+        th.save(
+            {
+                "state_dict": self.state_dict(),
+                "image_keys": self.image_keys,
+                "image_size": self.image_size,
+                "threshold": self.threshold,
+            },
+            path,
+        )
+
+    @classmethod
+    def load(cls, path: str | pathlib.Path) -> "SuccessClassifier":
+        """
+        :param path: File written by :meth:`save`
+        :return: The classifier
+        """
+        data = th.load(path, weights_only=False)
+        classifier = cls(data["image_keys"], data["image_size"], data["threshold"])
+        classifier.load_state_dict(data["state_dict"])
+        return classifier
+
+
+class LabelBuffer:
+    """
+    Labelled frames for the classifier: the initial labelled set plus every correction made online.
+
+    :param image_keys: Camera keys stored per frame
+    """
+
+    def __init__(self, image_keys: Sequence[str]):
+        self.image_keys = list(image_keys)
+        self.frames: dict[str, list[np.ndarray]] = {key: [] for key in self.image_keys}
+        self.labels: list[bool] = []
+        self.n_corrections = 0
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def add(self, observation: dict[str, Any], label: bool, correction: bool = False) -> None:
+        """
+        :param observation: An observation holding the camera keys
+        :param label: Whether it shows success
+        :param correction: Whether this label corrects a mistake of the classifier
+        """
+        for key in self.image_keys:
+            self.frames[key].append(np.asarray(observation[key]).copy())
+        self.labels.append(bool(label))
+        self.n_corrections += int(correction)
+
+    def arrays(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """:return: Frames (key → stacked images) and labels"""
+        return {key: np.stack(values) for key, values in self.frames.items()}, np.asarray(self.labels)
+
+
+def train_classifier(
+    classifier: SuccessClassifier,
+    frames: dict[str, np.ndarray],
+    labels: np.ndarray,
+    epochs: int = 30,
+    batch_size: int = 64,
+    learning_rate: float = 1e-3,
+    seed: int = 0,
+) -> float:
+    """
+    Fit the classifier by binary cross-entropy, with the positive class reweighted to balance the rare
+    success frames.
+
+    :param classifier: The classifier to train (in place)
+    :param frames: key → uint8 images of shape (N, 3, H, W)
+    :param labels: N booleans
+    :param epochs: Passes over the data
+    :param batch_size: Minibatch size
+    :param learning_rate: Adam learning rate
+    :param seed: Seed of the minibatch order
+    :return: The last epoch's mean loss
+    """
+    labels = np.asarray(labels, dtype=bool)
+    if labels.all() or not labels.any():
+        raise ValueError("the classifier needs both success and failure frames to learn from")
+    images = classifier.stack(frames)
+    targets = th.as_tensor(labels, dtype=th.float32)
+    positive_weight = th.tensor((~labels).sum() / labels.sum(), dtype=th.float32)
+    loss_fn = nn.BCEWithLogitsLoss(pos_weight=positive_weight)
+    optimizer = th.optim.Adam(classifier.parameters(), lr=learning_rate)
+    generator = th.Generator().manual_seed(seed)
+    classifier.train()
+    epoch_loss = 0.0
+    for _ in range(epochs):
+        order = th.randperm(len(targets), generator=generator)
+        losses = []
+        for start in range(0, len(order), batch_size):
+            index = order[start : start + batch_size]
+            loss = loss_fn(classifier(images[index]), targets[index])
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+            losses.append(loss.item())
+        epoch_loss = float(np.mean(losses))
+    classifier.eval()
+    return epoch_loss
+
+
+def error_rates(classifier: SuccessClassifier, frames: dict[str, np.ndarray], labels: np.ndarray) -> dict[str, float]:
+    """
+    :param classifier: The classifier
+    :param frames: key → uint8 images
+    :param labels: True success per frame
+    :return: False-positive rate (among failures) and false-negative rate (among successes)
+    """
+    labels = np.asarray(labels, dtype=bool)
+    predicted = classifier.predict(frames)
+    return {
+        "false_positive_rate": float(np.mean(predicted[~labels])) if (~labels).any() else 0.0,
+        "false_negative_rate": float(np.mean(~predicted[labels])) if labels.any() else 0.0,
+    }
+
+
+def collect_labelled_frames(
+    env: Any, n_episodes: int, image_keys: Sequence[str], seed: int = 0
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """
+    Run episodes of ``env`` (its copilot drives, the robot's own command is zero) and label every frame
+    with the env's true success.
+
+    :param env: An image task with a copilot
+    :param n_episodes: Episodes to run
+    :param image_keys: Camera keys to keep
+    :param seed: Seed of the first reset
+    :return: Frames and labels
+    """
+    buffer = LabelBuffer(image_keys)
+    idle = np.zeros(env.action_space.shape, dtype=np.float32)
+    for episode in range(n_episodes):
+        env.reset(seed=seed + episode)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(idle)
+            buffer.add(obs, bool(info["is_success"]))
+            done = terminated or truncated
+    return buffer.arrays()
+
+
+def main(argv: list[str] | None = None) -> None:
+    import gymnasium as gym
+
+    import silri_envs  # noqa: F401
+
+    parser = argparse.ArgumentParser(description="Train a success classifier from labelled frames of a task.")
+    parser.add_argument("--env-id", default="silri/FetchReachImage-v0")
+    parser.add_argument("--profile", default="unskilled")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--image-keys", nargs="+", default=["side_image"])
+    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("success_classifier.pt"))
+    args = parser.parse_args(argv)
+    env = gym.make(args.env_id, copilot_profile=args.profile, gating="always", image_size=args.image_size, reward_mode="env")
+    frames, labels = collect_labelled_frames(env, args.episodes, args.image_keys)
+    classifier = SuccessClassifier(args.image_keys, args.image_size)
+    loss = train_classifier(classifier, frames, labels, epochs=args.epochs)
+    classifier.save(args.output)
+    print(f"trained on {len(labels)} frames ({int(labels.sum())} successes), final loss {loss:.3f}: {args.output}")
+
+
+if __name__ == "__main__":
+    main()
