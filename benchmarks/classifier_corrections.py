@@ -20,9 +20,9 @@ import torch as th
 import silri_envs  # noqa: F401
 from silri_envs.classifier import LabelBuffer, SuccessClassifier, collect_labelled_frames, error_rates, train_classifier
 from silri_envs.wrappers.classifier_reward import ClassifierReward, simulated_corrections
-from silri_envs.wrappers.observations import FETCH_CAMERAS
+from silri_envs.wrappers.observations import FETCH_TOP_CAMERA
 
-CAMERAS = {"side_image": FETCH_CAMERAS["side_image"]}
+CAMERAS = {"top_image": FETCH_TOP_CAMERA}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -80,11 +80,11 @@ def main() -> None:
     parser.add_argument("--env-id", default="silri/FetchPushImage-v0")
     parser.add_argument("--profile", default="unskilled")
     parser.add_argument("--image-size", type=int, default=84)
-    parser.add_argument("--initial-episodes", type=int, default=2)
-    parser.add_argument("--online-episodes", type=int, default=8)
+    parser.add_argument("--initial-episodes", type=int, default=4)
+    parser.add_argument("--online-episodes", type=int, default=16)
     parser.add_argument("--test-episodes", type=int, default=6)
     parser.add_argument("--miss-rate", type=float, default=0.1)
-    parser.add_argument("--epochs", type=int, default=15)
+    parser.add_argument("--epochs", type=int, default=10)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()

@@ -37,12 +37,21 @@ def autonomous_success(model: SiLRI, task: str, episodes: int, seed: int) -> flo
     return float(np.mean(successes))
 
 
-def run(task: str, budget: int, offline_steps: int, eval_every: int, eval_episodes: int, seed: int, profile: str) -> dict:
+def run(
+    task: str,
+    budget: int,
+    offline_steps: int,
+    eval_every: int,
+    eval_episodes: int,
+    seed: int,
+    profile: str,
+    silri_kwargs: dict,
+) -> dict:
     th.manual_seed(seed)
     demo_env = gym.make(f"silri/{task}-v0", copilot=SimulatedCopilot(task, profile, "always", seed=seed))
     demonstrations = record_demonstrations(demo_env, n_episodes=20, seed=seed)
     env = gym.make(f"silri/{task}-v0", copilot_profile=profile, gating="sop", copilot_seed=seed + 1)
-    model = SiLRI("MultiInputPolicy", env, learning_starts=0, seed=seed)
+    model = SiLRI("MultiInputPolicy", env, learning_starts=0, seed=seed, **silri_kwargs)
     model.add_demonstrations(demonstrations)
     start = time.perf_counter()
     model.set_logger(configure(None, []))
@@ -65,6 +74,7 @@ def run(task: str, budget: int, offline_steps: int, eval_every: int, eval_episod
         "profile": profile,
         "demonstration_steps": int(sum(len(e["actions"]) for e in demonstrations)),
         "offline_steps": offline_steps,
+        "silri_kwargs": silri_kwargs,
         "history": history,
     }
 
@@ -78,10 +88,20 @@ def main() -> None:
     parser.add_argument("--eval-every", type=int, default=2_000)
     parser.add_argument("--eval-episodes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--silri-kwargs", type=json.loads, default={}, help="JSON dict of SiLRI arguments")
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
     th.set_num_threads(1)
-    result = run(args.task, args.budget, args.offline_steps, args.eval_every, args.eval_episodes, args.seed, args.profile)
+    result = run(
+        args.task,
+        args.budget,
+        args.offline_steps,
+        args.eval_every,
+        args.eval_episodes,
+        args.seed,
+        args.profile,
+        args.silri_kwargs,
+    )
     print(json.dumps(result["history"], indent=1))
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -129,6 +129,23 @@ class LabelBuffer:
         return {key: np.stack(values) for key, values in self.frames.items()}, np.asarray(self.labels)
 
 
+def random_shift(images: th.Tensor, shift: int, generator: th.Generator) -> th.Tensor:
+    """
+    Shift each image by up to ``shift`` pixels in each direction, padding by replicating the border.
+
+    :param images: Float images (batch, C, H, W)
+    :param shift: Largest shift in pixels
+    :param generator: Random generator
+    :return: Shifted images of the same shape
+    """
+    if shift == 0:
+        return images
+    height, width = images.shape[-2:]
+    padded = th.nn.functional.pad(images, (shift, shift, shift, shift), mode="replicate")
+    offsets = th.randint(0, 2 * shift + 1, (len(images), 2), generator=generator)
+    return th.stack([padded[i, :, y : y + height, x : x + width] for i, (y, x) in enumerate(offsets.tolist())])
+
+
 def train_classifier(
     classifier: SuccessClassifier,
     frames: dict[str, np.ndarray],
@@ -136,6 +153,7 @@ def train_classifier(
     epochs: int = 30,
     batch_size: int = 64,
     learning_rate: float = 1e-3,
+    shift: int = 4,
     seed: int = 0,
 ) -> float:
     """
@@ -148,7 +166,8 @@ def train_classifier(
     :param epochs: Passes over the data
     :param batch_size: Minibatch size
     :param learning_rate: Adam learning rate
-    :param seed: Seed of the minibatch order
+    :param shift: Largest random image shift in pixels (augmentation against overfitting a few frames)
+    :param seed: Seed of the minibatch order and the shifts
     :return: The last epoch's mean loss
     """
     labels = np.asarray(labels, dtype=bool)
@@ -167,7 +186,7 @@ def train_classifier(
         losses = []
         for start in range(0, len(order), batch_size):
             index = order[start : start + batch_size]
-            loss = loss_fn(classifier(images[index]), targets[index])
+            loss = loss_fn(classifier(random_shift(images[index], shift, generator)), targets[index])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()

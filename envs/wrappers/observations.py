@@ -1,5 +1,7 @@
 """Camera observations for MuJoCo tasks, so that image policies see what the paper's arms see."""
 
+import atexit
+import weakref
 from typing import Any
 
 import gymnasium as gym
@@ -16,6 +18,19 @@ FETCH_CAMERAS: dict[str, CameraSpec] = {
     "side_image": {"lookat": (1.3, 0.75, 0.42), "distance": 1.0, "azimuth": 90.0, "elevation": -45.0},
     "wrist_image": "gripper_camera_rgb",
 }
+#: A close top-down view of the table, where a 5 cm success radius spans several pixels at 84 × 84: the
+#: success classifier's camera.
+FETCH_TOP_CAMERA: CameraSpec = {"lookat": (1.3, 0.75, 0.42), "distance": 0.75, "azimuth": 90.0, "elevation": -89.0}
+
+
+_OPEN_RENDERERS: "weakref.WeakSet[mujoco.Renderer]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_renderers() -> None:
+    # Renderers left to the garbage collector at interpreter exit outlive their EGL context and fail loudly.
+    for renderer in list(_OPEN_RENDERERS):
+        renderer.close()
 
 
 class CameraObservation(gym.ObservationWrapper):
@@ -48,6 +63,7 @@ class CameraObservation(gym.ObservationWrapper):
     def _render(self, camera: CameraSpec) -> np.ndarray:
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.env.unwrapped.model, self.size, self.size)  # type: ignore[attr-defined]
+            _OPEN_RENDERERS.add(self._renderer)
         if isinstance(camera, dict):
             free = mujoco.MjvCamera()
             free.type = mujoco.mjtCamera.mjCAMERA_FREE

@@ -1,0 +1,84 @@
+"""The success classifier and its ever-correcting reward on rendered Fetch frames."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch as th
+
+from silri_envs.classifier import LabelBuffer, SuccessClassifier, collect_labelled_frames, error_rates, train_classifier
+from silri_envs.wrappers.classifier_reward import ClassifierReward, simulated_corrections
+from silri_envs.wrappers.observations import FETCH_TOP_CAMERA
+
+SIZE = 48
+CAMERAS = {"top_image": FETCH_TOP_CAMERA}
+
+
+def _env(**kwargs) -> gym.Env:
+    return gym.make(
+        "silri/FetchReachImage-v0",
+        copilot_profile="skilled",
+        gating="always",
+        image_size=SIZE,
+        cameras=CAMERAS,
+        max_episode_steps=12,
+        **kwargs,
+    )
+
+
+@pytest.fixture(scope="module")
+def labelled():
+    return collect_labelled_frames(_env(reward_mode="env", copilot_seed=0), 4, ["top_image"], seed=0)
+
+
+def test_classifier_fits_labelled_frames_and_round_trips(labelled, tmp_path):
+    th.manual_seed(0)
+    frames, labels = labelled
+    assert frames["top_image"].shape == (len(labels), 3, SIZE, SIZE) and labels.any() and not labels.all()
+    classifier = SuccessClassifier(["top_image"], SIZE)
+    untrained = error_rates(classifier, frames, labels)
+    train_classifier(classifier, frames, labels, epochs=40, shift=0)
+    trained = error_rates(classifier, frames, labels)
+    assert trained["false_positive_rate"] + trained["false_negative_rate"] < 0.5 * (
+        untrained["false_positive_rate"] + untrained["false_negative_rate"]
+    )
+    classifier.save(tmp_path / "classifier.pt")
+    loaded = SuccessClassifier.load(tmp_path / "classifier.pt")
+    np.testing.assert_array_equal(loaded.success_probability(frames), classifier.success_probability(frames))
+    with pytest.raises(ValueError, match="both success and failure frames"):
+        train_classifier(classifier, frames, np.ones_like(labels))
+
+
+def test_ever_correcting_loop_labels_mistakes_and_retrains(labelled):
+    th.manual_seed(0)
+    frames, labels = labelled
+    classifier = SuccessClassifier(["top_image"], SIZE)
+    with th.no_grad():
+        classifier.net[-1].bias.fill_(3.0)  # says "success" to every frame at first
+    buffer = LabelBuffer(["top_image"])
+    for index in range(len(labels)):
+        buffer.add({"top_image": frames["top_image"][index]}, bool(labels[index]))
+    env = ClassifierReward(
+        _env(reward_mode="env", copilot_seed=1),
+        classifier,
+        label_buffer=buffer,
+        corrections=simulated_corrections(0.0),
+        retrain_epochs=150,
+    )
+    env.reset(seed=100)
+    _, reward, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
+    # First step: the gripper is still far from the goal, the classifier's "success" is corrected.
+    assert not info["is_success"] and info["label_correction"] is False and info["classifier_success"] is False
+    assert reward == -0.05 and not terminated and buffer.n_corrections == 1
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+        done = terminated or truncated
+    assert env.n_retrains == 1 and env._new_corrections == 0
+    corrected_frames, corrected_labels = buffer.arrays()
+    assert error_rates(classifier, corrected_frames, corrected_labels)["false_positive_rate"] < 1.0
+
+
+def test_classifier_needs_its_cameras():
+    classifier = SuccessClassifier(["top_image"], SIZE)
+    with pytest.raises(ValueError, match=r"looks at \['top_image'\]"):
+        ClassifierReward(gym.make("silri/FetchReachImage-v0", image_size=SIZE, copilot_profile=None), classifier)
