@@ -13,28 +13,19 @@ import pathlib
 import time
 
 import gymnasium as gym
-import numpy as np
 import torch as th
 from stable_baselines3.common.logger import configure
 
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
 from silri_envs.copilots.simulated import SimulatedCopilot
+from silri_envs.evaluation import success_rate
 from silri_envs.record import record_demonstrations
 
 
 def autonomous_success(model: SiLRI, task: str, episodes: int, seed: int) -> float:
-    env = gym.make(f"silri/{task}-v0", copilot_profile=None)
-    successes = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        done, info = False, {}
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-        successes.append(bool(info["is_success"]))
-    return float(np.mean(successes))
+    """The policy alone (no copilot in the env), deterministic actions."""
+    return success_rate(model, gym.make(f"silri/{task}-v0", copilot_profile=None), episodes, seed)
 
 
 def run(

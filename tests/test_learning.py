@@ -6,31 +6,17 @@ evaluated deterministically on 30 fixed-seed episodes every 1,000 steps from 2,0
 as soon as one evaluation reaches 90 % success.
 """
 
-import numpy as np
 import pytest
 
 from conftest import make_fetch_reach
 from sb3_silri import SiLRI
+from silri_envs.evaluation import success_rate
 from silri_envs.experts import FetchReachExpert
 from silri_envs.recording import record_episodes
 
 BUDGET = 6_000
 SEED = 1
 EVAL_EPISODES = 30
-
-
-def _success_rate(model: SiLRI) -> float:
-    env = make_fetch_reach()
-    successes = []
-    for episode in range(EVAL_EPISODES):
-        obs, _ = env.reset(seed=1_000 + episode)
-        done, info = False, {}
-        while not done:
-            action, _ = model.predict(obs, deterministic=True)
-            obs, _, terminated, truncated, info = env.step(action)
-            done = terminated or truncated
-        successes.append(bool(info["is_success"]))
-    return float(np.mean(successes))
 
 
 @pytest.mark.slow
@@ -46,7 +32,7 @@ def test_silri_reaches_90_percent_on_fetch_reach_from_20_demonstrations():
     while model.num_timesteps < BUDGET:
         model.learn(1_000, reset_num_timesteps=False)
         if model.num_timesteps >= 2_000:
-            history.append((model.num_timesteps, _success_rate(model)))
+            history.append((model.num_timesteps, success_rate(model, make_fetch_reach(), EVAL_EPISODES, seed=1_000)))
             if history[-1][1] >= 0.9:
                 break
     print(f"FetchReach success by env step: {history}")

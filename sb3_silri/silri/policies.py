@@ -5,6 +5,7 @@ import math
 from typing import Any
 
 import torch as th
+import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.policies import BaseModel
 from stable_baselines3.common.torch_layers import (
@@ -24,17 +25,16 @@ BEHAVIOR_STD_MIN = 1e-5
 BEHAVIOR_STD_MAX = 2.0
 
 
-class BehaviorNetwork(BaseModel):
+class _StateHead(BaseModel):
     """
-    Gaussian reference policy β(a|s) fitted to human interventions: a ``tanh`` mean μβ(s) and a learned,
-    state-dependent diagonal standard deviation σβ(s), both over the continuous action dimensions.
+    A network of its own over the observations: a features extractor, an MLP, and whatever head a
+    subclass puts on top of ``latent_dim`` features.
 
     :param observation_space: Observation space
-    :param action_space: Action space (only its continuous dimensions are modelled)
+    :param action_space: Action space
     :param net_arch: Hidden layer sizes
     :param features_extractor: Features extractor of this network alone
     :param features_dim: Number of features it outputs
-    :param n_continuous_actions: Number of continuous action dimensions that β models
     :param activation_fn: Activation function
     :param normalize_images: Whether to divide images by 255
     """
@@ -46,7 +46,6 @@ class BehaviorNetwork(BaseModel):
         net_arch: list[int],
         features_extractor: BaseFeaturesExtractor,
         features_dim: int,
-        n_continuous_actions: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
     ):
@@ -55,12 +54,9 @@ class BehaviorNetwork(BaseModel):
         )
         self.net_arch = net_arch
         self.features_dim = features_dim
-        self.n_continuous_actions = n_continuous_actions
         self.activation_fn = activation_fn
         self.latent = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
-        latent_dim = net_arch[-1] if len(net_arch) > 0 else features_dim
-        self.mean_head = nn.Linear(latent_dim, n_continuous_actions)
-        self.log_std_head = nn.Linear(latent_dim, n_continuous_actions)
+        self.latent_dim = net_arch[-1] if len(net_arch) > 0 else features_dim
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
@@ -68,130 +64,84 @@ class BehaviorNetwork(BaseModel):
             dict(
                 net_arch=self.net_arch,
                 features_dim=self.features_dim,
-                n_continuous_actions=self.n_continuous_actions,
                 activation_fn=self.activation_fn,
                 features_extractor=self.features_extractor,
             )
         )
         return data
+
+    def _latent(self, obs: PyTorchObs) -> th.Tensor:
+        return self.latent(self.extract_features(obs, self.features_extractor))
+
+
+class BehaviorNetwork(_StateHead):
+    """
+    Gaussian reference policy β(a|s) fitted to human interventions: a ``tanh`` mean μβ(s) and a learned,
+    state-dependent diagonal standard deviation σβ(s), both over the continuous action dimensions.
+
+    :param n_continuous_actions: Number of continuous action dimensions that β models
+    :param kwargs: Arguments of the shared network body (spaces, net_arch, features extractor, ...)
+    """
+
+    def __init__(self, n_continuous_actions: int, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.n_continuous_actions = n_continuous_actions
+        self.mean_head = nn.Linear(self.latent_dim, n_continuous_actions)
+        self.log_std_head = nn.Linear(self.latent_dim, n_continuous_actions)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "n_continuous_actions": self.n_continuous_actions}
 
     def forward(self, obs: PyTorchObs) -> tuple[th.Tensor, th.Tensor]:
         """
         :param obs: Observations
         :return: Mean μβ(s) in (-1, 1) and standard deviation σβ(s), each of shape (batch, n_continuous_actions)
         """
-        latent = self.latent(self.extract_features(obs, self.features_extractor))
+        latent = self._latent(obs)
         log_std = self.log_std_head(latent).clamp(math.log(BEHAVIOR_STD_MIN), math.log(BEHAVIOR_STD_MAX))
         return th.tanh(self.mean_head(latent)), log_std.exp()
 
 
-class LagrangeNetwork(BaseModel):
+class LagrangeNetwork(_StateHead):
     """
     State-wise Lagrange multiplier λ(s) ≥ 0 (Softplus output). The last layer starts at zero so that every
     state starts from the same multiplier, softplus(0) = ln 2.
 
-    :param observation_space: Observation space
-    :param action_space: Action space
-    :param net_arch: Hidden layer sizes
-    :param features_extractor: Features extractor of this network alone
-    :param features_dim: Number of features it outputs
-    :param activation_fn: Activation function
-    :param normalize_images: Whether to divide images by 255
+    :param kwargs: Arguments of the shared network body (spaces, net_arch, features extractor, ...)
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        net_arch: list[int],
-        features_extractor: BaseFeaturesExtractor,
-        features_dim: int,
-        activation_fn: type[nn.Module] = nn.ReLU,
-        normalize_images: bool = True,
-    ):
-        super().__init__(
-            observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
-        )
-        self.net_arch = net_arch
-        self.features_dim = features_dim
-        self.activation_fn = activation_fn
-        layers = create_mlp(features_dim, 1, net_arch, activation_fn)
-        output_layer = layers[-1]
-        assert isinstance(output_layer, nn.Linear)
-        nn.init.zeros_(output_layer.weight)
-        nn.init.zeros_(output_layer.bias)
-        self.net = nn.Sequential(*layers, nn.Softplus())
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            dict(
-                net_arch=self.net_arch,
-                features_dim=self.features_dim,
-                activation_fn=self.activation_fn,
-                features_extractor=self.features_extractor,
-            )
-        )
-        return data
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.output = nn.Linear(self.latent_dim, 1)
+        nn.init.zeros_(self.output.weight)
+        nn.init.zeros_(self.output.bias)
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """
         :param obs: Observations
         :return: λ(s) of shape (batch, 1)
         """
-        return self.net(self.extract_features(obs, self.features_extractor))
+        return F.softplus(self.output(self._latent(obs)))
 
 
-class GripperNetwork(BaseModel):
+class GripperNetwork(_StateHead):
     """
     Discrete gripper head: logits over (open, close) for the last action dimension, trained only by
     behavior cloning on the intervention buffer; the executed command is the argmax, mapped to -1 / +1.
 
-    :param observation_space: Observation space
-    :param action_space: Action space
-    :param net_arch: Hidden layer sizes
-    :param features_extractor: Features extractor of this network alone
-    :param features_dim: Number of features it outputs
-    :param activation_fn: Activation function
-    :param normalize_images: Whether to divide images by 255
+    :param kwargs: Arguments of the shared network body (spaces, net_arch, features extractor, ...)
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        net_arch: list[int],
-        features_extractor: BaseFeaturesExtractor,
-        features_dim: int,
-        activation_fn: type[nn.Module] = nn.ReLU,
-        normalize_images: bool = True,
-    ):
-        super().__init__(
-            observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
-        )
-        self.net_arch = net_arch
-        self.features_dim = features_dim
-        self.activation_fn = activation_fn
-        self.net = nn.Sequential(*create_mlp(features_dim, 2, net_arch, activation_fn))
-
-    def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            dict(
-                net_arch=self.net_arch,
-                features_dim=self.features_dim,
-                activation_fn=self.activation_fn,
-                features_extractor=self.features_extractor,
-            )
-        )
-        return data
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        self.logits = nn.Linear(self.latent_dim, 2)
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """
         :param obs: Observations
         :return: Logits of shape (batch, 2): index 0 is -1 (open), index 1 is +1 (close)
         """
-        return self.net(self.extract_features(obs, self.features_extractor))
+        return self.logits(self._latent(obs))
 
     def command(self, obs: PyTorchObs) -> th.Tensor:
         """
