@@ -49,3 +49,15 @@ def test_a_dataset_of_another_env_is_refused_naming_the_mismatch(minari_root):
     with pytest.raises(DemonstrationError, match="no local Minari dataset 'silri/absent-v0'"):
         model.add_minari_dataset("silri/absent-v0")
     assert model.intervention_buffer.size() == 0
+
+
+def test_demonstrations_argument_fills_d_i_at_creation_only(minari_root, tmp_path):
+    env = gym.make("silri/FetchReach-v0", copilot=SimulatedCopilot("FetchReach", "skilled", "always", seed=0))
+    dataset = record_demonstrations(env, n_episodes=2, dataset_id="silri/reach-arg-v0", seed=0)
+    task = gym.make("silri/FetchReach-v0", copilot_profile=None)
+    model = SiLRI("MultiInputPolicy", task, demonstrations="silri/reach-arg-v0", seed=0)
+    assert model.intervention_buffer.size() == dataset.total_steps
+    model.save(tmp_path / "model")
+    assert SiLRI.load(tmp_path / "model", env=task).intervention_buffer.size() == 0
+    with pytest.raises(DemonstrationError, match="no local Minari dataset"):
+        SiLRI("MultiInputPolicy", task, demonstrations="silri/missing-v0")

@@ -183,6 +183,8 @@ class SiLRI(TD3):
         (the paper's "constant λ" ablation)
     :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
     :param rl_term: When False, the actor loss is ‖π − μβ‖² alone (the "w/o RL" ablation)
+    :param demonstrations: Id of a local Minari dataset whose episodes fill D_I when the model is created
+        (not again on ``load``: D_I has its own save/load)
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
@@ -234,6 +236,7 @@ class SiLRI(TD3):
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
+        demonstrations: str | None = None,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -292,6 +295,7 @@ class SiLRI(TD3):
         self.behavior_gradient_steps = behavior_gradient_steps
         self.critic_updates_per_step = critic_updates_per_step
         self.fixed_lambda = fixed_lambda
+        self.demonstrations = demonstrations
         self.bc_term = bc_term
         self.rl_term = rl_term
         # β-schedule state, saved with the model.
@@ -302,6 +306,8 @@ class SiLRI(TD3):
         self._behavior_pretrain_pending = False
         if _init_setup_model:
             self._setup_model()
+            if demonstrations is not None:
+                self.add_minari_dataset(demonstrations)
 
     def _setup_model(self) -> None:
         super()._setup_model()

@@ -1,0 +1,51 @@
+"""The human-in-the-loop metrics callback, read back from the CSV and the TensorBoard event file."""
+
+import csv
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+from conftest import ScheduledCopilot
+from sb3_silri import SiLRI
+from sb3_silri.common.callbacks import HILMetricsCallback
+from silri_envs.wrappers import InterventionWrapper
+
+
+def test_per_episode_metrics_reach_csv_and_tensorboard(tmp_path):
+    # 20-step Pendulum episodes, the copilot takes steps 0-4 of every episode: ratio 5/20.
+    env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=20), ScheduledCopilot(set(range(5)), np.ones(1)))
+    callback = HILMetricsCallback(csv_path=str(tmp_path / "hil.csv"), window=3)
+    model = SiLRI("MlpPolicy", env, learning_starts=30, behavior_update_interval=5, tensorboard_log=str(tmp_path), seed=0)
+    model.learn(100, callback=callback, log_interval=1)
+
+    with open(tmp_path / "hil.csv") as file:
+        rows = list(csv.DictReader(file))
+    assert [int(row["episode"]) for row in rows] == [1, 2, 3, 4, 5]
+    assert [int(row["env_steps"]) for row in rows] == [20, 40, 60, 80, 100]
+    assert all(float(row["intervention_ratio"]) == pytest.approx(0.25) for row in rows)
+    assert all(float(row["autonomous_success"]) == 0.0 for row in rows)  # Pendulum never reports success
+    assert np.isnan(float(rows[0]["lambda_mean"])) and float(rows[-1]["lambda_mean"]) > 0  # λ once training began
+    assert callback.sliding_mean("episode_length") == [20.0] * 5
+
+    events = EventAccumulator(str(next(tmp_path.glob("SiLRI_*"))))
+    events.Reload()
+    tags = set(events.Tags()["scalars"])
+    for key in ("autonomous_success", "intervention_ratio", "episode_length"):
+        assert {f"hil/{key}", f"hil/{key}_3ep"} <= tags
+    assert [event.value for event in events.Scalars("hil/intervention_ratio_3ep")][-1] == pytest.approx(0.25)
+    assert {"hil/lambda_mean", "hil/wall_clock_s"} <= tags
+
+
+def test_resumed_run_appends_and_keeps_the_clock(tmp_path):
+    env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=10), ScheduledCopilot({0}, np.ones(1)))
+    callback = HILMetricsCallback(csv_path=str(tmp_path / "hil.csv"))
+    model = SiLRI("MlpPolicy", env, learning_starts=1000, seed=0)
+    model.learn(20, callback=callback)
+    first_clock = callback.history[-1]["wall_clock_s"]
+    model.learn(20, callback=callback, reset_num_timesteps=False)
+    with open(tmp_path / "hil.csv") as file:
+        rows = list(csv.DictReader(file))
+    assert [int(row["episode"]) for row in rows] == [1, 2, 3, 4]
+    assert float(rows[2]["wall_clock_s"]) >= first_clock
