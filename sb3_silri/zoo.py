@@ -46,13 +46,59 @@ def _value_of(argv: list[str], *flags: str) -> str | None:
     return None
 
 
+def _pop_option(argv: list[str], flag: str, has_value: bool = True) -> str | None:
+    if flag not in argv:
+        return None
+    index = argv.index(flag)
+    if not has_value:
+        del argv[index]
+        return "1"
+    if index + 1 >= len(argv):
+        raise SystemExit(f"sb3-silri-zoo: {flag} needs a value")
+    value = argv[index + 1]
+    del argv[index : index + 2]
+    return value
+
+
+def _checkpoint_arguments(argv: list[str]) -> list[str]:
+    """Turn ``--checkpoint-dir``, ``--checkpoint-freq`` and ``--resume`` into rl_zoo3's callback hyperparameter."""
+    checkpoint_dir = _pop_option(argv, "--checkpoint-dir")
+    frequency = _pop_option(argv, "--checkpoint-freq")
+    resume = _pop_option(argv, "--resume", has_value=False) is not None
+    if checkpoint_dir is None:
+        if frequency is not None or resume:
+            raise SystemExit("sb3-silri-zoo: --checkpoint-freq and --resume need --checkpoint-dir DIR")
+        return argv
+    try:
+        save_freq = int(frequency or 10_000)
+    except ValueError:
+        raise SystemExit(f"sb3-silri-zoo: --checkpoint-freq must be a number of env steps, got {frequency!r}") from None
+    callback = {
+        "sb3_silri.common.callbacks.HILCheckpointCallback": {
+            "checkpoint_dir": checkpoint_dir,
+            "save_freq": save_freq,
+            "resume": resume,
+            "verbose": 1,
+        }
+    }
+    entry = f"callback:{[callback]!r}"
+    for flag in ("-params", "--hyperparams"):
+        if flag in argv:
+            argv.insert(argv.index(flag) + 1, entry)
+            return argv
+    return [*argv, "-params", entry]
+
+
 def prepare_arguments(command: str, argv: list[str]) -> list[str]:
     """
     :param command: "train", "enjoy" or "record_video"
-    :param argv: The rl_zoo3 arguments
+    :param argv: The rl_zoo3 arguments, plus ours for train: ``--checkpoint-dir DIR``, ``--checkpoint-freq N``
+        (env steps) and ``--resume`` (continue from the latest checkpoint in DIR)
     :return: The arguments completed with our defaults
     """
     argv = list(argv)
+    if command == "train":
+        argv = _checkpoint_arguments(argv)
     algo = _value_of(argv, "--algo")
     env_id = _value_of(argv, "--env") or ""
     if command == "train" and algo in ALGORITHMS and _value_of(argv, "--conf-file", "-conf") is None:
@@ -73,12 +119,20 @@ def main(argv: list[str] | None = None) -> None:
         print(f"usage: sb3-silri-zoo {{{','.join(COMMANDS)}}} [rl_zoo3 options]  (see: sb3-silri-zoo train --help)")
         raise SystemExit(2)
     command, rest = argv[0], argv[1:]
+    show_traceback = _pop_option(rest, "--traceback", has_value=False) is not None
     import silri_envs  # noqa: F401  (registers the silri/ ids)
 
     register_algorithms()
     sys.argv = [f"sb3-silri-zoo {command}", *prepare_arguments(command, rest)]
-    # train and enjoy are functions; record_video is a script: run it as its own __main__.
-    runpy.run_module(COMMANDS[command], run_name="__main__")
+    try:
+        # train and enjoy are functions; record_video is a script: run it as its own __main__.
+        runpy.run_module(COMMANDS[command], run_name="__main__")
+    except Exception as error:
+        if show_traceback:
+            raise
+        message = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        print(f"sb3-silri-zoo {command}: {type(error).__name__}: {message} (add --traceback for details)", file=sys.stderr)
+        raise SystemExit(1) from None
 
 
 if __name__ == "__main__":

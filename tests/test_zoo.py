@@ -56,3 +56,75 @@ def test_unknown_algorithm_and_env_fail_with_a_clear_message(tmp_path):
     assert result.returncode != 0 and "silri/FetchReach-v0" in result.stderr  # the closest id is suggested
     result = _zoo("fly", cwd=tmp_path, timeout=120)
     assert result.returncode == 2 and "usage: sb3-silri-zoo" in result.stdout
+
+
+def test_bad_hyperparameter_and_mismatched_demonstrations_fail_in_one_line(tmp_path, monkeypatch):
+    result = _zoo(
+        "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "50", "-params", "intervention_batch_size:0",
+        cwd=tmp_path, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 1
+    last = result.stderr.strip().splitlines()[-1]
+    assert last.startswith("sb3-silri-zoo train: ValueError: intervention_batch_size must be >= 1, got 0")
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    import gymnasium as gym
+
+    from silri_envs.copilots.simulated import SimulatedCopilot
+    from silri_envs.record import record_demonstrations
+
+    push = gym.make("silri/FetchPush-v0", copilot=SimulatedCopilot("FetchPush", "skilled", "always", seed=0))
+    record_demonstrations(push, n_episodes=1, dataset_id="silri/push-one-v0", seed=0)
+    result = _zoo(
+        "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "50", "-params", "demonstrations:'silri/push-one-v0'",
+        cwd=tmp_path, timeout=300,
+    )  # fmt: skip
+    assert result.returncode == 1
+    last = result.stderr.strip().splitlines()[-1]
+    assert "DemonstrationError: Minari dataset 'silri/push-one-v0' does not match the env" in last
+
+
+def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
+    import json
+    import signal
+    import time
+
+    command = [
+        sys.executable, "-m", "sb3_silri.zoo", "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "1500",
+        "--tensorboard-log", "tb", "-f", "logs", "--checkpoint-dir", "ckpt", "--checkpoint-freq", "300", "--num-threads", "1",
+    ]  # fmt: skip
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    process = subprocess.Popen(command, cwd=tmp_path, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    pointer = tmp_path / "ckpt" / "latest.json"
+    deadline = time.time() + 300
+    while time.time() < deadline and (not pointer.exists() or json.loads(pointer.read_text())["num_timesteps"] < 600):
+        time.sleep(0.2)
+        assert process.poll() is None, "training ended before it could be killed"
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    killed_at = json.loads(pointer.read_text())
+    with open(tmp_path / "ckpt" / killed_at["checkpoint"] / "state.json") as file:
+        checkpointed_history = json.load(file)["history"]
+    assert killed_at["num_timesteps"] >= 600 and checkpointed_history
+
+    result = subprocess.run([*command, "--resume"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert f"resumed from ckpt/{killed_at['checkpoint']} at {killed_at['num_timesteps']} env steps" in result.stdout
+
+    final = json.loads(pointer.read_text())
+    assert final["num_timesteps"] == 1500
+    with open(tmp_path / "ckpt" / final["checkpoint"] / "state.json") as file:
+        state = json.load(file)
+    history = state["history"]
+    assert history[: len(checkpointed_history)] == checkpointed_history
+    assert [row["episode"] for row in history] == list(range(1, len(history) + 1))
+
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    online = load_from_pkl(tmp_path / "ckpt" / final["checkpoint"] / "replay_buffer.pkl")
+    interventions = load_from_pkl(tmp_path / "ckpt" / final["checkpoint"] / "intervention_buffer.pkl")
+    # Every env step of the run is in D_R (1500 = nothing lost or stored twice across the kill) ...
+    assert online.size() == 1500
+    # ... and D_I holds exactly the human steps of the completed episodes, plus those of the unfinished one.
+    human_steps = sum(row["intervention_steps"] for row in history)
+    assert human_steps <= interventions.size() <= human_steps + 50

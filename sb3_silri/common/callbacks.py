@@ -93,3 +93,133 @@ class HILMetricsCallback(BaseCallback):
         """
         values = [row[key] for row in self.history]
         return [float(np.mean(values[max(0, i - self.window + 1) : i + 1])) for i in range(len(values))]
+
+
+class HILCheckpointCallback(HILMetricsCallback):
+    """
+    :class:`HILMetricsCallback` that also checkpoints, every ``save_freq`` env steps, everything a run needs
+    to continue: the model (networks, optimizers, β-schedule counters), the online and intervention
+    buffers, the step and episode counters and the per-episode history. Each checkpoint is written into a
+    fresh folder that is renamed into place when complete, and ``latest.json`` is replaced atomically after
+    that, so a crash mid-write leaves the previous checkpoint as the latest.
+
+    With ``resume=True`` the run restores the latest checkpoint in ``checkpoint_dir`` before its first step
+    and continues to the same step budget; the CSV is cut back to the checkpointed episodes.
+
+    :param checkpoint_dir: Folder of the checkpoints
+    :param save_freq: Env steps between checkpoints
+    :param resume: Restore the latest checkpoint at the start of training, if there is one
+    :param keep: How many checkpoints to keep
+    :param csv_path: As for :class:`HILMetricsCallback`
+    :param window: As for :class:`HILMetricsCallback`
+    :param verbose: Verbosity
+    """
+
+    def __init__(
+        self,
+        checkpoint_dir: str,
+        save_freq: int,
+        resume: bool = False,
+        keep: int = 2,
+        csv_path: str | None = None,
+        window: int = 10,
+        verbose: int = 0,
+    ):
+        super().__init__(csv_path=csv_path, window=window, verbose=verbose)
+        if save_freq < 1:
+            raise ValueError(f"save_freq must be >= 1 env step, got {save_freq}")
+        self.checkpoint_dir = checkpoint_dir
+        self.save_freq = save_freq
+        self.resume = resume
+        self.keep = keep
+        self._last_saved = 0
+
+    def _on_training_start(self) -> None:
+        if self.resume:
+            self._restore_latest()
+        super()._on_training_start()
+        if self.resume and self.csv_path is not None:
+            self._rewrite_csv()
+        self._last_saved = self.num_timesteps = self.model.num_timesteps
+
+    def _on_rollout_end(self) -> None:
+        # Not in _on_step: SB3 stores a step's transition after the step callbacks, so a checkpoint taken
+        # there would miss it.
+        if self.model.num_timesteps - self._last_saved >= self.save_freq:
+            self.save_checkpoint()
+
+    def latest_checkpoint(self) -> str | None:
+        """:return: Folder of the latest complete checkpoint, or None"""
+        import json
+
+        pointer = os.path.join(self.checkpoint_dir, "latest.json")
+        if not os.path.exists(pointer):
+            return None
+        with open(pointer) as file:
+            return os.path.join(self.checkpoint_dir, json.load(file)["checkpoint"])
+
+    def save_checkpoint(self) -> str:
+        """:return: Folder of the checkpoint just written"""
+        import json
+        import shutil
+
+        model = self.model
+        name = f"step_{model.num_timesteps:09d}"
+        final = os.path.join(self.checkpoint_dir, name)
+        partial = final + ".partial"
+        shutil.rmtree(partial, ignore_errors=True)
+        os.makedirs(partial)
+        model.save(os.path.join(partial, "model.zip"))
+        model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
+        if hasattr(model, "save_intervention_buffer"):
+            model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.pkl"))
+        state = {"num_timesteps": model.num_timesteps, "episode_num": model._episode_num, "history": self.history}
+        with open(os.path.join(partial, "state.json"), "w") as file:
+            json.dump(state, file)
+        shutil.rmtree(final, ignore_errors=True)
+        os.replace(partial, final)
+        pointer = os.path.join(self.checkpoint_dir, "latest.json")
+        with open(pointer + ".tmp", "w") as file:
+            json.dump({"checkpoint": name, "num_timesteps": model.num_timesteps}, file)
+        os.replace(pointer + ".tmp", pointer)
+        for old in sorted(
+            entry for entry in os.listdir(self.checkpoint_dir) if entry.startswith("step_") and "." not in entry
+        )[: -self.keep]:
+            shutil.rmtree(os.path.join(self.checkpoint_dir, old), ignore_errors=True)
+        self._last_saved = model.num_timesteps
+        if self.verbose:
+            print(f"checkpoint at {model.num_timesteps} env steps: {final}")
+        return final
+
+    def _restore_latest(self) -> None:
+        import json
+
+        folder = self.latest_checkpoint()
+        if folder is None:
+            if self.verbose:
+                print(f"no checkpoint in {self.checkpoint_dir}: starting afresh")
+            return
+        model = self.model
+        model.set_parameters(os.path.join(folder, "model.zip"), exact_match=True, device=model.device)
+        saved = type(model).load(os.path.join(folder, "model.zip"), device=model.device)
+        for counter in ("n_online_interventions", "n_demonstration_transitions", "n_behavior_updates", "_behavior_rounds_done",
+                        "_behavior_pretrain_pending", "_n_updates"):  # fmt: skip
+            if hasattr(saved, counter):
+                setattr(model, counter, getattr(saved, counter))
+        model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
+        if hasattr(model, "load_intervention_buffer"):
+            model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.pkl"))
+        with open(os.path.join(folder, "state.json")) as file:
+            state = json.load(file)
+        model.num_timesteps = state["num_timesteps"]
+        model._episode_num = state["episode_num"]
+        self.history = state["history"]
+        if self.verbose:
+            print(f"resumed from {folder} at {model.num_timesteps} env steps")
+
+    def _rewrite_csv(self) -> None:
+        assert self.csv_path is not None
+        with open(self.csv_path, "w", newline="") as file:
+            writer = csv.DictWriter(file, CSV_FIELDS)
+            writer.writeheader()
+            writer.writerows(self.history)
