@@ -76,8 +76,8 @@ def test_bad_hyperparameter_and_mismatched_demonstrations_fail_in_one_line(tmp_p
     push = gym.make("silri/FetchPush-v0", copilot=SimulatedCopilot("FetchPush", "skilled", "always", seed=0))
     record_demonstrations(push, n_episodes=1, dataset_id="silri/push-one-v0", seed=0)
     result = _zoo(
-        "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "50", "-params", "demonstrations:'silri/push-one-v0'",
-        cwd=tmp_path, timeout=300,
+        "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "50",
+        "-params", "demonstrations:'silri/push-one-v0'", cwd=tmp_path, timeout=300,
     )  # fmt: skip
     assert result.returncode == 1
     last = result.stderr.strip().splitlines()[-1]
