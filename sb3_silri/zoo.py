@@ -10,8 +10,11 @@ every rl_zoo3 entry point reads), imports ``silri_envs`` so that the ``silri/`` 
 """
 
 import importlib.resources
+import os
+import pathlib
 import runpy
 import sys
+import time
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
@@ -110,6 +113,22 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
     return argv
 
 
+def _report_outputs(argv: list[str], started: float) -> None:
+    """Plot this run's HIL metrics and say where the model, the TensorBoard logs and the plots are."""
+    from sb3_silri.plots import plot_run, read_run
+
+    log_folder = _value_of(argv, "--log-folder", "-f") or "logs"
+    print(f"sb3-silri-zoo: model and config under {os.path.abspath(log_folder)}")
+    tensorboard = _value_of(argv, "--tensorboard-log", "-tb")
+    if tensorboard is None:
+        return
+    fresh = [path for path in pathlib.Path(tensorboard).rglob("hil_metrics.csv") if path.stat().st_mtime >= started]
+    print(f"sb3-silri-zoo: TensorBoard logs in {os.path.abspath(tensorboard)} (tensorboard --logdir {tensorboard})")
+    for path in fresh:
+        png = plot_run(read_run(path), path.parent.name, path.with_suffix(".png"))
+        print(f"sb3-silri-zoo: per-episode metrics {os.path.abspath(path)}, plots {os.path.abspath(png)}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """
     :param argv: ``[command, *rl_zoo3 arguments]``; ``sys.argv[1:]`` when None
@@ -124,9 +143,12 @@ def main(argv: list[str] | None = None) -> None:
 
     register_algorithms()
     sys.argv = [f"sb3-silri-zoo {command}", *prepare_arguments(command, rest)]
+    started = time.time()
     try:
         # train and enjoy are functions; record_video is a script: run it as its own __main__.
         runpy.run_module(COMMANDS[command], run_name="__main__")
+        if command == "train":
+            _report_outputs(sys.argv[1:], started)
     except Exception as error:
         if show_traceback:
             raise

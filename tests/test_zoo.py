@@ -40,6 +40,8 @@ def test_train_then_enjoy_fetch_reach(tmp_path):
         rows = list(csv.DictReader(file))
     assert rows and int(rows[-1]["env_steps"]) <= 300
     assert float(rows[0]["intervention_ratio"]) == 1.0  # the SOP's first episodes are full interventions
+    png = tb_run / "hil_metrics.png"
+    assert png.stat().st_size > 10_000 and f"plots {png}" in result.stdout
 
     result = _zoo(
         "enjoy", "--algo", "silri", "--env", "silri/FetchReach-v0", "-f", "logs", "--no-render", "-n", "60", cwd=tmp_path

@@ -20,6 +20,7 @@ CSV_FIELDS = (
     "intervention_steps",
     "episode_length",
     "lambda_mean",
+    "learner_updates",
 )
 
 
@@ -72,6 +73,7 @@ class HILMetricsCallback(BaseCallback):
             "intervention_steps": int(stats["intervention_steps"]),
             "episode_length": int(stats["steps"]),
             "lambda_mean": float(lambda_mean),
+            "learner_updates": int(getattr(self.model, "_n_updates", 0)),
         }
         self.history.append(row)
         recent = self.history[-self.window :]

@@ -1,0 +1,176 @@
+"""Curves of human-in-the-loop runs from their ``hil_metrics.csv`` files.
+
+    python -m sb3_silri.plots RUN_DIR [RUN_DIR ...] --output plots/
+
+One figure per run (autonomous success, intervention ratio and episode length, 10-episode sliding means,
+against env steps and against wall-clock; λ batch mean against learner updates) and, for several runs, a
+comparison figure: runs whose folder names differ only by a trailing ``_<number>`` (rl-zoo's seeds) form
+one method, drawn as the mean over its runs with the min-max band.
+"""
+
+import argparse
+import csv
+import pathlib
+import re
+from collections import defaultdict
+
+import matplotlib
+import numpy as np
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+METRICS = (
+    ("autonomous_success", "autonomous success"),
+    ("intervention_ratio", "intervention ratio"),
+    ("episode_length", "episode length (steps)"),
+)
+CSV_NAME = "hil_metrics.csv"
+
+
+def read_run(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """
+    :param path: A ``hil_metrics.csv`` file
+    :return: Column name → values
+    """
+    with open(path) as file:
+        rows = list(csv.DictReader(file))
+    if not rows:
+        raise ValueError(f"{path} holds no episode yet")
+    return {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
+
+
+def sliding_mean(values: np.ndarray, window: int = 10) -> np.ndarray:
+    """
+    :param values: Per-episode values
+    :param window: Episodes per window: each one and its ``window - 1`` predecessors
+    :return: The smoothed values
+    """
+    cumulative = np.cumsum(np.insert(values, 0, 0.0))
+    index = np.arange(1, len(values) + 1)
+    start = np.maximum(0, index - window)
+    return (cumulative[index] - cumulative[start]) / (index - start)
+
+
+def find_runs(folders: list[pathlib.Path]) -> list[pathlib.Path]:
+    """
+    :param folders: Run folders, or folders above them
+    :return: Every ``hil_metrics.csv`` below them
+    """
+    found = []
+    for folder in folders:
+        found += [folder] if folder.is_file() else sorted(folder.rglob(CSV_NAME))
+    if not found:
+        raise FileNotFoundError(
+            f"no {CSV_NAME} under {', '.join(map(str, folders))}: train with the HIL metrics callback first"
+        )
+    return found
+
+
+def plot_run(run: dict[str, np.ndarray], title: str, output: pathlib.Path, window: int = 10) -> pathlib.Path:
+    """
+    :param run: Columns of one run
+    :param title: Figure title
+    :param output: PNG path
+    :param window: Sliding-window length
+    :return: The PNG path
+    """
+    figure, axes = plt.subplots(4, 2, figsize=(10, 11))
+    for row, (key, label) in enumerate(METRICS):
+        smoothed = sliding_mean(run[key], window)
+        for column, (x_key, x_label) in enumerate((("env_steps", "env steps"), ("wall_clock_s", "wall-clock (s)"))):
+            axis = axes[row, column]
+            axis.plot(run[x_key], run[key], ".", alpha=0.25, color="tab:gray", label="episode")
+            axis.plot(run[x_key], smoothed, color="tab:blue", label=f"{window}-episode mean")
+            axis.set_xlabel(x_label)
+            axis.set_ylabel(label)
+            if key != "episode_length":
+                axis.set_ylim(-0.05, 1.05)
+    axes[0, 0].legend(loc="best")
+    lam = axes[3, 0]
+    finite = np.isfinite(run["lambda_mean"])
+    # Files written before the learner_updates column existed fall back to env steps.
+    updates, updates_label = (
+        (run["learner_updates"], "learner updates") if "learner_updates" in run else (run["env_steps"], "env steps")
+    )
+    lam.plot(updates[finite], run["lambda_mean"][finite], color="tab:red")
+    lam.set_xlabel(updates_label)
+    lam.set_ylabel("λ batch mean")
+    axes[3, 1].axis("off")
+    last = slice(-window, None)
+    axes[3, 1].text(
+        0.0,
+        0.5,
+        f"episodes: {len(run['episode'])}\nenv steps: {int(run['env_steps'][-1])}\n"
+        f"wall-clock: {run['wall_clock_s'][-1]:.0f} s\n"
+        f"last {window} episodes: autonomous success {np.mean(run['autonomous_success'][last]):.2f}, "
+        f"intervention ratio {np.mean(run['intervention_ratio'][last]):.2f}",
+        fontsize=10,
+    )
+    figure.suptitle(title)
+    figure.tight_layout()
+    figure.savefig(output, dpi=100)
+    plt.close(figure)
+    return output
+
+
+def method_name(csv_path: pathlib.Path) -> str:
+    """:return: The run folder's name without rl-zoo's trailing ``_<number>``"""
+    return re.sub(r"_\d+$", "", csv_path.parent.name)
+
+
+def plot_comparison(runs: dict[str, list[dict[str, np.ndarray]]], output: pathlib.Path, window: int = 10) -> pathlib.Path:
+    """
+    :param runs: Method → its runs
+    :param output: PNG path
+    :param window: Sliding-window length
+    :return: The PNG path
+    """
+    figure, axes = plt.subplots(1, len(METRICS), figsize=(5 * len(METRICS), 4))
+    for (key, label), axis in zip(METRICS, axes, strict=True):
+        for method, method_runs in sorted(runs.items()):
+            end = min(run["env_steps"][-1] for run in method_runs)
+            grid = np.linspace(0, end, 200)
+            curves = np.stack([np.interp(grid, run["env_steps"], sliding_mean(run[key], window)) for run in method_runs])
+            line = axis.plot(grid, curves.mean(axis=0), label=f"{method} ({len(method_runs)} runs)")[0]
+            axis.fill_between(grid, curves.min(axis=0), curves.max(axis=0), color=line.get_color(), alpha=0.2)
+        axis.set_xlabel("env steps")
+        axis.set_ylabel(f"{label}, {window}-episode mean")
+    axes[0].legend(loc="best")
+    figure.tight_layout()
+    figure.savefig(output, dpi=100)
+    plt.close(figure)
+    return output
+
+
+def plot_runs(folders: list[pathlib.Path], output: pathlib.Path, window: int = 10) -> list[pathlib.Path]:
+    """
+    :param folders: Run folders (or folders above them)
+    :param output: Folder for the PNGs
+    :param window: Sliding-window length
+    :return: The PNGs written
+    """
+    output.mkdir(parents=True, exist_ok=True)
+    written, by_method = [], defaultdict(list)
+    for path in find_runs(folders):
+        run = read_run(path)
+        name = path.parent.name
+        written.append(plot_run(run, name, output / f"{name}.png", window))
+        by_method[method_name(path)].append(run)
+    if len(find_runs(folders)) > 1:
+        written.append(plot_comparison(by_method, output / "comparison.png", window))
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Plot human-in-the-loop runs from their hil_metrics.csv files.")
+    parser.add_argument("runs", nargs="+", type=pathlib.Path, help="run folders or folders above them")
+    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("plots"))
+    parser.add_argument("--window", type=int, default=10)
+    args = parser.parse_args(argv)
+    for path in plot_runs(args.runs, args.output, args.window):
+        print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
