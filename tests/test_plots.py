@@ -26,5 +26,5 @@ def test_per_run_and_comparison_figures(tmp_path, capsys):
         png = tmp_path / "plots" / f"{name}.png"
         assert png.stat().st_size > 10_000 and str(png) in written
     assert method_name(tmp_path / "runs" / "silri_2" / "hil_metrics.csv") == "silri"
-    with pytest.raises(FileNotFoundError, match="no hil_metrics.csv under"):
+    with pytest.raises(FileNotFoundError, match=r"no hil_metrics\.csv under"):
         main([str(tmp_path / "plots")])
