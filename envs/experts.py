@@ -17,13 +17,14 @@ class FetchReachExpert:
     Moves the gripper straight to the goal; one phase ("reach") until within ``precision_radius``, then
     "align" (the precision phase, where a human hesitates).
 
-    :param gain: Proportional gain (1 means: command the whole remaining offset, clipped)
+    :param gain: Proportional gain (1 would command the whole remaining offset, clipped; the default takes
+        about ten steps to a goal 10-15 cm away, the pace of a person on a device rather than a script's)
     :param precision_radius: Distance to the goal below which the motion counts as precise alignment (m)
     """
 
     phases = ("reach", "align")
 
-    def __init__(self, gain: float = 1.0, precision_radius: float = 0.08):
+    def __init__(self, gain: float = 0.25, precision_radius: float = 0.08):
         self.gain = gain
         self.precision_radius = precision_radius
 
