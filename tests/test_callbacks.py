@@ -49,3 +49,33 @@ def test_resumed_run_appends_and_keeps_the_clock(tmp_path):
         rows = list(csv.DictReader(file))
     assert [int(row["episode"]) for row in rows] == [1, 2, 3, 4]
     assert float(rows[2]["wall_clock_s"]) >= first_clock
+
+
+def test_a_crash_mid_checkpoint_leaves_the_previous_one_as_latest(tmp_path):
+    import json
+
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=10), ScheduledCopilot({0, 1}, np.ones(1)))
+    callback = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=20)
+    model = SiLRI("MlpPolicy", env, learning_starts=5, behavior_update_interval=2, seed=0)
+    model.learn(40, callback=callback)
+    pointer = tmp_path / "ckpt" / "latest.json"
+    assert json.loads(pointer.read_text())["num_timesteps"] == 40
+
+    def crash(path):
+        raise OSError("disk full")
+
+    model.save_intervention_buffer = crash  # the write dies after the model and D_R are on disk
+    with pytest.raises(OSError, match="disk full"):
+        model.learn(20, callback=callback, reset_num_timesteps=False)
+    assert json.loads(pointer.read_text())["num_timesteps"] == 40  # still the last complete checkpoint
+    assert (tmp_path / "ckpt" / "step_000000060.partial").is_dir()
+
+    resumed = SiLRI("MlpPolicy", env, learning_starts=5, seed=1)
+    restore = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True)
+    resumed.learn(45, callback=restore)
+    assert resumed.num_timesteps == 45 and len(restore.history) == 4  # 40 restored steps + 5 new
+    # D_I: the 4 checkpointed episodes' 2 human steps each, and the 2 of the episode begun after resuming.
+    assert resumed.replay_buffer.size() == 45 and resumed.intervention_buffer.size() == 10
+    assert resumed.n_online_interventions == 10

@@ -10,6 +10,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 #: Key of the per-episode statistics that ``silri_envs.wrappers.InterventionWrapper`` puts in the final info.
 EPISODE_STATS = "hil_episode"
+#: What a resumed run takes over besides networks, optimizers and buffers: SB3's step counters and SiLRI's
+#: β schedule (learn() resets the former, and set_parameters restores neither).
+RESUMED_COUNTERS = (
+    "_episode_num",
+    "_n_updates",
+    "n_online_interventions",
+    "n_demonstration_transitions",
+    "n_behavior_updates",
+    "_behavior_rounds_done",
+    "_behavior_pretrain_pending",
+)
 CSV_FIELDS = (
     "episode",
     "env_steps",
@@ -175,7 +186,8 @@ class HILCheckpointCallback(HILMetricsCallback):
         model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "save_intervention_buffer"):
             model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.pkl"))
-        state = {"num_timesteps": model.num_timesteps, "episode_num": model._episode_num, "history": self.history}
+        counters = {name: getattr(model, name) for name in RESUMED_COUNTERS if hasattr(model, name)}
+        state = {"num_timesteps": model.num_timesteps, "counters": counters, "history": self.history}
         with open(os.path.join(partial, "state.json"), "w") as file:
             json.dump(state, file)
         shutil.rmtree(final, ignore_errors=True)
@@ -203,18 +215,14 @@ class HILCheckpointCallback(HILMetricsCallback):
             return
         model = self.model
         model.set_parameters(os.path.join(folder, "model.zip"), exact_match=True, device=model.device)
-        saved = type(model).load(os.path.join(folder, "model.zip"), device=model.device)
-        for counter in ("n_online_interventions", "n_demonstration_transitions", "n_behavior_updates", "_behavior_rounds_done",
-                        "_behavior_pretrain_pending", "_n_updates"):  # fmt: skip
-            if hasattr(saved, counter):
-                setattr(model, counter, getattr(saved, counter))
         model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "load_intervention_buffer"):
             model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.pkl"))
         with open(os.path.join(folder, "state.json")) as file:
             state = json.load(file)
         model.num_timesteps = state["num_timesteps"]
-        model._episode_num = state["episode_num"]
+        for name, value in state["counters"].items():
+            setattr(model, name, value)
         self.history = state["history"]
         if self.verbose:
             print(f"resumed from {folder} at {model.num_timesteps} env steps")
