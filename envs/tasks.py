@@ -36,6 +36,8 @@ def make_task(
     reward_classifier_kwargs: dict[str, Any] | None = None,
     max_episode_steps: int | None = None,
     render_mode: str | None = None,
+    object_range: float | None = None,
+    target_range: float | None = None,
 ) -> gym.Env:
     """
     Build a human-in-the-loop Fetch task (innermost first): the gymnasium-robotics env with its time limit,
@@ -58,6 +60,9 @@ def make_task(
     :param reward_classifier_kwargs: Keyword arguments of ``ClassifierReward`` (label buffer, corrections)
     :param max_episode_steps: Time limit; the gymnasium-robotics default (50) when None
     :param render_mode: Passed to the Fetch env
+    :param object_range: Half-width (m) of the square the block starts in, at least 0.1; None keeps Fetch's
+        0.15. The paper's real tasks reset the scene to nearly the same state, far narrower than Fetch's
+    :param target_range: Half-width (m) of the goal's sampling box; None keeps Fetch's default
     :return: The composed env
     """
     if task not in TASKS:
@@ -71,7 +76,15 @@ def make_task(
     kwargs: dict[str, Any] = {"render_mode": render_mode}
     if max_episode_steps is not None:
         kwargs["max_episode_steps"] = max_episode_steps
+    if object_range is not None and object_range < 0.1:
+        # Fetch redraws the block's start until it is 10 cm from the gripper: a narrower square never ends.
+        raise ValueError(
+            f"object_range must be at least 0.1 m (Fetch keeps the block 10 cm from the gripper), got {object_range}"
+        )
     env = gym.make(f"{task}-v4", **kwargs)
+    for attribute, value in (("obj_range", object_range), ("target_range", target_range)):
+        if value is not None:
+            setattr(env.unwrapped, attribute, float(value))
     if disturbance:
         env = ObjectDisturbance(env, seed=copilot_seed)
     if workspace is not None:

@@ -2,6 +2,7 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
+from sb3_silri.hg_dagger import HGDAgger
 from sb3_silri.silri import SiLRI
 
 try:
@@ -9,4 +10,4 @@ try:
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0"
 
-__all__ = ["SiLRI", "__version__"]
+__all__ = ["HGDAgger", "SiLRI", "__version__"]

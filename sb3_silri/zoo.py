@@ -18,9 +18,10 @@ import time
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_silri.hg_dagger import HGDAgger
 from sb3_silri.silri import SiLRI
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"silri": SiLRI}
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"silri": SiLRI, "hg_dagger": HGDAgger}
 COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy", "record_video": "rl_zoo3.record_video"}
 
 
