@@ -130,3 +130,16 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     # ... and D_I holds exactly the human steps of the completed episodes, plus those of the unfinished one.
     human_steps = sum(row["intervention_steps"] for row in history)
     assert human_steps <= interventions.size() <= human_steps + 50
+
+
+@pytest.mark.parametrize("algo", ["silri", "hg_dagger"])
+def test_optuna_search_runs_with_our_search_spaces(tmp_path, algo):
+    result = _zoo(
+        "train", "--algo", algo, "--env", "silri/FetchReach-v0", "-optimize", "--n-trials", "2", "--n-jobs", "1",
+        "-n", "150", "--n-evaluations", "1", "--eval-episodes", "2", "--sampler", "random", "--pruner", "none",
+        "-f", "logs", "--num-threads", "1", cwd=tmp_path,
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "Number of finished trials:  2" in result.stdout
+    assert "lagrange_learning_rate" in result.stdout or algo == "hg_dagger"
+    assert list((tmp_path / "logs" / algo).glob("report_silri-FetchReach-v0_2-trials-150-random-none_*.csv"))
