@@ -93,7 +93,12 @@ def plot_run(run: dict[str, np.ndarray], title: str, output: pathlib.Path, windo
     updates, updates_label = (
         (run["learner_updates"], "learner updates") if "learner_updates" in run else (run["env_steps"], "env steps")
     )
-    lam.plot(updates[finite], run["lambda_mean"][finite], color="tab:red")
+    if finite.any():
+        lam.plot(updates[finite], run["lambda_mean"][finite], color="tab:red")
+    else:
+        lam.text(0.5, 0.5, "no λ logged\n(no fitted β yet, or an algorithm without λ)", ha="center", va="center")
+        lam.set_xticks([])
+        lam.set_yticks([])
     lam.set_xlabel(updates_label)
     lam.set_ylabel("λ batch mean")
     axes[3, 1].axis("off")
