@@ -48,7 +48,8 @@ def record_episodes(
         while not done:
             action = np.asarray(act(obs), dtype=np.float32)
             obs, reward, terminated, truncated, info = env.step(action)
-            executed = info.get("intervene_action", action) if info.get("intervened", True) else action
+            # The intervention wrapper reports the copilot's action only on the steps the copilot took over.
+            executed = info.get("intervene_action", action)
             observations.append(obs)
             actions.append(np.asarray(executed, dtype=np.float32))
             rewards.append(float(reward))

@@ -8,7 +8,7 @@ from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_silri.hg_dagger.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.silri import SiLRI, gripper_bc_loss
+from sb3_silri.silri.silri import SiLRI
 
 SelfHGDAgger = TypeVar("SelfHGDAgger", bound="HGDAgger")
 
@@ -64,11 +64,7 @@ class HGDAgger(SiLRI):
             self.actor.optimizer.step()
             losses.append(loss.item())
             if self.gripper is not None:
-                gripper_loss = gripper_bc_loss(self.gripper(data.observations), data.actions[:, -1])
-                self.gripper.optimizer.zero_grad()
-                gripper_loss.backward()
-                self.gripper.optimizer.step()
-                gripper_losses.append(gripper_loss.item())
+                gripper_losses.append(self._gripper_step(data))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         self.logger.record("train/bc_loss", float(np.mean(losses)))
         if gripper_losses:

@@ -497,15 +497,25 @@ class SiLRI(TD3):
             self.behavior.optimizer.step()
             losses.append(loss.item())
             if self.gripper is not None:
-                gripper_loss = gripper_bc_loss(self.gripper(data.observations), data.actions[:, -1])
-                self.gripper.optimizer.zero_grad()
-                gripper_loss.backward()
-                self.gripper.optimizer.step()
-                gripper_losses.append(gripper_loss.item())
+                gripper_losses.append(self._gripper_step(data))
             self.n_behavior_updates += 1
         self.logger.record("train/behavior_loss", np.mean(losses))
         if gripper_losses:
             self.logger.record("train/gripper_loss", np.mean(gripper_losses))
+
+    def _gripper_step(self, data: Samples) -> float:
+        """
+        One cross-entropy step of the discrete gripper head on a D_I batch.
+
+        :param data: Samples of D_I
+        :return: The loss
+        """
+        assert self.gripper is not None
+        loss = gripper_bc_loss(self.gripper(data.observations), data.actions[:, -1])
+        self.gripper.optimizer.zero_grad()
+        loss.backward()
+        self.gripper.optimizer.step()
+        return loss.item()
 
     def _train_behavior_on_schedule(self) -> None:
         if self.intervention_buffer.size() == 0:
