@@ -1,12 +1,15 @@
 """Deterministic evaluation of a policy on a task, without any copilot."""
 
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 
-def success_rate(model: Any, env: gym.Env, n_episodes: int, seed: int) -> float:
+def success_rate(
+    model: Any, env: gym.Env, n_episodes: int, seed: int, normalize_obs: Callable[[Any], Any] | None = None
+) -> float:
     """
     Fraction of episodes that end in success (``info["is_success"]`` of the last step) under the model's
     deterministic actions; episode ``k`` is reset with ``seed + k`` so that every call sees the same tasks.
@@ -15,6 +18,8 @@ def success_rate(model: Any, env: gym.Env, n_episodes: int, seed: int) -> float:
     :param env: The evaluation env (no copilot in it: every step is the policy's)
     :param n_episodes: Episodes to run
     :param seed: Seed of the first episode
+    :param normalize_obs: Applied to each observation before the model sees it (for a model trained under
+        VecNormalize: ``vec_normalize.normalize_obs``)
     :return: The success rate
     """
     successes = []
@@ -22,7 +27,7 @@ def success_rate(model: Any, env: gym.Env, n_episodes: int, seed: int) -> float:
         obs, _ = env.reset(seed=seed + episode)
         done, info = False, {}
         while not done:
-            action, _ = model.predict(obs, deterministic=True)
+            action, _ = model.predict(obs if normalize_obs is None else normalize_obs(obs), deterministic=True)
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
         successes.append(bool(info.get("is_success", False)))

@@ -2,7 +2,9 @@
 
 from importlib.metadata import PackageNotFoundError, version
 
+from sb3_silri.conrft import ConRFT
 from sb3_silri.hg_dagger import HGDAgger
+from sb3_silri.hil_serl import HILSERL
 from sb3_silri.silri import SiLRI
 
 try:
@@ -10,4 +12,4 @@ try:
 except PackageNotFoundError:  # running from a source tree that was not installed
     __version__ = "0.0.0"
 
-__all__ = ["HGDAgger", "SiLRI", "__version__"]
+__all__ = ["HILSERL", "ConRFT", "HGDAgger", "SiLRI", "__version__"]

@@ -19,10 +19,23 @@ from typing import Any
 
 from stable_baselines3.common.base_class import BaseAlgorithm
 
+from sb3_silri.conrft import ConRFT
 from sb3_silri.hg_dagger import HGDAgger
+from sb3_silri.hil_serl import HILSERL
 from sb3_silri.silri import SiLRI
 
-ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"silri": SiLRI, "hg_dagger": HGDAgger}
+#: The ablations are SiLRI with one switch set in their own zoo_configs/<name>.yml.
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
+    "silri": SiLRI,
+    "silri_no_bc": SiLRI,
+    "silri_no_rl": SiLRI,
+    "silri_constant_lambda": SiLRI,
+    "hg_dagger": HGDAgger,
+    "hil_serl": HILSERL,
+    "conrft": ConRFT,
+}
+#: rl_zoo3's own algorithms with a config of ours for the silri/ tasks (the pure-RL reference).
+REFERENCE_CONFIGS = {"tqc": "tqc_her"}
 COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy", "record_video": "rl_zoo3.record_video"}
 
 
@@ -177,8 +190,11 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
         argv = _checkpoint_arguments(argv)
     algo = _value_of(argv, "--algo")
     env_id = _value_of(argv, "--env") or ""
-    if command == "train" and algo in ALGORITHMS and _value_of(argv, "--conf-file", "-conf") is None:
-        argv += ["--conf-file", default_config(algo)]
+    if command == "train" and _value_of(argv, "--conf-file", "-conf") is None:
+        if algo in ALGORITHMS:
+            argv += ["--conf-file", default_config(algo)]
+        elif algo in REFERENCE_CONFIGS and env_id.startswith("silri/"):
+            argv += ["--conf-file", default_config(REFERENCE_CONFIGS[algo])]
     if command == "train" and env_id.startswith("silri/") and _value_of(argv, "--eval-env-kwargs") is None:
         argv += ["--eval-env-kwargs", "copilot_profile:None"]
     if command in ("enjoy", "record_video") and env_id.startswith("silri/") and _value_of(argv, "--env-kwargs") is None:

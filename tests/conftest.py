@@ -40,3 +40,30 @@ def make_fetch_reach(max_episode_steps: int | None = None) -> gym.Env:
 
     kwargs = {} if max_episode_steps is None else {"max_episode_steps": max_episode_steps}
     return SparseRewardWrapper(gym.make("FetchReach-v4", **kwargs))
+
+
+def train_with_unskilled_human(algorithm: type, steps: int, seed: int, **kwargs) -> float:
+    """
+    The setting of the zoo configs on FetchReach: normalised observations, 20 demonstrations from the
+    unskilled simulated human, then that human gated by the Intervention SOP. Returns the autonomous
+    success rate (no copilot, deterministic policy) over 30 episodes after ``steps`` env steps.
+    """
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from silri_envs.copilots.simulated import SimulatedCopilot
+    from silri_envs.evaluation import success_rate
+    from silri_envs.record import record_demonstrations
+
+    task = "silri/FetchReach-v0"
+    env = VecNormalize(
+        DummyVecEnv([lambda: gym.make(task, copilot_profile="unskilled", gating="sop", copilot_seed=seed + 1)]),
+        norm_reward=False,
+        gamma=0.97,
+    )
+    model = algorithm("MultiInputPolicy", env, learning_starts=0, seed=seed, **kwargs)
+    model.set_logger(configure(None, []))
+    demo_env = gym.make(task, copilot=SimulatedCopilot("FetchReach", "unskilled", "always", seed=seed))
+    model.add_demonstrations(record_demonstrations(demo_env, n_episodes=20, seed=seed))
+    model.learn(steps)
+    return success_rate(model, gym.make(task, copilot_profile=None), 30, seed=10_000, normalize_obs=env.normalize_obs)

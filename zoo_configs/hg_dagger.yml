@@ -1,6 +1,12 @@
-# HG-DAgger in rl-zoo format: SiLRI's networks, buffers and shared hyperparameters (the paper: "HIL-SERL,
-# HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"); only the
-# actor learns, by behavior cloning on D_I (demonstrations and the copilot's takeovers).
+# HG-DAgger: behavior cloning of the actor on D_I (demonstrations and takeovers) only; no critic, β or λ.
+# Every config of this package shares the paper's settings where the paper says the methods share them
+# ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
+# [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
+# demonstrations recorded from the same simulated human that then intervenes (unskilled, Intervention SOP).
+# Observations are normalised (VecNormalize, running mean/std of the state keys): Fetch positions are
+# ~1.3 m with differences of centimetres; without it SiLRI reached 10-23 % on FetchReach at 6k steps
+# instead of 83 % (benchmarks/results/normalization.json). Evaluation envs run without a copilot (the
+# launcher adds --eval-env-kwargs copilot_profile:None). Keys that are not SB3's go to the constructor.
 
 default: &hg-dagger-state
   policy: MultiInputPolicy
@@ -12,6 +18,7 @@ default: &hg-dagger-state
   intervention_batch_size: 128
   intervention_buffer_size: 200000
   gamma: 0.97
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
   exploration_noise_std: 0.0
   policy_kwargs: "dict(net_arch=[256, 256])"
   env_kwargs:
@@ -19,6 +26,8 @@ default: &hg-dagger-state
     gating: sop
   callback:
     - sb3_silri.common.callbacks.HILMetricsCallback
+    - silri_envs.callbacks.InitialDemonstrations:
+        n_episodes: 20
 
 silri/FetchReach-v0:
   <<: *hg-dagger-state
@@ -37,6 +46,7 @@ silri/FetchReachImage-v0: &hg-dagger-image
   n_timesteps: !!float 1e4
   buffer_size: 100000
   intervention_buffer_size: 50000
+  normalize: "{'norm_obs': True, 'norm_reward': False, 'norm_obs_keys': ['observation', 'achieved_goal', 'desired_goal']}"
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

@@ -1,8 +1,12 @@
-# SiLRI hyperparameters in rl-zoo format, keyed by env id: the paper's Table "Training Details"
-# (batch 128 online + 128 intervention, Adam 3e-4 for actor, critic and β, 3e-6 for λ, γ 0.97, κ = number
-# of continuous action dims, c = 0.1) with the simulated unskilled human gated by the Intervention SOP.
-# Keys that are not SB3's (intervention_batch_size, kappa, ...) go to the SiLRI constructor unchanged.
-# Evaluation envs run without a copilot: the launcher adds --eval-env-kwargs copilot_profile:None.
+# SiLRI: the paper's Table "Training Details" (λ lr 3e-6, κ = continuous action dims, c = 0.1, β pre-trained 500 steps then 50 steps per 50 interventions).
+# Every config of this package shares the paper's settings where the paper says the methods share them
+# ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
+# [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
+# demonstrations recorded from the same simulated human that then intervenes (unskilled, Intervention SOP).
+# Observations are normalised (VecNormalize, running mean/std of the state keys): Fetch positions are
+# ~1.3 m with differences of centimetres; without it SiLRI reached 10-23 % on FetchReach at 6k steps
+# instead of 83 % (benchmarks/results/normalization.json). Evaluation envs run without a copilot (the
+# launcher adds --eval-env-kwargs copilot_profile:None). Keys that are not SB3's go to the constructor.
 
 default: &silri-state
   policy: MultiInputPolicy
@@ -14,6 +18,7 @@ default: &silri-state
   intervention_batch_size: 128
   intervention_buffer_size: 200000
   gamma: 0.97
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
   tau: 0.005
   kappa: auto
   constraint_relaxation: 0.1
@@ -28,6 +33,8 @@ default: &silri-state
     gating: sop
   callback:
     - sb3_silri.common.callbacks.HILMetricsCallback
+    - silri_envs.callbacks.InitialDemonstrations:
+        n_episodes: 20
 
 silri/FetchReach-v0:
   <<: *silri-state
@@ -46,6 +53,7 @@ silri/FetchReachImage-v0: &silri-image
   n_timesteps: !!float 1e4
   buffer_size: 100000
   intervention_buffer_size: 50000
+  normalize: "{'norm_obs': True, 'norm_reward': False, 'norm_obs_keys': ['observation', 'achieved_goal', 'desired_goal']}"
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

@@ -2,6 +2,7 @@
 
 import csv
 import os
+import pickle
 import time
 from typing import Any
 
@@ -19,6 +20,7 @@ RESUMED_COUNTERS = (
     "n_demonstration_transitions",
     "n_behavior_updates",
     "_behavior_rounds_done",
+    "_offline_done",
     "_behavior_pretrain_pending",
 )
 CSV_FIELDS = (
@@ -70,6 +72,12 @@ class HILMetricsCallback(BaseCallback):
         for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
             if done and EPISODE_STATS in info:
                 self._record_episode(info[EPISODE_STATS])
+            elif done and "episode" in info:
+                # No intervention wrapper (a pure-RL reference run): every step is the robot's.
+                success = bool(info.get("is_success", False))
+                steps = int(info["episode"]["l"])
+                stats = dict(success=success, intervention_ratio=0.0, intervention_steps=0, steps=steps)
+                self._record_episode({"autonomous_success": success, **stats})
         return True
 
     def _record_episode(self, stats: dict[str, Any]) -> None:
@@ -112,7 +120,8 @@ class HILCheckpointCallback(HILMetricsCallback):
     """
     :class:`HILMetricsCallback` that also checkpoints, every ``save_freq`` env steps, everything a run needs
     to continue: the model (networks, optimizers, β-schedule counters), the online and intervention
-    buffers, the step and episode counters and the per-episode history. Each checkpoint is written into a
+    buffers, VecNormalize's running statistics when the env has them,
+    the step and episode counters and the per-episode history. Each checkpoint is written into a
     fresh folder that is renamed into place when complete, and ``latest.json`` is replaced atomically after
     that, so a crash mid-write leaves the previous checkpoint as the latest.
 
@@ -186,6 +195,10 @@ class HILCheckpointCallback(HILMetricsCallback):
         model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "save_intervention_buffer"):
             model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.pkl"))
+        vec_normalize = model.get_vec_normalize_env()
+        if vec_normalize is not None:
+            # Without its running statistics a resumed run would see differently scaled observations.
+            vec_normalize.save(os.path.join(partial, "vecnormalize.pkl"))
         counters = {name: getattr(model, name) for name in RESUMED_COUNTERS if hasattr(model, name)}
         state = {"num_timesteps": model.num_timesteps, "counters": counters, "history": self.history}
         with open(os.path.join(partial, "state.json"), "w") as file:
@@ -218,6 +231,12 @@ class HILCheckpointCallback(HILMetricsCallback):
         model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "load_intervention_buffer"):
             model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.pkl"))
+        vec_normalize = model.get_vec_normalize_env()
+        statistics = os.path.join(folder, "vecnormalize.pkl")
+        if vec_normalize is not None and os.path.exists(statistics):
+            with open(statistics, "rb") as file:
+                saved = pickle.load(file)
+            vec_normalize.obs_rms, vec_normalize.ret_rms = saved.obs_rms, saved.ret_rms
         with open(os.path.join(folder, "state.json")) as file:
             state = json.load(file)
         model.num_timesteps = state["num_timesteps"]

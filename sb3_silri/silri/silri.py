@@ -1,9 +1,6 @@
 """SiLRI: State-wise Lagrangian Reinforcement learning from suboptimal Interventions, on SB3's TD3."""
 
-import io
-import pathlib
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
 from typing import Any, ClassVar, TypeVar
 
 import numpy as np
@@ -13,20 +10,12 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
 from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3 import TD3
 
-from sb3_silri.common.buffers import (
-    InterventionSplitter,
-    Samples,
-    concatenate_samples,
-    make_intervention_buffer,
-    select_env_row,
-)
-from sb3_silri.common.datasets import minari_episodes
-from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
+from sb3_silri.common.buffers import Samples
+from sb3_silri.common.interventions import InterventionMixin
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
     CnnPolicy,
@@ -144,7 +133,7 @@ def gripper_bc_loss(logits: th.Tensor, gripper_actions: th.Tensor) -> th.Tensor:
     return F.cross_entropy(logits, (gripper_actions > 0).long())
 
 
-class SiLRI(TD3):
+class SiLRI(InterventionMixin, TD3):
     """
     SiLRI (Real-world Reinforcement Learning from Suboptimal Interventions): TD3-style actor-critic whose
     actor is held close to a Gaussian model β of the human's interventions wherever the human is consistent
@@ -312,9 +301,7 @@ class SiLRI(TD3):
     def _setup_model(self) -> None:
         super()._setup_model()
         assert isinstance(self.action_space, spaces.Box)
-        self.intervention_buffer = make_intervention_buffer(
-            self.intervention_buffer_size, self.observation_space, self.action_space, self.device
-        )
+        self._setup_intervention_buffer()
         if self.action_noise is None and self.exploration_noise_std > 0:
             sigma = np.full(self.action_space.shape, self.exploration_noise_std, dtype=np.float32)
             if self.policy.discrete_gripper:
@@ -339,141 +326,12 @@ class SiLRI(TD3):
 
     # ------------------------------------------------------------------ data
 
-    def _store_transition(
-        self,
-        replay_buffer: ReplayBuffer,
-        buffer_action: np.ndarray,
-        new_obs: np.ndarray | dict[str, np.ndarray],
-        reward: np.ndarray,
-        dones: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        intervened = np.array([bool(info.get("intervened", False)) for info in infos])
-        if intervened.any():
-            assert isinstance(self.action_space, spaces.Box)
-            buffer_action = buffer_action.copy()
-            for env_index in np.flatnonzero(intervened):
-                buffer_action[env_index] = self.policy.scale_action(self._executed_human_action(infos[env_index]))
-            self.n_online_interventions += int(intervened.sum())
-            replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
+    def _on_demonstrations_added(self, n_transitions: int) -> None:
+        self._behavior_pretrain_pending = True
 
-    def _executed_human_action(self, info: dict[str, Any]) -> np.ndarray:
-        assert isinstance(self.action_space, spaces.Box)
-        if "intervene_action" not in info:
-            raise KeyError(
-                "info['intervened'] is True but info['intervene_action'] is missing: the intervention wrapper "
-                "must put the action it executed (env units) under 'intervene_action'"
-            )
-        action = np.asarray(info["intervene_action"], dtype=np.float32).reshape(-1)
-        if action.shape != self.action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(
-                f"info['intervene_action'] must be a finite action of shape {self.action_space.shape}, got {action}"
-            )
-        return np.clip(action, self.action_space.low, self.action_space.high)
-
-    def add_demonstration(
-        self,
-        observations: ObservationArray,
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        terminations: np.ndarray,
-        truncations: np.ndarray | None = None,
-    ) -> int:
-        """
-        Add one whole episode to the intervention buffer D_I (and schedule β's pre-training).
-
-        :param observations: T + 1 observations (a dict of arrays for Dict spaces), in the env's units
-        :param actions: T executed actions in the env's action units
-        :param rewards: T rewards
-        :param terminations: T termination flags
-        :param truncations: T truncation flags (all False when omitted)
-        :return: The number of transitions added
-        """
-        return self.add_demonstrations(
-            [
-                dict(
-                    observations=observations,
-                    actions=actions,
-                    rewards=rewards,
-                    terminations=terminations,
-                    truncations=truncations,
-                )
-            ]
-        )
-
-    def add_demonstrations(self, episodes: Iterable[Mapping[str, Any] | Episode]) -> int:
-        """
-        Add whole episodes to the intervention buffer D_I. Every episode is checked against the model's
-        spaces before any is added, so a bad one leaves the buffer as it was. β is pre-trained for
-        ``behavior_pretrain_steps`` at the next learner step.
-
-        :param episodes: Episodes as :class:`Episode` or mappings with the fields of :meth:`add_demonstration`
-        :return: The number of transitions added
-        """
-        assert isinstance(self.action_space, spaces.Box)
-        validated = []
-        for index, episode in enumerate(episodes):
-            fields = vars(episode) if isinstance(episode, Episode) else dict(episode)
-            try:
-                validated.append(validate_episode(self.observation_space, self.action_space, **fields))
-            except ValueError as error:
-                raise type(error)(f"episode {index}: {error}") from error
-        n_added = 0
-        for episode in validated:
-            scaled_actions = self.policy.scale_action(episode.actions)
-            for step in range(len(episode.actions)):
-                self.intervention_buffer.add(
-                    select_env_row(episode.observations, step),  # type: ignore[arg-type]
-                    select_env_row(episode.observations, step + 1),  # type: ignore[arg-type]
-                    scaled_actions[step : step + 1],
-                    episode.rewards[step : step + 1],
-                    episode.terminations[step : step + 1],
-                    [{"TimeLimit.truncated": bool(episode.truncations[step])}],
-                )
-            n_added += len(episode.actions)
-        if n_added > 0:
-            self.n_demonstration_transitions += n_added
-            self._behavior_pretrain_pending = True
-        return n_added
-
-    def add_minari_dataset(self, dataset: Any) -> int:
-        """
-        Add every episode of a Minari dataset to D_I, after checking its spaces against the model's.
-
-        :param dataset: A ``MinariDataset`` or the id of a local one
-        :return: The number of transitions added
-        """
-        assert isinstance(self.action_space, spaces.Box)
-        return self.add_demonstrations(minari_episodes(dataset, self.observation_space, self.action_space))
-
-    def save_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
-        """
-        Save the intervention buffer D_I (kept out of the model zip, like SB3 keeps the replay buffer out).
-
-        :param path: Path to the file where D_I is saved (a ``.pkl`` suffix is added when missing)
-        """
-        save_to_pkl(path, self.intervention_buffer, self.verbose)
-
-    def load_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
-        """
-        Load an intervention buffer saved by :meth:`save_intervention_buffer`. When β has never been trained,
-        its pre-training is scheduled as for demonstrations.
-
-        :param path: Path to the pickled buffer
-        """
-        buffer = load_from_pkl(path, self.verbose)
-        if not isinstance(buffer, ReplayBuffer):
-            raise TypeError(f"{path} holds a {type(buffer).__name__}, not an intervention buffer")
-        if buffer.observation_space != self.observation_space or buffer.action_space != self.action_space:
-            raise ValueError(
-                f"the intervention buffer in {path} was recorded with observation space {buffer.observation_space} "
-                f"and action space {buffer.action_space}, but the model has {self.observation_space} and "
-                f"{self.action_space}: load it into a model built for the same env"
-            )
-        buffer.device = self.device
-        self.intervention_buffer = buffer
-        if self.n_behavior_updates == 0 and buffer.size() > 0:
+    def _on_intervention_buffer_loaded(self) -> None:
+        # A D_I loaded into a never-fitted model is pre-trained on, like demonstrations.
+        if self.n_behavior_updates == 0 and self.intervention_buffer.size() > 0:
             self._behavior_pretrain_pending = True
 
     # ------------------------------------------------------------------ learning
@@ -529,14 +387,6 @@ class SiLRI(TD3):
         for _ in range(rounds_due):
             self.train_behavior(self.behavior_gradient_steps)
             self._behavior_rounds_done += 1
-
-    def _sample_learner_batch(self, batch_size: int) -> Samples:
-        parts = [
-            buffer.sample(size, env=self._vec_normalize_env)
-            for buffer, size in ((self.replay_buffer, batch_size), (self.intervention_buffer, self.intervention_batch_size))
-            if buffer is not None and buffer.size() > 0
-        ]
-        return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
 
     def _critic_step(self, data: Samples) -> float:
         discounts = data.discounts if data.discounts is not None else self.gamma
@@ -622,8 +472,7 @@ class SiLRI(TD3):
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
         self._train_behavior_on_schedule()
-        if (self.replay_buffer is None or self.replay_buffer.size() == 0) and self.intervention_buffer.size() == 0:
-            # Right after load() both buffers are empty: nothing to learn from yet.
+        if not self._has_learning_data():
             return
 
         stats: dict[str, list[float]] = defaultdict(list)

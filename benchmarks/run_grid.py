@@ -1,0 +1,197 @@
+"""The paper's comparison in simulation: methods × tasks × seeds × copilot profiles, each run through the
+rl-zoo launcher (``python -m sb3_silri.zoo train``), then the trained policy's robustness trials.
+
+One JSON per run in ``--output``: every episode's autonomous success, intervention ratio, length, env steps,
+wall-clock and λ mean (the HILMetricsCallback CSV), and the success over ``--trials`` copilot-free episodes
+with and without the object disturbance. Runs whose JSON exists are skipped, so an interrupted grid resumes
+where it stopped. ``--workers`` runs go in parallel, one torch thread each.
+
+    python benchmarks/run_grid.py --quick
+    python benchmarks/run_grid.py --tasks FetchPush FetchPickAndPlace --seeds 0 1 2 --budget 20000
+    python benchmarks/summarize_grid.py benchmarks/results/grid
+"""
+
+import argparse
+import csv
+import glob
+import json
+import os
+import pathlib
+import pickle
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+
+#: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human).
+METHODS = (
+    "silri",
+    "hil_serl",
+    "hg_dagger",
+    "conrft",
+    "silri_no_bc",
+    "silri_no_rl",
+    "silri_constant_lambda",
+    "tqc",
+)
+NO_HUMAN = frozenset({"tqc"})
+
+
+@dataclass(frozen=True)
+class Run:
+    """One cell of the grid."""
+
+    method: str
+    task: str
+    profile: str
+    seed: int
+    budget: int
+
+    @property
+    def name(self) -> str:
+        return f"{self.method}__{self.task}__{self.profile}__seed{self.seed}"
+
+
+def grid(methods: list[str], tasks: list[str], profiles: list[str], seeds: list[int], budget: int) -> list[Run]:
+    runs = []
+    for task in tasks:
+        for method in methods:
+            for profile in ["none"] if method in NO_HUMAN else profiles:
+                runs.extend(Run(method, task, profile, seed, budget) for seed in seeds)
+    return runs
+
+
+def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> list[str]:
+    if run.method in NO_HUMAN:
+        env_kwargs = ["copilot_profile:None", "reward_mode:'env'"]
+    else:
+        env_kwargs = [f"copilot_profile:'{run.profile}'", "gating:'sop'"]
+    command = [
+        sys.executable,
+        "-m",
+        "sb3_silri.zoo",
+        "train",
+        "--algo",
+        run.method,
+        "--env",
+        f"silri/{run.task}-v0",
+        "--seed",
+        str(run.seed),
+        "-n",
+        str(run.budget),
+        "--num-threads",
+        "1",
+        "--eval-freq",
+        "-1",
+        "-f",
+        str(folder / "logs"),
+        "--tensorboard-log",
+        str(folder / "tb"),
+        "--env-kwargs",
+        *env_kwargs,
+    ]
+    if run.method == "conrft" and extra_params:
+        command += ["-params", *extra_params]
+    elif run.method == "conrft":
+        # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
+        command += ["-params", f"offline_steps:{min(2_000, max(100, run.budget // 5))}"]
+    return command
+
+
+def read_episodes(folder: pathlib.Path) -> list[dict]:
+    paths = sorted(folder.glob("tb/**/hil_metrics.csv"))
+    if not paths:
+        raise FileNotFoundError(f"no hil_metrics.csv under {folder / 'tb'}")
+    with open(paths[-1], newline="") as file:
+        return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
+
+
+def robustness(run: Run, folder: pathlib.Path, trials: int) -> dict[str, float]:
+    """Success of the trained policy over ``trials`` copilot-free episodes, with and without the disturbance."""
+    import gymnasium as gym
+    import torch as th
+
+    import silri_envs  # noqa: F401
+    from sb3_silri.zoo import ALGORITHMS
+    from silri_envs.evaluation import success_rate
+
+    th.set_num_threads(1)
+    if run.method in NO_HUMAN:
+        from sb3_contrib import TQC
+
+        algorithm = TQC
+    else:
+        algorithm = ALGORITHMS[run.method]
+    model_path = next(p for p in glob.glob(str(folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
+    model = algorithm.load(model_path, device="cpu")
+    statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
+    normalize_obs = None
+    if statistics:
+        with open(statistics[0], "rb") as file:
+            vec_normalize = pickle.load(file)
+        vec_normalize.training = False
+        normalize_obs = vec_normalize.normalize_obs
+    results = {}
+    for label, disturbance in (("without_disturbance", False), ("with_disturbance", True)):
+        env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, disturbance=disturbance, copilot_seed=run.seed)
+        results[label] = success_rate(model, env, trials, seed=100_000, normalize_obs=normalize_obs)
+    return results
+
+
+def execute(run: Run, output: pathlib.Path, trials: int, extra_params: list[str]) -> str:
+    result_path = output / f"{run.name}.json"
+    if result_path.exists():
+        return f"skip {run.name} (done)"
+    folder = output / "runs" / run.name
+    command = train_command(run, folder, extra_params)
+    started = time.perf_counter()
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "train.log", "w") as log:
+        completed = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
+    if completed.returncode != 0:
+        return f"FAILED {run.name} (exit {completed.returncode}, see {folder / 'train.log'})"
+    wall_clock = time.perf_counter() - started
+    result = {
+        **asdict(run),
+        "command": " ".join(command[1:]),
+        "wall_clock_s": wall_clock,
+        "episodes": read_episodes(folder),
+        "robustness": robustness(run, folder, trials),
+        "trials": trials,
+    }
+    partial = result_path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(result))
+    os.replace(partial, result_path)
+    return f"done {run.name} in {wall_clock:.0f} s, robustness {result['robustness']}"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    parser.add_argument("--tasks", nargs="+", default=["FetchPush", "FetchPickAndPlace"])
+    parser.add_argument("--profiles", nargs="+", default=["unskilled", "skilled"])
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    parser.add_argument("--budget", type=int, default=20_000, help="env steps per run")
+    parser.add_argument("--trials", type=int, default=15, help="robustness trials per trained policy")
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--conrft-params", nargs="*", default=[], help="-params for ConRFT runs")
+    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/grid"))
+    parser.add_argument(
+        "--quick", action="store_true", help="a reduced grid (FetchReach, 3 methods, 1 seed, 400 steps) in minutes"
+    )
+    args = parser.parse_args()
+    if args.quick:
+        args.methods, args.tasks, args.profiles = ["silri", "hil_serl", "hg_dagger"], ["FetchReach"], ["unskilled"]
+        args.seeds, args.budget, args.trials = [0], 400, 3
+    runs = grid(args.methods, args.tasks, args.profiles, args.seeds, args.budget)
+    args.output.mkdir(parents=True, exist_ok=True)
+    print(f"{len(runs)} runs, {args.workers} at a time, results in {args.output}", flush=True)
+    with ThreadPoolExecutor(args.workers) as pool:
+        for message in pool.map(lambda run: execute(run, args.output, args.trials, args.conrft_params), runs):
+            print(message, flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,216 @@
+"""Summarise a grid of ``run_grid.py``: the paper's RQ1–RQ4 as a markdown table file and PNG figures.
+
+    python benchmarks/summarize_grid.py benchmarks/results/grid
+
+Success is autonomous success (no human step in the episode), smoothed over each episode and its 9
+predecessors (spec §4); "steps to 90 %" is the env-step count of the first episode whose smoothed success
+over a full window reaches 0.9, "not reached" when none does. Figures are medians over seeds with the min–max band.
+"""
+
+import argparse
+import json
+import pathlib
+import warnings
+from collections import defaultdict
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+WINDOW = 10
+TARGET = 0.9
+ABLATIONS = ("silri", "silri_no_bc", "silri_no_rl", "silri_constant_lambda")
+
+
+def smoothed(values: list[float], window: int = WINDOW) -> np.ndarray:
+    values_array = np.asarray(values, dtype=float)
+    return np.array([values_array[max(0, i - window + 1) : i + 1].mean() for i in range(len(values_array))])
+
+
+def time_to_target(result: dict) -> tuple[float | None, float | None]:
+    """:return: env steps and wall-clock seconds at which the smoothed success first reaches 90 %, or None"""
+    episodes = result["episodes"]
+    success = smoothed([row["autonomous_success"] for row in episodes])
+    # Only full windows count: one lucky first episode is not 90 %.
+    reached = np.flatnonzero(success >= TARGET)
+    reached = reached[reached >= WINDOW - 1]
+    if len(reached) == 0:
+        return None, None
+    row = episodes[int(reached[0])]
+    return row["env_steps"], row["wall_clock_s"]
+
+
+def final(result: dict, key: str) -> float:
+    return float(np.mean([row[key] for row in result["episodes"][-WINDOW:]]))
+
+
+def spread(values: list[float], digits: int = 2) -> str:
+    if not values:
+        return "–"
+    return f"{np.median(values):.{digits}f} [{min(values):.{digits}f}, {max(values):.{digits}f}]"
+
+
+def reached_cell(values: list[float | None], digits: int = 0) -> str:
+    hits = [value for value in values if value is not None]
+    if not hits:
+        return f"not reached (0/{len(values)})"
+    note = "" if len(hits) == len(values) else f", reached {len(hits)}/{len(values)}"
+    return f"{spread(hits, digits)}{note}"
+
+
+def load(folder: pathlib.Path) -> list[dict]:
+    return [json.loads(path.read_text()) for path in sorted(folder.glob("*.json"))]
+
+
+def group(results: list[dict]) -> dict[tuple[str, str, str], list[dict]]:
+    groups: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    for result in results:
+        groups[(result["task"], result["method"], result["profile"])].append(result)
+    return groups
+
+
+def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
+    lines = [
+        f"### RQ1: time to 90 % autonomous success ({profile} human; pure RL has none)",
+        "",
+        "| task | method | seeds | env steps to 90 % | wall-clock to 90 % (s) | final success "
+        "| final intervention ratio | final episode length |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (task, method, run_profile), runs in sorted(groups.items()):
+        if run_profile not in (profile, "none"):
+            continue
+        times = [time_to_target(run) for run in runs]
+        lines.append(
+            f"| {task} | {method} | {len(runs)} | {reached_cell([t[0] for t in times])} | "
+            f"{reached_cell([t[1] for t in times])} | {spread([final(r, 'autonomous_success') for r in runs])} | "
+            f"{spread([final(r, 'intervention_ratio') for r in runs])} | "
+            f"{spread([final(r, 'episode_length') for r in runs], 1)} |"
+        )
+    return lines
+
+
+def headline(groups: dict, profile: str = "unskilled") -> list[str]:
+    lines = ["### Headline: SiLRI's median env steps to 90 % divided by HIL-SERL's", ""]
+    for task in sorted({key[0] for key in groups}):
+        silri = [time_to_target(r)[0] for r in groups.get((task, "silri", profile), [])]
+        hil_serl = [time_to_target(r)[0] for r in groups.get((task, "hil_serl", profile), [])]
+        if not silri or not hil_serl:
+            continue
+        if any(value is None for value in silri + hil_serl):
+            lines.append(
+                f"- {task}: not defined, a seed did not reach 90 % "
+                f"(SiLRI {reached_cell(silri)}; HIL-SERL {reached_cell(hil_serl)})"
+            )
+            continue
+        ratio = np.median(silri) / np.median(hil_serl)
+        lines.append(
+            f"- {task}: **{ratio:.2f}** (SiLRI {spread(silri, 0)}, HIL-SERL {spread(hil_serl, 0)} env steps, "
+            "median [min, max] over seeds)"
+        )
+    return [*lines, ""]
+
+
+def rq2_table(groups: dict) -> list[str]:
+    lines = [
+        "### RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
+        "",
+        "| task | method | profile | success without disturbance | success with disturbance |",
+        "|---|---|---|---|---|",
+    ]
+    for (task, method, profile), runs in sorted(groups.items()):
+        lines.append(
+            f"| {task} | {method} | {profile} | {spread([r['robustness']['without_disturbance'] for r in runs])} | "
+            f"{spread([r['robustness']['with_disturbance'] for r in runs])} |"
+        )
+    return lines
+
+
+def rq4_table(groups: dict) -> list[str]:
+    lines = [
+        "### RQ4: skilled vs unskilled human",
+        "",
+        "| task | method | profile | env steps to 90 % | final success | final intervention ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (task, method, profile), runs in sorted(groups.items()):
+        if method not in ("silri", "hg_dagger") or profile == "none":
+            continue
+        lines.append(
+            f"| {task} | {method} | {profile} | {reached_cell([time_to_target(r)[0] for r in runs])} | "
+            f"{spread([final(r, 'autonomous_success') for r in runs])} | "
+            f"{spread([final(r, 'intervention_ratio') for r in runs])} |"
+        )
+    return lines
+
+
+def curve(runs: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
+    """Each run's smoothed ``key`` against env steps, interpolated onto ``grid``: (runs, len(grid))."""
+    curves = []
+    for run in runs:
+        steps = np.array([row["env_steps"] for row in run["episodes"]])
+        curves.append(np.interp(grid, steps, smoothed([row[key] for row in run["episodes"]]), left=np.nan))
+    return np.array(curves)
+
+
+def figure(groups: dict, task: str, selection: list[tuple[str, str]], path: pathlib.Path, title: str) -> None:
+    keys = (("autonomous_success", "autonomous success"), ("intervention_ratio", "intervention ratio"))
+    fig, axes = plt.subplots(1, len(keys), figsize=(11, 4))
+    budget = max(run["budget"] for runs in groups.values() for run in runs)
+    grid = np.linspace(0, budget, 200)
+    for method, profile in selection:
+        runs = groups.get((task, method, profile))
+        if not runs:
+            continue
+        for axis, (key, label) in zip(axes, keys, strict=True):
+            values = curve(runs, key, grid)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # before a run's first episode: NaN columns
+                median, low, high = (np.nanmedian(values, 0), np.nanmin(values, 0), np.nanmax(values, 0))
+            axis.plot(grid, median, label=f"{method} ({profile}, {len(runs)} seeds)")
+            axis.fill_between(grid, low, high, alpha=0.15)
+            axis.set_xlabel("env steps")
+            axis.set_ylabel(f"{label} ({WINDOW}-episode mean)")
+            axis.set_ylim(-0.02, 1.02)
+            axis.grid(alpha=0.3)
+    axes[0].axhline(TARGET, color="grey", linestyle=":", linewidth=1)
+    axes[0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=pathlib.Path)
+    parser.add_argument("--output", type=pathlib.Path, default=None, help="where summary.md and the PNGs go")
+    args = parser.parse_args()
+    output = args.output or args.folder
+    output.mkdir(parents=True, exist_ok=True)
+    results = load(args.folder)
+    if not results:
+        raise SystemExit(f"no run results (*.json) in {args.folder}: run benchmarks/run_grid.py first")
+    groups = group(results)
+    lines = [*headline(groups), *rq1_table(groups), "", *rq2_table(groups), "", *rq4_table(groups), ""]
+    figures = []
+    for task in sorted({key[0] for key in groups}):
+        methods = sorted({(m, p) for (t, m, p) in groups if t == task and p in ("unskilled", "none")})
+        for name, selection, title in (
+            ("rq1", [mp for mp in methods if mp[0] not in ABLATIONS[1:]], f"RQ1 {task}: methods"),
+            ("rq3", [(m, "unskilled") for m in ABLATIONS], f"RQ3 {task}: SiLRI ablations"),
+            ("rq4", [(m, p) for m in ("silri", "hg_dagger") for p in ("skilled", "unskilled")], f"RQ4 {task}: human skill"),
+        ):
+            path = output / f"{name}_{task}.png"
+            figure(groups, task, selection, path, title)
+            figures.append(path)
+    lines += [f"![{path.stem}]({path.name})" for path in figures]
+    text = "\n".join(lines) + "\n"
+    (output / "summary.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,219 @@
+"""The intervention buffer D_I, shared by every algorithm of this package (SiLRI, HG-DAgger, HIL-SERL, ConRFT).
+
+The mixin goes before the SB3 algorithm in the bases (``class SiLRI(InterventionMixin, TD3)``): it stores the
+human's executed action in place of the policy's, routes the intervened rows to D_I as well as D_R, fills
+D_I with demonstrations, and draws the symmetric D_R + D_I learner batch.
+"""
+
+import io
+import pathlib
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+
+from sb3_silri.common.buffers import (
+    InterventionSplitter,
+    Samples,
+    concatenate_samples,
+    make_intervention_buffer,
+    select_env_row,
+)
+from sb3_silri.common.datasets import minari_episodes
+from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
+
+#: Keys of the info contract between the intervention wrapper and the algorithms (spec §2).
+INTERVENED = "intervened"
+INTERVENE_ACTION = "intervene_action"
+
+
+class InterventionMixin:
+    """
+    D_I and everything that fills or samples it. The host class is an SB3 off-policy algorithm that sets
+    ``intervention_buffer_size`` and ``intervention_batch_size`` before ``_setup_model``.
+    """
+
+    intervention_buffer: ReplayBuffer
+    intervention_buffer_size: int
+    intervention_batch_size: int
+    n_online_interventions: int = 0
+    n_demonstration_transitions: int = 0
+
+    def _setup_intervention_buffer(self) -> None:
+        assert isinstance(self.action_space, spaces.Box)  # type: ignore[attr-defined]
+        self.intervention_buffer = make_intervention_buffer(
+            self.intervention_buffer_size,
+            self.observation_space,  # type: ignore[attr-defined]
+            self.action_space,  # type: ignore[attr-defined]
+            self.device,  # type: ignore[attr-defined]
+        )
+
+    def _on_demonstrations_added(self, n_transitions: int) -> None:
+        """Called after demonstrations (or a loaded D_I) entered the buffer; SiLRI schedules β's pre-training."""
+
+    # ------------------------------------------------------------------ online transitions
+
+    def _store_transition(
+        self,
+        replay_buffer: ReplayBuffer,
+        buffer_action: np.ndarray,
+        new_obs: np.ndarray | dict[str, np.ndarray],
+        reward: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        intervened = np.array([bool(info.get(INTERVENED, False)) for info in infos])
+        if intervened.any():
+            buffer_action = buffer_action.copy()
+            for env_index in np.flatnonzero(intervened):
+                human_action = self._executed_human_action(infos[env_index])
+                buffer_action[env_index] = self.policy.scale_action(human_action)  # type: ignore[attr-defined]
+            self.n_online_interventions += int(intervened.sum())
+            replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
+        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
+
+    def _executed_human_action(self, info: dict[str, Any]) -> np.ndarray:
+        action_space = self.action_space  # type: ignore[attr-defined]
+        if INTERVENE_ACTION not in info:
+            raise KeyError(
+                f"info[{INTERVENED!r}] is True but info[{INTERVENE_ACTION!r}] is missing: the intervention wrapper "
+                f"must put the action it executed (env units) under {INTERVENE_ACTION!r}"
+            )
+        action = np.asarray(info[INTERVENE_ACTION], dtype=np.float32).reshape(-1)
+        if action.shape != action_space.shape or not np.all(np.isfinite(action)):
+            raise ValueError(f"info[{INTERVENE_ACTION!r}] must be a finite action of shape {action_space.shape}, got {action}")
+        return np.clip(action, action_space.low, action_space.high)
+
+    # ------------------------------------------------------------------ demonstrations
+
+    def add_demonstration(
+        self,
+        observations: ObservationArray,
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        terminations: np.ndarray,
+        truncations: np.ndarray | None = None,
+    ) -> int:
+        """
+        Add one whole episode to the intervention buffer D_I.
+
+        :param observations: T + 1 observations (a dict of arrays for Dict spaces), in the env's units
+        :param actions: T executed actions in the env's action units
+        :param rewards: T rewards
+        :param terminations: T termination flags
+        :param truncations: T truncation flags (all False when omitted)
+        :return: The number of transitions added
+        """
+        episode = dict(
+            observations=observations, actions=actions, rewards=rewards, terminations=terminations, truncations=truncations
+        )
+        return self.add_demonstrations([episode])
+
+    def add_demonstrations(self, episodes: Iterable[Mapping[str, Any] | Episode]) -> int:
+        """
+        Add whole episodes to the intervention buffer D_I. Every episode is checked against the model's
+        spaces before any is added, so a bad one leaves the buffer as it was.
+
+        :param episodes: Episodes as :class:`Episode` or mappings with the fields of :meth:`add_demonstration`
+        :return: The number of transitions added
+        """
+        validated = []
+        for index, episode in enumerate(episodes):
+            fields = vars(episode) if isinstance(episode, Episode) else dict(episode)
+            try:
+                validated.append(
+                    validate_episode(self.observation_space, self.action_space, **fields)  # type: ignore[attr-defined]
+                )
+            except ValueError as error:
+                raise type(error)(f"episode {index}: {error}") from error
+        n_added = sum(self._add_episode(episode) for episode in validated)
+        if n_added > 0:
+            self.n_demonstration_transitions += n_added
+            self._on_demonstrations_added(n_added)
+        return n_added
+
+    def _add_episode(self, episode: Episode) -> int:
+        """
+        :param episode: A validated episode
+        :return: The number of transitions written to D_I
+        """
+        scaled_actions = self.policy.scale_action(episode.actions)  # type: ignore[attr-defined]
+        for step in range(len(episode.actions)):
+            self.intervention_buffer.add(
+                select_env_row(episode.observations, step),  # type: ignore[arg-type]
+                select_env_row(episode.observations, step + 1),  # type: ignore[arg-type]
+                scaled_actions[step : step + 1],
+                episode.rewards[step : step + 1],
+                episode.terminations[step : step + 1],
+                [{"TimeLimit.truncated": bool(episode.truncations[step])}],
+            )
+        return len(episode.actions)
+
+    def add_minari_dataset(self, dataset: Any) -> int:
+        """
+        Add every episode of a Minari dataset to D_I, after checking its spaces against the model's.
+
+        :param dataset: A ``MinariDataset`` or the id of a local one
+        :return: The number of transitions added
+        """
+        return self.add_demonstrations(
+            minari_episodes(dataset, self.observation_space, self.action_space)  # type: ignore[attr-defined]
+        )
+
+    def save_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """
+        Save the intervention buffer D_I (kept out of the model zip, like SB3 keeps the replay buffer out).
+
+        :param path: Path to the file where D_I is saved (a ``.pkl`` suffix is added when missing)
+        """
+        save_to_pkl(path, self.intervention_buffer, self.verbose)  # type: ignore[attr-defined]
+
+    def load_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+        """
+        Load an intervention buffer saved by :meth:`save_intervention_buffer`.
+
+        :param path: Path to the pickled buffer
+        """
+        buffer = load_from_pkl(path, self.verbose)  # type: ignore[attr-defined]
+        if not isinstance(buffer, ReplayBuffer):
+            raise TypeError(f"{path} holds a {type(buffer).__name__}, not an intervention buffer")
+        observation_space, action_space = self.observation_space, self.action_space  # type: ignore[attr-defined]
+        if buffer.observation_space != observation_space or buffer.action_space != action_space:
+            raise ValueError(
+                f"the intervention buffer in {path} was recorded with observation space {buffer.observation_space} "
+                f"and action space {buffer.action_space}, but the model has {observation_space} and "
+                f"{action_space}: load it into a model built for the same env"
+            )
+        buffer.device = self.device  # type: ignore[attr-defined]
+        self.intervention_buffer = buffer
+        self._on_intervention_buffer_loaded()
+
+    def _on_intervention_buffer_loaded(self) -> None:
+        """Called after :meth:`load_intervention_buffer` replaced D_I."""
+
+    # ------------------------------------------------------------------ sampling
+
+    def _sample_learner_batch(self, batch_size: int) -> Samples:
+        """
+        The symmetric batch: ``batch_size`` transitions of D_R followed by ``intervention_batch_size`` of D_I
+        (either side alone while the other is empty).
+
+        :param batch_size: How many transitions to draw from D_R
+        :return: The concatenated samples
+        """
+        vec_normalize_env = self._vec_normalize_env  # type: ignore[attr-defined]
+        replay_buffer = self.replay_buffer  # type: ignore[attr-defined]
+        parts = [
+            buffer.sample(size, env=vec_normalize_env)
+            for buffer, size in ((replay_buffer, batch_size), (self.intervention_buffer, self.intervention_batch_size))
+            if buffer is not None and buffer.size() > 0
+        ]
+        return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)  # type: ignore[attr-defined]
+
+    def _has_learning_data(self) -> bool:
+        """Right after ``load()`` both buffers are empty: nothing to learn from yet."""
+        replay_buffer = self.replay_buffer  # type: ignore[attr-defined]
+        return (replay_buffer is not None and replay_buffer.size() > 0) or self.intervention_buffer.size() > 0

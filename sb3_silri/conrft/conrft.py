@@ -1,0 +1,275 @@
+"""ConRFT (Chen et al., 2025), state-based and without the VLA: offline Cal-QL + behavior cloning on the
+demonstrations, then online TD learning with a BC + Q actor over the mixed D_R + D_I batch."""
+
+from collections import defaultdict
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import torch as th
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.utils import polyak_update
+
+from sb3_silri.common.buffers import Samples
+from sb3_silri.common.demonstrations import Episode
+from sb3_silri.silri.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_silri.silri.silri import SiLRI, td_loss
+
+SelfConRFT = TypeVar("SelfConRFT", bound="ConRFT")
+
+
+def monte_carlo_returns(rewards: np.ndarray, terminations: np.ndarray, gamma: float) -> np.ndarray:
+    """
+    Discounted return-to-go of every step of one episode, ``G_t = r_t + γ(1 − d_t)·G_{t+1}``, ``G_T = 0``:
+    Cal-QL's lower bound on the value of the data-collecting policy (a truncated episode's tail counts as 0).
+
+    :param rewards: T rewards
+    :param terminations: T termination flags
+    :param gamma: Discount factor
+    :return: T returns
+    """
+    returns = np.zeros(len(rewards), dtype=np.float32)
+    running = 0.0
+    for step in reversed(range(len(rewards))):
+        running = float(rewards[step]) + gamma * (1.0 - float(terminations[step])) * running
+        returns[step] = running
+    return returns
+
+
+def calibrated_cql_penalty(
+    q_data: th.Tensor, q_random: th.Tensor, q_policy: th.Tensor, mc_returns: th.Tensor, alpha: float
+) -> th.Tensor:
+    """
+    Cal-QL's conservative penalty for one critic (Nakamoto et al., 2023):
+    ``α·mean_s[logsumexp_j Q(s, a_j) − Q(s, a_data)]`` over uniformly random and policy actions a_j, where the
+    policy actions' values are first raised to the Monte-Carlo return, ``max(Q(s, π(s)), G(s))``, so that
+    Q is pushed down only as far as the data's own returns (that calibration is what makes online
+    fine-tuning start without the dip of plain CQL).
+
+    :param q_data: Q(s, a) of the dataset actions, shape (batch, 1)
+    :param q_random: Q(s, a) of uniformly random actions, shape (batch, n)
+    :param q_policy: Q(s, a) of (noisy) policy actions, shape (batch, m)
+    :param mc_returns: G(s), shape (batch, 1); −inf where unknown (no calibration)
+    :param alpha: CQL weight α
+    :return: The scalar penalty
+    """
+    calibrated = th.maximum(q_policy, mc_returns.expand_as(q_policy))
+    pushed_down = th.logsumexp(th.cat([q_random, calibrated], dim=1), dim=1, keepdim=True)
+    return alpha * (pushed_down - q_data).mean()
+
+
+def bc_q_actor_loss(
+    q_values: th.Tensor, actions: th.Tensor, batch_actions: th.Tensor, bc_weight: float, q_weight: float
+) -> th.Tensor:
+    """
+    ConRFT's actor loss: ``bc_weight·mean‖π(s) − a‖² + q_weight·mean(−Q(s, π(s)))`` over the whole batch,
+    online and intervention transitions alike (ConRFT has no state-wise weighting, unlike SiLRI's λ(s)).
+
+    :param q_values: Q(s, π(s)), the minimum over the twin critics, shape (batch, 1)
+    :param actions: π(s) over the continuous action dimensions, shape (batch, n)
+    :param batch_actions: The batch's stored actions, shape (batch, n)
+    :param bc_weight: Weight of the behavior-cloning term
+    :param q_weight: Weight of the Q term
+    :return: The scalar loss
+    """
+    bc = ((actions - batch_actions) ** 2).sum(dim=1).mean()
+    return bc_weight * bc + q_weight * (-q_values).mean()
+
+
+class ConRFT(SiLRI):
+    """
+    ConRFT on SiLRI's networks and buffers, state-based. Stage 1 (offline, once, at the first learner step
+    after demonstrations arrive): ``offline_steps`` of Cal-QL critic learning and pure behavior cloning of the
+    actor on D_I. Stage 2 (online, with the human in the loop): TD learning on the D_R + D_I batch and the
+    actor loss ``bc_weight·BC + q_weight·(−Q)`` over that batch.
+
+    Simplified from the paper, because the paper's parts do not exist here: no VLA backbone (an MLP or CNN
+    actor), and the consistency-policy head is replaced by SiLRI's deterministic tanh actor with Gaussian
+    exploration, so the consistency loss becomes the squared-error BC loss; Cal-QL's CQL term is the
+    logsumexp over random and policy actions without importance weights. β and λ exist in the policy (the
+    architectures are shared) but are not trained.
+
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy)
+    :param env: The environment to learn from
+    :param offline_steps: Stage-1 learner steps on the demonstrations
+    :param cql_alpha: α of the Cal-QL penalty (stage 1)
+    :param cql_n_actions: Random and policy actions per state in the penalty (each)
+    :param offline_bc_weight: BC weight of the actor in stage 1
+    :param offline_q_weight: Q weight of the actor in stage 1
+    :param bc_weight: BC weight of the actor online (the SiLRI paper runs ConRFT with 0.5)
+    :param q_weight: Q weight of the actor online
+    :param kwargs: Every other argument of :class:`SiLRI`
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+
+    def __init__(
+        self,
+        policy: str | type[BasePolicy],
+        env: Any,
+        offline_steps: int = 2_000,
+        cql_alpha: float = 0.1,
+        cql_n_actions: int = 10,
+        offline_bc_weight: float = 1.0,
+        offline_q_weight: float = 0.0,
+        bc_weight: float = 0.5,
+        q_weight: float = 1.0,
+        **kwargs: Any,
+    ):
+        if offline_steps < 0 or cql_n_actions < 1 or cql_alpha < 0:
+            raise ValueError(
+                f"need offline_steps >= 0, cql_n_actions >= 1 and cql_alpha >= 0, got {offline_steps}, "
+                f"{cql_n_actions} and {cql_alpha}"
+            )
+        self.offline_steps = offline_steps
+        self.cql_alpha = cql_alpha
+        self.cql_n_actions = cql_n_actions
+        self.offline_bc_weight = offline_bc_weight
+        self.offline_q_weight = offline_q_weight
+        self.bc_weight = bc_weight
+        self.q_weight = q_weight
+        self._offline_done = False
+        super().__init__(policy, env, **kwargs)
+
+    def _setup_model(self) -> None:
+        super()._setup_model()
+        # Cal-QL's lower bound for each row of D_I; −inf for online interventions, whose return is unknown.
+        self.mc_returns = np.full(self.intervention_buffer_size, -np.inf, dtype=np.float32)
+
+    # ------------------------------------------------------------------ data
+
+    def _add_episode(self, episode: Episode) -> int:
+        start = self.intervention_buffer.pos
+        n_added = super()._add_episode(episode)
+        rows = (start + np.arange(n_added)) % self.intervention_buffer_size
+        self.mc_returns[rows] = monte_carlo_returns(episode.rewards, episode.terminations, self.gamma)
+        return n_added
+
+    def _store_transition(self, replay_buffer: ReplayBuffer, buffer_action: np.ndarray, *args: Any) -> None:
+        start = self.intervention_buffer.pos
+        before = self.n_online_interventions
+        super()._store_transition(replay_buffer, buffer_action, *args)
+        n_new = self.n_online_interventions - before
+        self.mc_returns[(start + np.arange(n_new)) % self.intervention_buffer_size] = -np.inf
+
+    def _sample_demonstrations(self) -> tuple[Samples, th.Tensor]:
+        indices = np.random.randint(0, self.intervention_buffer.size(), size=self.intervention_batch_size)
+        data = self.intervention_buffer._get_samples(indices, env=self._vec_normalize_env)
+        return data, th.as_tensor(self.mc_returns[indices], device=self.device).reshape(-1, 1)
+
+    # ------------------------------------------------------------------ learning
+
+    def _noisy_policy_actions(self, obs: Any, n: int) -> th.Tensor:
+        """n noisy policy actions per state, shape (batch * n, action dim), repeated state-major."""
+        with th.no_grad():
+            actions = self.actor(obs).repeat_interleave(n, dim=0)
+            actions = (actions + th.randn_like(actions) * self.exploration_noise_std * 2).clamp(-1.0, 1.0)
+        return actions
+
+    def _repeat(self, obs: Any, n: int) -> Any:
+        if isinstance(obs, dict):
+            return {key: value.repeat_interleave(n, dim=0) for key, value in obs.items()}
+        return obs.repeat_interleave(n, dim=0)
+
+    def _calql_critic_step(self, data: Samples, mc_returns: th.Tensor) -> dict[str, float]:
+        batch, n = data.actions.shape[0], self.cql_n_actions
+        with th.no_grad():
+            noise = th.randn_like(data.actions) * self.target_policy_noise
+            next_actions = self.policy.with_gripper_command(
+                self.actor_target(data.next_observations) + noise, data.next_observations
+            )
+            next_q_values = self.critic_target(data.next_observations, next_actions)
+        q_data = self.critic(data.observations, data.actions)
+        loss = td_loss(q_data, next_q_values, data.rewards, data.dones, self.gamma)
+        repeated = self._repeat(data.observations, n)
+        random_actions = th.empty((batch * n, data.actions.shape[1]), device=self.device).uniform_(-1.0, 1.0)
+        q_random = self.critic(repeated, random_actions)
+        q_policy = self.critic(repeated, self._noisy_policy_actions(data.observations, n))
+        penalty = sum(
+            calibrated_cql_penalty(q_k, q_r.reshape(batch, n), q_p.reshape(batch, n), mc_returns, self.cql_alpha)
+            for q_k, q_r, q_p in zip(q_data, q_random, q_policy, strict=True)
+        )
+        total = loss + penalty
+        self.critic.optimizer.zero_grad()
+        total.backward()
+        self.critic.optimizer.step()
+        return {"critic_loss": loss.item(), "cql_penalty": penalty.item()}
+
+    def _bc_q_actor_step(self, data: Samples, bc_weight: float, q_weight: float) -> dict[str, float]:
+        n_continuous = self.policy.n_continuous_actions
+        actions = self.actor(data.observations)
+        q_input = self.policy.with_gripper_command(actions, data.observations)
+        q_values = th.min(th.cat(self.critic(data.observations, q_input), dim=1), dim=1, keepdim=True).values
+        loss = bc_q_actor_loss(q_values, actions[:, :n_continuous], data.actions[:, :n_continuous], bc_weight, q_weight)
+        self.actor.optimizer.zero_grad()
+        loss.backward()
+        self.actor.optimizer.step()
+        if self.gripper is not None:
+            self._gripper_step(data)
+        return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
+
+    def _update_targets(self) -> None:
+        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+        polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+
+    def pretrain_offline(self, gradient_steps: int) -> None:
+        """
+        Stage 1: Cal-QL critic and BC(+Q) actor on D_I alone.
+
+        :param gradient_steps: Number of learner steps
+        """
+        stats: dict[str, list[float]] = defaultdict(list)
+        for _ in range(gradient_steps):
+            data, mc_returns = self._sample_demonstrations()
+            for key, value in self._calql_critic_step(data, mc_returns).items():
+                stats[key].append(value)
+            for key, value in self._bc_q_actor_step(data, self.offline_bc_weight, self.offline_q_weight).items():
+                stats[key].append(value)
+            self._update_targets()
+        for key, values in stats.items():
+            self.logger.record(f"offline/{key}", float(np.mean(values)))
+
+    def train(self, gradient_steps: int, batch_size: int = 128) -> None:
+        self.policy.set_training_mode(True)
+        self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
+        if not self._offline_done and self.intervention_buffer.size() > 0:
+            self.pretrain_offline(self.offline_steps)
+            self._offline_done = True
+        if not self._has_learning_data():
+            return
+        stats: dict[str, list[float]] = defaultdict(list)
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            for _ in range(self.critic_updates_per_step):
+                data = self._sample_learner_batch(batch_size)
+                stats["critic_loss"].append(self._critic_step(data))
+            for key, value in self._bc_q_actor_step(data, self.bc_weight, self.q_weight).items():
+                stats[key].append(value)
+            self._update_targets()
+        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+        for key, values in stats.items():
+            self.logger.record(f"train/{key}", float(np.mean(values)))
+        self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
+
+    def learn(
+        self: SelfConRFT,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str = "ConRFT",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfConRFT:
+        return super().learn(
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )

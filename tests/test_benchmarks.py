@@ -1,0 +1,67 @@
+"""The benchmark runner and summariser: the steps-to-90 % rule by hand, and the --quick grid end to end."""
+
+import json
+import os
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+import summarize_grid  # noqa: E402
+
+
+def episodes(successes: list[int], steps_per_episode: int = 10) -> list[dict]:
+    return [
+        dict(
+            env_steps=(i + 1) * steps_per_episode,
+            wall_clock_s=float(i + 1),
+            autonomous_success=float(s),
+            intervention_ratio=0.0,
+            episode_length=steps_per_episode,
+        )
+        for i, s in enumerate(successes)
+    ]
+
+
+def test_steps_to_90_percent_needs_a_full_window():
+    # The partial windows of episodes 1-9 are at 100 %, but the first full window (episode 10) is the first
+    # that counts: 9 of 10.
+    result = {"episodes": episodes([1] * 9 + [0] + [1] * 5)}
+    assert summarize_grid.time_to_target(result) == (100, 10.0)
+    assert summarize_grid.time_to_target({"episodes": episodes([1, 0] * 10)}) == (None, None)
+
+
+def test_headline_ratio_and_not_reached():
+    runs = {
+        ("FetchPush", "silri", "unskilled"): [{"episodes": episodes([0] * 5 + [1] * 10)}],
+        ("FetchPush", "hil_serl", "unskilled"): [{"episodes": episodes([0] * 15 + [1] * 10)}],
+        ("FetchReach", "silri", "unskilled"): [{"episodes": episodes([0] * 20)}],
+        ("FetchReach", "hil_serl", "unskilled"): [{"episodes": episodes([1] * 20)}],
+    }
+    lines = "\n".join(summarize_grid.headline(runs))
+    # SiLRI reaches 90 % at episode 14 (140 steps), HIL-SERL at 24 (240 steps).
+    assert "FetchPush: **0.58**" in lines and "FetchReach: not defined" in lines
+
+
+@pytest.mark.slow
+def test_quick_grid_runs_resumes_and_summarises(tmp_path):
+    output = tmp_path / "grid"
+    env = dict(os.environ, MUJOCO_GL="egl")
+    command = [sys.executable, str(ROOT / "benchmarks" / "run_grid.py"), "--quick", "--output", str(output)]
+    subprocess.run(command, check=True, env=env, timeout=900)
+    results = sorted(path.name for path in output.glob("*.json"))
+    assert results == [f"{m}__FetchReach__unskilled__seed0.json" for m in ("hg_dagger", "hil_serl", "silri")]
+    for path in output.glob("*.json"):
+        result = json.loads(path.read_text())
+        assert result["episodes"][-1]["env_steps"] >= 400 - 50
+        assert set(result["robustness"]) == {"without_disturbance", "with_disturbance"}
+    again = subprocess.run(command, check=True, env=env, capture_output=True, text=True, timeout=300)
+    assert again.stdout.count("skip ") == 3
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "summarize_grid.py"), str(output)], check=True, timeout=300)
+    summary = (output / "summary.md").read_text()
+    assert "| FetchReach | silri | 1 |" in summary and "### RQ2" in summary
+    assert all((output / f"{name}_FetchReach.png").stat().st_size > 10_000 for name in ("rq1", "rq3", "rq4"))

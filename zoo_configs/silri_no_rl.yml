@@ -1,0 +1,69 @@
+# Ablation "SiLRI w/o RL": the actor imitates β alone (rl_term: False); everything else is silri.yml.
+# Every config of this package shares the paper's settings where the paper says the methods share them
+# ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
+# [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
+# demonstrations recorded from the same simulated human that then intervenes (unskilled, Intervention SOP).
+# Observations are normalised (VecNormalize, running mean/std of the state keys): Fetch positions are
+# ~1.3 m with differences of centimetres; without it SiLRI reached 10-23 % on FetchReach at 6k steps
+# instead of 83 % (benchmarks/results/normalization.json). Evaluation envs run without a copilot (the
+# launcher adds --eval-env-kwargs copilot_profile:None). Keys that are not SB3's go to the constructor.
+
+default: &silri-no-rl-state
+  policy: MultiInputPolicy
+  n_timesteps: !!float 2e4
+  learning_rate: !!float 3e-4
+  buffer_size: 1000000
+  learning_starts: 0
+  batch_size: 128
+  intervention_batch_size: 128
+  intervention_buffer_size: 200000
+  gamma: 0.97
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  tau: 0.005
+  kappa: auto
+  constraint_relaxation: 0.1
+  behavior_pretrain_steps: 500
+  behavior_update_interval: 50
+  behavior_gradient_steps: 50
+  exploration_noise_std: 0.05
+  target_policy_noise: 0.05
+  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4)"
+  rl_term: False
+  env_kwargs:
+    copilot_profile: unskilled
+    gating: sop
+  callback:
+    - sb3_silri.common.callbacks.HILMetricsCallback
+    - silri_envs.callbacks.InitialDemonstrations:
+        n_episodes: 20
+
+silri/FetchReach-v0:
+  <<: *silri-no-rl-state
+  n_timesteps: !!float 1e4
+
+silri/FetchPush-v0:
+  <<: *silri-no-rl-state
+  n_timesteps: !!float 2e5
+
+silri/FetchPickAndPlace-v0:
+  <<: *silri-no-rl-state
+  n_timesteps: !!float 3e5
+
+silri/FetchReachImage-v0: &silri-no-rl-image
+  <<: *silri-no-rl-state
+  n_timesteps: !!float 1e4
+  buffer_size: 100000
+  intervention_buffer_size: 50000
+  normalize: "{'norm_obs': True, 'norm_reward': False, 'norm_obs_keys': ['observation', 'achieved_goal', 'desired_goal']}"
+  env_kwargs:
+    copilot_profile: unskilled
+    gating: sop
+    image_size: 84
+
+silri/FetchPushImage-v0:
+  <<: *silri-no-rl-image
+  n_timesteps: !!float 2e5
+
+silri/FetchPickAndPlaceImage-v0:
+  <<: *silri-no-rl-image
+  n_timesteps: !!float 3e5
