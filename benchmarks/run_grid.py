@@ -117,14 +117,14 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> dict[str, float]:
     from silri_envs.evaluation import success_rate
 
     th.set_num_threads(1)
+    model_path = next(p for p in glob.glob(str(folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
     if run.method in NO_HUMAN:
         from sb3_contrib import TQC
 
-        algorithm = TQC
+        # A HER model loads only with an env to relabel goals with.
+        model = TQC.load(model_path, env=gym.make(f"silri/{run.task}-v0", copilot_profile=None, reward_mode="env"))
     else:
-        algorithm = ALGORITHMS[run.method]
-    model_path = next(p for p in glob.glob(str(folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
-    model = algorithm.load(model_path, device="cpu")
+        model = ALGORITHMS[run.method].load(model_path, device="cpu")
     statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
     normalize_obs = None
     if statistics:

@@ -21,6 +21,7 @@ RESUMED_COUNTERS = (
     "n_behavior_updates",
     "_behavior_rounds_done",
     "_offline_done",
+    "delivered_chunks",
     "_behavior_pretrain_pending",
 )
 CSV_FIELDS = (

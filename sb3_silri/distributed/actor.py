@@ -1,0 +1,248 @@
+"""The actor side: steps the robot at a fixed control rate with the latest policy and the human copilot, and
+streams what happened to the learner."""
+
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+from sb3_silri.distributed.chunks import TransitionChunk
+
+
+class LearnerUnavailable(Exception):
+    """The learner did not answer: it died, is restarting, or the network is down."""
+
+
+class LearnerLink:
+    """
+    How the actor talks to the learner; :class:`~sb3_silri.distributed.ray_backend.RayLearnerLink` is the
+    Ray implementation. Every call raises :class:`LearnerUnavailable` when the learner does not answer.
+    """
+
+    def insert(self, chunk: TransitionChunk) -> bool:
+        raise NotImplementedError
+
+    def confirmed(self, actor_id: str) -> int:
+        raise NotImplementedError
+
+    def get_parameters(self, known_version: int) -> tuple[int, dict[str, np.ndarray] | None]:
+        raise NotImplementedError
+
+    def request_checkpoint(self) -> None:
+        raise NotImplementedError
+
+    def reconnect(self) -> None:
+        raise NotImplementedError
+
+
+def exploration_action(model: Any, obs: Any) -> np.ndarray:
+    """
+    The action the algorithm would explore with: deterministic action plus its action noise (TD3-style
+    algorithms), or a sample of the stochastic policy (SAC-style).
+
+    :param model: An SB3 off-policy model (only its policy and action noise are used)
+    :param obs: One observation
+    :return: An action in env units
+    """
+    noise = getattr(model, "action_noise", None)
+    if noise is None:
+        action, _ = model.predict(obs, deterministic=False)
+        return action
+    action, _ = model.predict(obs, deterministic=True)
+    scaled = np.clip(model.policy.scale_action(action) + noise(), -1.0, 1.0)
+    return model.policy.unscale_action(scaled)
+
+
+class RobotActor:
+    """
+    Runs the robot: one env step per control period (``control_hz``) with the current policy, the copilot's
+    takeovers coming through the env's intervention wrapper. Each finished episode, and every ``chunk_size``
+    steps of a long one, becomes a numbered :class:`TransitionChunk` in the outbox; the outbox is sent in
+    order and a chunk leaves it only when the learner confirms it is in a checkpoint, so a learner crash
+    loses nothing the actor recorded. New parameters are fetched after every episode and every
+    ``sync_period`` seconds.
+
+    When the learner stops answering, the actor ends the episode, calls ``hold()`` on the env if it has one
+    (a robot stops and keeps its pose), and retries every ``retry_period`` seconds until the learner is back.
+
+    :param make_env: Builds the env (on the robot's computer)
+    :param make_model: Builds a model of the learner's class from the env (the actor uses its policy only)
+    :param link: The connection to the learner
+    :param actor_id: This actor's name (unique per learner)
+    :param control_hz: Control rate
+    :param chunk_size: Longest chunk, in steps
+    :param sync_period: Seconds between parameter fetches within an episode
+    :param retry_period: Seconds between reconnection attempts
+    """
+
+    def __init__(
+        self,
+        make_env: Callable[[], gym.Env],
+        make_model: Callable[[gym.Env], Any],
+        link: LearnerLink,
+        actor_id: str = "actor-0",
+        control_hz: float = 10.0,
+        chunk_size: int = 50,
+        sync_period: float = 2.0,
+        retry_period: float = 0.5,
+    ):
+        th.set_num_threads(1)
+        self.env = make_env()
+        self.model = make_model(self.env)
+        self.link = link
+        self.actor_id = actor_id
+        self.period = 1.0 / control_hz
+        self.chunk_size = chunk_size
+        self.sync_period = sync_period
+        self.retry_period = retry_period
+        self.outbox: deque[TransitionChunk] = deque()
+        self.sequence = 0
+        self.version = -1
+        self.connected = True
+        self.counters = {"steps": 0, "episodes": 0, "sent_transitions": 0, "parameter_updates": 0, "disconnects": 0}
+        self.periods: list[float] = []
+        self.sent_log: list[TransitionChunk] = []
+
+    # ------------------------------------------------------------------ learner traffic
+
+    _sent_through = 0  # the last sequence number the current learner has received
+
+    def _flush(self) -> None:
+        """Send what the learner has not got yet, then drop what it has checkpointed."""
+        try:
+            for chunk in list(self.outbox):
+                if chunk.sequence > self._sent_through:
+                    if self.link.insert(chunk):
+                        self.counters["sent_transitions"] += len(chunk)
+                    self._sent_through = chunk.sequence
+            confirmed = self.link.confirmed(self.actor_id)
+        except LearnerUnavailable:
+            self._lost_learner()
+            return
+        while self.outbox and self.outbox[0].sequence <= confirmed:
+            self.outbox.popleft()
+
+    def _sync_parameters(self) -> None:
+        try:
+            version, parameters = self.link.get_parameters(self.version)
+        except LearnerUnavailable:
+            self._lost_learner()
+            return
+        if parameters is not None:
+            self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in parameters.items()})
+            self.version = version
+            self.counters["parameter_updates"] += 1
+
+    def _lost_learner(self) -> None:
+        if self.connected:
+            self.counters["disconnects"] += 1
+        self.connected = False
+        # Whatever the old learner had not checkpointed must go again to the new one.
+        self._sent_through = 0
+
+    def _reconnect(self) -> None:
+        while not self.connected:
+            hold = getattr(self.env.unwrapped, "hold", None)
+            if hold is not None:
+                hold()
+            try:
+                self.link.reconnect()
+                self.connected = True
+            except LearnerUnavailable:
+                time.sleep(self.retry_period)
+        self._flush()
+        self._sync_parameters()
+
+    def _seal(self, chunk: TransitionChunk) -> TransitionChunk:
+        self.outbox.append(chunk)
+        self.sent_log.append(chunk)
+        self._flush()
+        self.sequence += 1
+        return TransitionChunk(self.actor_id, self.sequence + 1)
+
+    # ------------------------------------------------------------------ control loop
+
+    def run(self, n_steps: int, seed: int | None = None) -> dict[str, Any]:
+        """
+        Run ``n_steps`` env steps (finishing with a partial chunk), then wait until the learner has
+        checkpointed everything.
+
+        :param n_steps: Env steps to run
+        :param seed: Seed of the first reset
+        :return: The counters
+        """
+        self._sync_parameters()
+        obs, _ = self.env.reset(seed=seed)
+        chunk = TransitionChunk(self.actor_id, self.sequence + 1)
+        last_sync = next_tick = time.monotonic()
+        last_tick = None
+        for _ in range(n_steps):
+            if not self.connected:
+                if len(chunk):
+                    chunk.truncations[-1] = True  # the episode ends here, cut short
+                    chunk = self._seal(chunk)
+                self._reconnect()
+                obs, _ = self.env.reset()
+                next_tick = time.monotonic()
+            delay = next_tick - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            now = time.monotonic()
+            if last_tick is not None:
+                self.periods.append(now - last_tick)
+            last_tick = now
+            next_tick = max(next_tick + self.period, now)
+
+            action = exploration_action(self.model, obs)
+            next_obs, reward, terminated, truncated, info = self.env.step(action)
+            chunk.append(obs, action, next_obs, float(reward), terminated, truncated, info)
+            self.counters["steps"] += 1
+            obs = next_obs
+            if terminated or truncated:
+                self.counters["episodes"] += 1
+                chunk = self._seal(chunk)
+                self._sync_parameters()
+                last_sync = time.monotonic()
+                obs, _ = self.env.reset()
+            elif len(chunk) >= self.chunk_size:
+                chunk = self._seal(chunk)
+            if time.monotonic() - last_sync >= self.sync_period:
+                self._sync_parameters()
+                last_sync = time.monotonic()
+        if len(chunk):
+            chunk.truncations[-1] = True
+            self._seal(chunk)
+        while self.outbox:
+            if not self.connected:
+                self._reconnect()
+            try:
+                self.link.request_checkpoint()
+            except LearnerUnavailable:
+                self._lost_learner()
+                continue
+            self._flush()
+            if self.outbox:
+                time.sleep(self.retry_period)
+        return dict(self.counters)
+
+    def report(self) -> dict[str, Any]:
+        """:return: Counters, the parameter version, and every recorded transition's observation and action
+        with its intervention flag (for tests and monitoring)"""
+        transitions = [
+            (obs, action, intervened)
+            for chunk in self.sent_log
+            for obs, action, intervened in zip(chunk.observations, chunk.actions, chunk.intervened, strict=True)
+        ]
+        return {
+            "counters": dict(self.counters),
+            "version": self.version,
+            "policy_parameters": {k: v.detach().cpu().numpy() for k, v in self.model.policy.state_dict().items()},
+            "observations": [t[0] for t in transitions],
+            "actions": np.array([t[1] for t in transitions]),
+            "intervened": np.array([t[2] for t in transitions], dtype=bool),
+            "periods": list(self.periods),
+        }

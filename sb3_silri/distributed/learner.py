@@ -1,0 +1,211 @@
+"""The learner side of the actor–learner split: it owns the model and both buffers and trains without pause."""
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+from stable_baselines3.common.logger import configure
+
+from sb3_silri.common.buffers import select_env_row
+from sb3_silri.common.callbacks import HILCheckpointCallback
+from sb3_silri.distributed.chunks import Observation, TransitionChunk
+
+
+class SpacesEnv(gym.Env):
+    """
+    Carries the robot env's spaces to a learner that runs on another machine than the robot: SB3 builds
+    its networks and buffers from an env, but a learner never steps one.
+
+    :param observation_space: The actor env's observation space
+    :param action_space: The actor env's action space
+    """
+
+    def __init__(self, observation_space: gym.spaces.Space, action_space: gym.spaces.Space):
+        self.observation_space = observation_space
+        self.action_space = action_space
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict]:
+        raise RuntimeError("the learner's env has spaces only; the actor steps the real env")
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        raise RuntimeError("the learner's env has spaces only; the actor steps the real env")
+
+
+def _stack_row(observation: Observation) -> Observation:
+    if isinstance(observation, dict):
+        return {key: np.asarray(value)[None] for key, value in observation.items()}
+    return np.asarray(observation)[None]
+
+
+class Learner:
+    """
+    Inserts the actor's chunks into D_R (and the intervened steps into D_I), trains the model continuously
+    in a background thread (β on its own schedule, inside ``model.train``), publishes the actor's
+    parameters with a version number, records the HIL metrics and writes the same checkpoints as
+    synchronous training (:class:`HILCheckpointCallback`).
+
+    Delivery is at-least-once from the actor and exactly-once into the buffers: a chunk whose sequence
+    number the learner already has is dropped, and :meth:`confirmed` tells the actor which chunks are in a
+    checkpoint, so that the actor keeps every chunk a crash of the learner could still lose.
+
+    :param make_model: Builds the model from an env that carries the spaces (``SpacesEnv``)
+    :param observation_space: The actor env's observation space
+    :param action_space: The actor env's action space
+    :param checkpoint_dir: Folder of the checkpoints (and of the metrics CSV and TensorBoard logs)
+    :param checkpoint_every: Transitions between checkpoints
+    :param resume: Start from the latest checkpoint in ``checkpoint_dir``
+    :param updates_per_burst: Learner steps per hold of the model lock
+    :param max_updates_per_transition: Upper bound on learner steps per received transition (None: no bound)
+    """
+
+    def __init__(
+        self,
+        make_model: Callable[[gym.Env], Any],
+        observation_space: gym.spaces.Space,
+        action_space: gym.spaces.Space,
+        checkpoint_dir: str,
+        checkpoint_every: int = 1_000,
+        resume: bool = False,
+        updates_per_burst: int = 10,
+        max_updates_per_transition: float | None = None,
+    ):
+        th.set_num_threads(1)
+        self.model = make_model(SpacesEnv(observation_space, action_space))
+        self.model.set_logger(configure(checkpoint_dir, ["csv", "tensorboard"]))
+        self.model.delivered_chunks = {}
+        self.callback = HILCheckpointCallback(checkpoint_dir, save_freq=checkpoint_every, resume=resume)
+        self.callback.init_callback(self.model)
+        self.callback.on_training_start({}, {})
+        self.checkpoint_every = checkpoint_every
+        self.updates_per_burst = updates_per_burst
+        self.max_updates_per_transition = max_updates_per_transition
+        self._confirmed = dict(self.model.delivered_chunks)
+        self._lock = threading.Lock()
+        self._version = 0
+        self._parameters = self._snapshot()
+        self._running = True
+        self._trainer = threading.Thread(target=self._train_forever, name="learner", daemon=True)
+        self._trainer.start()
+
+    # ------------------------------------------------------------------ data in
+
+    def insert(self, chunk: TransitionChunk) -> bool:
+        """
+        :param chunk: A chunk from an actor
+        :return: True if it was new, False if it was a duplicate (already inserted) and dropped
+        """
+        with self._lock:
+            delivered = self.model.delivered_chunks
+            if chunk.sequence <= delivered.get(chunk.actor_id, 0):
+                return False
+            if chunk.sequence != delivered.get(chunk.actor_id, 0) + 1:
+                raise ValueError(
+                    f"chunk {chunk.sequence} of actor {chunk.actor_id!r} arrived before chunk "
+                    f"{delivered.get(chunk.actor_id, 0) + 1}: the actor must send its chunks in order"
+                )
+            self._store(chunk)
+            delivered[chunk.actor_id] = chunk.sequence
+            if self.model.num_timesteps - self.callback._last_saved >= self.checkpoint_every:
+                self._checkpoint()
+        return True
+
+    def _store(self, chunk: TransitionChunk) -> None:
+        model = self.model
+        scaled = model.policy.scale_action(np.stack(chunk.actions))
+        for step in range(len(chunk)):
+            obs, next_obs = _stack_row(chunk.observations[step]), _stack_row(chunk.next_observations[step])
+            done = np.array([chunk.terminations[step] or chunk.truncations[step]])
+            infos = [{"TimeLimit.truncated": chunk.truncations[step] and not chunk.terminations[step]}]
+            args = (obs, next_obs, scaled[step : step + 1], np.array([chunk.rewards[step]]), done, infos)
+            model.replay_buffer.add(*args)
+            if chunk.intervened[step]:
+                model.intervention_buffer.add(select_env_row(obs, 0), select_env_row(next_obs, 0), *args[2:])
+                model.n_online_interventions += 1
+            model.num_timesteps += 1
+        self.callback.num_timesteps = model.num_timesteps
+        if chunk.episode_stats is not None:
+            model._episode_num += 1
+            self.callback._record_episode(chunk.episode_stats)
+            model.logger.dump(model.num_timesteps)
+
+    def _checkpoint(self) -> None:
+        self.callback.save_checkpoint()
+        self._confirmed = dict(self.model.delivered_chunks)
+
+    def checkpoint(self) -> str:
+        """Write a checkpoint now. :return: its folder"""
+        with self._lock:
+            self._checkpoint()
+            return self.callback.latest_checkpoint() or ""
+
+    def confirmed(self, actor_id: str) -> int:
+        """:return: The last sequence number of ``actor_id`` that a checkpoint holds (0 for none)"""
+        return self._confirmed.get(actor_id, 0)
+
+    # ------------------------------------------------------------------ learning
+
+    def _train_forever(self) -> None:
+        while self._running:
+            with self._lock:
+                model = self.model
+                budget = None
+                if self.max_updates_per_transition is not None:
+                    budget = int(model.num_timesteps * self.max_updates_per_transition) - model._n_updates
+                if not model._has_learning_data() or (budget is not None and budget <= 0):
+                    wait = True
+                else:
+                    wait = False
+                    steps = self.updates_per_burst if budget is None else min(budget, self.updates_per_burst)
+                    model.train(steps, model.batch_size)
+                    self._version += 1
+                    self._parameters = self._snapshot()
+            # Python's lock is not fair: without a pause here, insert() and get_parameters() could starve.
+            time.sleep(0.01 if wait else 0.001)
+
+    def _snapshot(self) -> dict[str, np.ndarray]:
+        return {key: value.detach().cpu().numpy().copy() for key, value in self.model.policy.state_dict().items()}
+
+    def get_parameters(self, known_version: int = -1) -> tuple[int, dict[str, np.ndarray] | None]:
+        """
+        :param known_version: The version the actor has
+        :return: The current version, and the policy's parameters if they are newer than ``known_version``
+        """
+        version, parameters = self._version, self._parameters
+        return version, (parameters if version > known_version else None)
+
+    def stats(self) -> dict[str, Any]:
+        """:return: Counters for monitoring and tests"""
+        with self._lock:
+            model = self.model
+            return {
+                "num_timesteps": model.num_timesteps,
+                "online_buffer": model.replay_buffer.size(),
+                "intervention_buffer": model.intervention_buffer.size(),
+                "n_updates": model._n_updates,
+                "episodes": len(self.callback.history),
+                "delivered_chunks": dict(model.delivered_chunks),
+                "version": self._version,
+            }
+
+    def buffers(self) -> dict[str, Any]:
+        """:return: The filled part of D_R's and D_I's observations and actions (tests, debugging)"""
+        with self._lock:
+            out = {}
+            for name, buffer in (("online", self.model.replay_buffer), ("intervention", self.model.intervention_buffer)):
+                size = buffer.size()
+                observations = buffer.observations
+                if isinstance(observations, dict):
+                    observations = {key: value[:size, 0].copy() for key, value in observations.items()}
+                else:
+                    observations = observations[:size, 0].copy()
+                out[name] = {"observations": observations, "actions": buffer.actions[:size, 0].copy()}
+            return out
+
+    def stop(self) -> None:
+        """Stop training (the checkpoints stay)."""
+        self._running = False
+        self._trainer.join(timeout=30)

@@ -1,0 +1,129 @@
+"""The actor–learner split on Ray: the learner and the robot actor as named Ray actors.
+
+On one machine, :func:`init_local` starts a private Ray instance whose services bind to 127.0.0.1 only.
+Across machines, start a cluster yourself (``ray start --head --node-ip-address <learner ip>`` on the GPU
+server, ``ray start --address <learner ip>:6379 --resources '{"robot": 1}'`` on the robot's computer), then
+``ray.init(address="auto")``: the learner asks for a GPU, the actor for the ``robot`` resource, so each
+lands on its machine.
+"""
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from sb3_silri.distributed.actor import LearnerLink, LearnerUnavailable, RobotActor
+from sb3_silri.distributed.chunks import TransitionChunk
+from sb3_silri.distributed.learner import Learner
+
+NAMESPACE = "sb3_silri"
+
+
+def init_local(num_cpus: int | None = None) -> None:
+    """Start (or join) a Ray instance on this machine that listens on loopback only, without a dashboard."""
+    import ray
+
+    if not ray.is_initialized():
+        ray.init(
+            num_cpus=num_cpus,
+            include_dashboard=False,
+            _node_ip_address="127.0.0.1",
+            log_to_driver=False,
+            namespace=NAMESPACE,
+        )
+
+
+def start_learner(name: str = "learner", num_gpus: float = 0, **learner_kwargs: Any) -> Any:
+    """
+    :param name: The learner's Ray actor name (the robot actor finds it by this name)
+    :param num_gpus: GPUs to reserve for it (1 puts it on a GPU node of the cluster)
+    :param learner_kwargs: Arguments of :class:`~sb3_silri.distributed.learner.Learner`
+    :return: The learner's Ray actor handle
+    """
+    import ray
+
+    remote = ray.remote(Learner).options(
+        name=name, namespace=NAMESPACE, max_concurrency=4, num_cpus=1, num_gpus=num_gpus, max_restarts=0
+    )
+    handle = remote.remote(**learner_kwargs)
+    ray.get(handle.stats.remote())  # fail here, with the learner's own error, if it cannot start
+    return handle
+
+
+def start_robot_actor(learner_name: str = "learner", on_robot_node: bool = False, **actor_kwargs: Any) -> Any:
+    """
+    :param learner_name: Name of the learner actor to stream to
+    :param on_robot_node: Ask for the ``robot`` custom resource (so the actor runs on the robot's computer)
+    :param actor_kwargs: Arguments of :class:`~sb3_silri.distributed.actor.RobotActor` other than ``link``
+    :return: The robot actor's Ray actor handle
+    """
+    import ray
+
+    options: dict[str, Any] = {"num_cpus": 1, "namespace": NAMESPACE, "max_concurrency": 2}
+    if on_robot_node:
+        options["resources"] = {"robot": 1}
+    link = RayLearnerLink(learner_name)
+    return ray.remote(RobotActor).options(**options).remote(link=link, **actor_kwargs)
+
+
+class RayLearnerLink(LearnerLink):
+    """
+    :class:`LearnerLink` over Ray: finds the learner by name, and turns a dead, restarting or unreachable
+    learner into :class:`LearnerUnavailable`.
+
+    :param name: The learner's Ray actor name
+    :param timeout: Seconds to wait for an answer
+    """
+
+    def __init__(self, name: str = "learner", timeout: float = 10.0):
+        self.name = name
+        self.timeout = timeout
+        self._handle: Any = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # Handles are looked up again in the process that uses the link.
+        return {"name": self.name, "timeout": self.timeout, "_handle": None}
+
+    def reconnect(self) -> None:
+        import ray
+
+        try:
+            self._handle = ray.get_actor(self.name, namespace=NAMESPACE)
+            ray.get(self._handle.stats.remote(), timeout=self.timeout)
+        except Exception as error:  # not found yet, or found but not answering
+            self._handle = None
+            raise LearnerUnavailable(str(error)) from error
+
+    def _call(self, method: str, *args: Any) -> Any:
+        import ray
+
+        if self._handle is None:
+            self.reconnect()
+        try:
+            return ray.get(getattr(self._handle, method).remote(*args), timeout=self.timeout)
+        except (ray.exceptions.RayActorError, ray.exceptions.GetTimeoutError, ray.exceptions.ActorUnavailableError) as error:
+            self._handle = None
+            raise LearnerUnavailable(str(error)) from error
+
+    def insert(self, chunk: TransitionChunk) -> bool:
+        return self._call("insert", chunk)
+
+    def confirmed(self, actor_id: str) -> int:
+        return self._call("confirmed", actor_id)
+
+    def get_parameters(self, known_version: int) -> tuple[int, dict[str, np.ndarray] | None]:
+        return self._call("get_parameters", known_version)
+
+    def request_checkpoint(self) -> None:
+        self._call("checkpoint")
+
+
+def model_factory(algorithm: type, **kwargs: Any) -> Callable[[Any], Any]:
+    """:return: A picklable function that builds ``algorithm(env=..., **kwargs)``"""
+    import functools
+
+    return functools.partial(_build_model, algorithm, kwargs)
+
+
+def _build_model(algorithm: type, kwargs: dict[str, Any], env: Any) -> Any:
+    return algorithm(env=env, **kwargs)

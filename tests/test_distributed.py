@@ -1,0 +1,98 @@
+"""Actor and learner on a local Ray cluster: delivery, parameter updates, D_I contents, and a learner crash."""
+
+import functools
+import time
+
+import numpy as np
+import pytest
+
+ray = pytest.importorskip("ray")
+
+from sb3_silri import SiLRI  # noqa: E402
+from sb3_silri.distributed.ray_backend import init_local, model_factory, start_learner, start_robot_actor  # noqa: E402
+from silri_envs import make_task  # noqa: E402
+
+MAKE_ENV = functools.partial(make_task, "FetchReach", copilot_profile="unskilled", gating="distance", copilot_seed=0)
+MAKE_MODEL = model_factory(SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=5_000, seed=0)
+
+
+@pytest.fixture(scope="module")
+def local_cluster():
+    init_local(num_cpus=4)
+    yield
+    ray.shutdown()
+
+
+def start(name: str, checkpoint_dir, **kwargs):
+    env = MAKE_ENV()
+    return start_learner(
+        name=name,
+        make_model=MAKE_MODEL,
+        observation_space=env.observation_space,
+        action_space=env.action_space,
+        checkpoint_dir=str(checkpoint_dir),
+        **kwargs,
+    )
+
+
+def rows(observations) -> np.ndarray:
+    return np.array([obs["observation"] for obs in observations])
+
+
+def same_rows(first: np.ndarray, second: np.ndarray) -> bool:
+    order = lambda array: array[np.lexsort(array.T[::-1])]  # noqa: E731
+    return first.shape == second.shape and np.allclose(order(first), order(second))
+
+
+def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
+    learner = start("learner-delivery", tmp_path, checkpoint_every=100)
+    actor = start_robot_actor("learner-delivery", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=50, chunk_size=20)
+    counters = ray.get(actor.run.remote(300, seed=0), timeout=300)
+    report = ray.get(actor.report.remote())
+    stats = ray.get(learner.stats.remote())
+    assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == stats["online_buffer"] == 300
+    assert stats["n_updates"] > 0 and counters["parameter_updates"] >= 2 and report["version"] > 0
+    version, _ = ray.get(learner.get_parameters.remote(-1))
+    assert version >= report["version"]
+    # The actor really runs the learner's policy: its weights moved away from its own initialisation
+    # to ones the learner published (equal when no update happened since the last fetch).
+    fresh = MAKE_MODEL(MAKE_ENV()).policy.state_dict()
+    assert any(not np.allclose(report["policy_parameters"][k], fresh[k].numpy()) for k in fresh)
+    # D_I holds exactly the intervened steps, with the human's actions.
+    buffers = ray.get(learner.buffers.remote())
+    intervened = report["intervened"]
+    assert 0 < intervened.sum() < 300 and stats["intervention_buffer"] == intervened.sum()
+    sent = rows(report["observations"])
+    assert same_rows(buffers["intervention"]["observations"]["observation"], sent[intervened])
+    assert same_rows(buffers["online"]["observations"]["observation"], sent)
+    scale = lambda actions: 2.0 * (actions + 1.0) / 2.0 - 1.0  # noqa: E731  (Fetch's action space is [-1, 1])
+    assert same_rows(buffers["intervention"]["actions"], scale(report["actions"][intervened]))
+    ray.kill(actor)
+    ray.kill(learner)
+
+
+def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
+    learner = start("learner-crash", tmp_path, checkpoint_every=60)
+    actor = start_robot_actor(
+        "learner-crash", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=40, chunk_size=15, retry_period=0.2
+    )
+    running = actor.run.remote(400, seed=1)
+    deadline = time.monotonic() + 120
+    while ray.get(learner.stats.remote())["num_timesteps"] < 150:
+        assert time.monotonic() < deadline, "the learner received nothing"
+        time.sleep(0.2)
+    ray.kill(learner)
+    time.sleep(1.0)  # the actor notices, ends its episode and holds
+    restarted = start("learner-crash", tmp_path, checkpoint_every=60, resume=True)
+    resumed_at = ray.get(restarted.stats.remote())["num_timesteps"]
+    counters = ray.get(running, timeout=300)
+    report = ray.get(actor.report.remote())
+    stats = ray.get(restarted.stats.remote())
+    assert counters["disconnects"] >= 1 and 0 < resumed_at < 400
+    assert stats["num_timesteps"] == stats["online_buffer"] == counters["steps"] == 400
+    sent = rows(report["observations"])
+    buffers = ray.get(restarted.buffers.remote())
+    assert same_rows(buffers["online"]["observations"]["observation"], sent)
+    assert same_rows(buffers["intervention"]["observations"]["observation"], sent[report["intervened"]])
+    ray.kill(actor)
+    ray.kill(restarted)

@@ -1,0 +1,104 @@
+"""The Franka backend end to end against franky-sim (the libfranka-protocol simulator) on 127.0.0.1."""
+
+import pathlib
+import shutil
+import socket
+import subprocess
+import sys
+import time
+
+import cv2
+import numpy as np
+import pytest
+
+franky = pytest.importorskip("franky")
+
+from silri_envs.robots.franka import FRANKA_HOME_JOINTS, FrankaEnv  # noqa: E402
+from silri_envs.robots.geometry import (  # noqa: E402
+    quaternion_conjugate,
+    quaternion_multiply,
+    quaternion_to_rotation_vector,
+)
+
+WORKSPACE = ((0.25, -0.15, 0.35), (0.45, 0.15, 0.65))
+
+
+def _wait_for_server(process: subprocess.Popen, log: pathlib.Path, timeout: float) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            raise RuntimeError(f"franky-sim exited with {process.returncode}: {log.read_text()}")
+        # libfranka's command port; connecting a Robot before the server is up can block for good.
+        with socket.socket() as sock:
+            sock.settimeout(1)
+            if sock.connect_ex(("127.0.0.1", 1337)) == 0:
+                return
+        time.sleep(0.5)
+    raise TimeoutError("franky-sim did not accept connections")
+
+
+@pytest.fixture(scope="module")
+def franky_sim(tmp_path_factory):
+    executable = shutil.which("franky-sim") or str(pathlib.Path(sys.executable).with_name("franky-sim"))
+    log = tmp_path_factory.mktemp("franky-sim") / "server.log"
+    with open(log, "w") as output:  # a file, not a pipe: an unread pipe fills up and stalls the simulator
+        process = subprocess.Popen(
+            [executable, "--hostname", "127.0.0.1", "-s", "mujoco"], stdout=output, stderr=subprocess.STDOUT
+        )
+    try:
+        _wait_for_server(process, log, timeout=60)
+        yield "127.0.0.1"
+    finally:
+        process.terminate()
+        process.wait(timeout=20)
+
+
+@pytest.fixture
+def camera_file(tmp_path):
+    """A real OpenCV video source: a short MJPG clip of coloured frames."""
+    path = str(tmp_path / "camera.avi")
+    writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"MJPG"), 10, (160, 120))
+    for index in range(200):
+        frame = np.zeros((120, 160, 3), dtype=np.uint8)
+        frame[:, :, 2] = 200  # red in OpenCV's BGR
+        frame[:, : index % 160, 1] = 100
+        writer.write(frame)
+    writer.release()
+    return path
+
+
+def test_episode_stays_in_the_box_gripper_acts_and_reset_goes_home(franky_sim, camera_file):
+    env = FrankaEnv(franky_sim, workspace=WORKSPACE, cameras={"wrist_image": camera_file}, rotation_limit=0.3)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert env.observation_space.contains(obs)
+        assert obs["wrist_image"].shape == (3, 84, 84) and obs["wrist_image"][0].mean() > 150  # red arrives as R
+        home_position = obs["tcp_pose"][:3].copy()
+        np.testing.assert_allclose(obs["joint_positions"], FRANKA_HOME_JOINTS, atol=0.02)
+
+        rng = np.random.default_rng(0)
+        low, high = (np.array(corner) for corner in WORKSPACE)
+        scripted = [np.array([1, 1, 1, 0, 0, 0, -1.0])] * 15 + [np.array([0, 0, 0, 1, 0, 0, -1.0])] * 10
+        random_actions = [rng.uniform(-1, 1, 7) for _ in range(15)]
+        for action in scripted + random_actions:
+            obs, _, _, truncated, info = env.step(action)
+            assert env.observation_space.contains(obs) and not truncated, info
+            assert np.all(info["tcp_target"] >= low - 1e-9) and np.all(info["tcp_target"] <= high + 1e-9)
+            assert np.all(obs["tcp_pose"][:3] >= low - 0.01) and np.all(obs["tcp_pose"][:3] <= high + 0.01)
+            offset = quaternion_multiply(obs["tcp_pose"][3:], quaternion_conjugate(env._home_orientation))
+            assert np.linalg.norm(quaternion_to_rotation_vector(offset)) <= 0.3 + 0.05
+        # The scripted part pushed into the (+x, +y, +z) corner and held it there.
+        assert np.all(obs["tcp_pose"][:3] > home_position)
+
+        for _ in range(8):
+            obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, 1.0]))
+        assert obs["gripper_width"][0] < 0.02
+        for _ in range(8):
+            obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, -1.0]))
+        assert obs["gripper_width"][0] > 0.07
+
+        obs, _ = env.reset()
+        np.testing.assert_allclose(obs["joint_positions"], FRANKA_HOME_JOINTS, atol=0.02)
+        np.testing.assert_allclose(obs["tcp_pose"][:3], home_position, atol=0.005)
+    finally:
+        env.close()
