@@ -3,11 +3,13 @@
 import gymnasium as gym
 import gymnasium_robotics
 
+from silri_envs.robots.tasks import register_arm_tasks
 from silri_envs.tasks import make_task, register_tasks
 
 # The Fetch ids (FetchReach-v4, ...) live in gymnasium-robotics; registering them here means importing
 # silri_envs is enough to make them, and ours (silri/FetchPush-v0, ...).
 gym.register_envs(gymnasium_robotics)
 register_tasks()
+register_arm_tasks()
 
 __all__ = ["make_task", "register_tasks"]

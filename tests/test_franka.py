@@ -1,5 +1,6 @@
 """The Franka backend end to end against franky-sim (the libfranka-protocol simulator) on 127.0.0.1."""
 
+import json
 import pathlib
 import shutil
 import socket
@@ -90,15 +91,33 @@ def test_episode_stays_in_the_box_gripper_acts_and_reset_goes_home(franky_sim, c
         # The scripted part pushed into the (+x, +y, +z) corner and held it there.
         assert np.all(obs["tcp_pose"][:3] > home_position)
 
-        for _ in range(8):
-            obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, 1.0]))
-        assert obs["gripper_width"][0] < 0.02
-        for _ in range(8):
-            obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, -1.0]))
-        assert obs["gripper_width"][0] > 0.07
+        # A gripper command takes effect once the running one (from the random actions) has finished:
+        # within 3 s (30 steps) here, well within one episode.
+        for command, reached in ((1.0, lambda width: width < 0.02), (-1.0, lambda width: width > 0.07)):
+            for _ in range(30):
+                obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, command]))
+                if reached(obs["gripper_width"][0]):
+                    break
+            assert reached(obs["gripper_width"][0]), obs["gripper_width"]
 
         obs, _ = env.reset()
         np.testing.assert_allclose(obs["joint_positions"], FRANKA_HOME_JOINTS, atol=0.02)
         np.testing.assert_allclose(obs["tcp_pose"][:3], home_position, atol=0.005)
     finally:
         env.close()
+
+
+def test_distributed_launcher_drives_the_simulated_franka(franky_sim, tmp_path):
+    """The Franka zoo config through sb3-silri-distributed: robot actor here, learner on a local Ray."""
+    pytest.importorskip("ray")
+    command = [
+        sys.executable, "-m", "sb3_silri.distributed.launch", "--algo", "silri", "--env", "silri/Franka-v0",
+        "--env-kwargs", "copilot_device:null", "--params", "buffer_size:2000", "intervention_buffer_size:500",
+        "--steps", "60", "--checkpoint-every", "30", "--checkpoint-dir", str(tmp_path / "run"),
+    ]  # fmt: skip
+    completed = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert completed.returncode == 0, completed.stdout[-2000:] + completed.stderr[-2000:]
+    counters = json.loads(completed.stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
+    assert counters["steps"] == counters["sent_transitions"] == 60 and counters["episodes"] == 0
+    latest = json.loads((tmp_path / "run" / "latest.json").read_text())
+    assert latest["num_timesteps"] == 60

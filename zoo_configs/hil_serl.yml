@@ -62,3 +62,28 @@ silri/FetchPushImage-v0:
 silri/FetchPickAndPlaceImage-v0:
   <<: *hil-serl-image
   n_timesteps: !!float 3e5
+
+# Real arms (the actor-learner split: sb3-silri-distributed, or synchronous: sb3-silri-zoo train). 6-DoF pose
+# increments + a discrete gripper head (κ = 6 continuous dims), 100 steps at 10 Hz, the person's SpaceMouse as
+# copilot, and no VecNormalize (the split does not carry its statistics). hostname 127.0.0.1 is franky-sim;
+# put your robot's address. Record the 20 initial demonstrations with the device first
+# (python -m silri_envs.record) and pass the dataset as `demonstrations: <dataset id>`.
+silri/Franka-v0: &hil-serl-arm
+  <<: *hil-serl-state
+  n_timesteps: !!float 2e4
+  normalize: false
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  env_kwargs:
+    hostname: 127.0.0.1
+    copilot_device: spacemouse
+    max_episode_steps: 100
+  callback:
+    - sb3_silri.common.callbacks.HILMetricsCallback
+
+silri/UR-v0:
+  <<: *hil-serl-arm
+  env_kwargs:
+    hostname: 192.168.1.102
+    control_mode: servo
+    copilot_device: spacemouse
+    max_episode_steps: 100

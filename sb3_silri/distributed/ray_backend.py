@@ -33,18 +33,19 @@ def init_local(num_cpus: int | None = None) -> None:
         )
 
 
-def start_learner(name: str = "learner", num_gpus: float = 0, **learner_kwargs: Any) -> Any:
+def start_learner(name: str = "learner", num_gpus: float = 0, detached: bool = False, **learner_kwargs: Any) -> Any:
     """
     :param name: The learner's Ray actor name (the robot actor finds it by this name)
     :param num_gpus: GPUs to reserve for it (1 puts it on a GPU node of the cluster)
+    :param detached: Keep the learner (and its buffers) alive when the process that started it ends
     :param learner_kwargs: Arguments of :class:`~sb3_silri.distributed.learner.Learner`
     :return: The learner's Ray actor handle
     """
     import ray
 
-    remote = ray.remote(Learner).options(
-        name=name, namespace=NAMESPACE, max_concurrency=4, num_cpus=1, num_gpus=num_gpus, max_restarts=0
-    )
+    options: dict[str, Any] = {"name": name, "namespace": NAMESPACE, "max_concurrency": 4, "num_cpus": 1}
+    options.update(num_gpus=num_gpus, max_restarts=0, lifetime="detached" if detached else None)
+    remote = ray.remote(Learner).options(**options)
     handle = remote.remote(**learner_kwargs)
     ray.get(handle.stats.remote())  # fail here, with the learner's own error, if it cannot start
     return handle

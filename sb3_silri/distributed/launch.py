@@ -1,0 +1,133 @@
+"""Run the actor–learner split from a zoo config: ``sb3-silri-distributed`` (or ``python -m sb3_silri.distributed.launch``).
+
+The command runs on the robot's computer: it makes the env there (robot, cameras, teleop device), starts
+the learner as a named, detached Ray actor (on a GPU node with ``--learner-gpus 1``) or reconnects to the
+one already running under that name, and then drives the robot in this process.
+
+    # one machine (a private Ray instance on 127.0.0.1):
+    sb3-silri-distributed --algo silri --env silri/Franka-v0 --checkpoint-dir runs/franka
+    # two machines: `ray start --head --node-ip-address <server>` on the GPU server,
+    # `ray start --address <server>:6379` here, then:
+    sb3-silri-distributed --algo silri --env silri/Franka-v0 --checkpoint-dir /shared/runs/franka \\
+        --address auto --learner-gpus 1
+"""
+
+import argparse
+import json
+import sys
+from typing import Any
+
+import torch as th
+import yaml
+
+from sb3_silri.distributed.actor import RobotActor
+from sb3_silri.distributed.ray_backend import (
+    NAMESPACE,
+    RayLearnerLink,
+    init_local,
+    model_factory,
+    start_learner,
+)
+
+#: Zoo keys that belong to rl_zoo3's training loop, not to the model; the learner has its own metrics,
+#: checkpoints and step budget.
+ZOO_ONLY_KEYS = ("n_timesteps", "env_kwargs", "callback", "env_wrapper", "frame_stack", "n_envs", "normalize")
+
+
+def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any], int]:
+    """
+    :param path: A zoo_configs YAML file
+    :param env_id: The entry to use
+    :return: Model arguments, env arguments and the step budget
+    """
+    with open(path) as file:
+        configs = yaml.safe_load(file)
+    if env_id not in configs:
+        raise SystemExit(f"{path} has no entry for {env_id!r}; its entries: {sorted(k for k in configs if k != 'default')}")
+    hyperparams = dict(configs[env_id])
+    normalize = hyperparams.get("normalize", False)
+    if normalize not in (False, None, "false", "False"):
+        raise SystemExit(f"{env_id}: the actor-learner split does not support VecNormalize; set normalize: false")
+    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
+    budget = int(float(hyperparams.get("n_timesteps", 1e5)))
+    model_kwargs = {key: value for key, value in hyperparams.items() if key not in ZOO_ONLY_KEYS}
+    if isinstance(model_kwargs.get("policy_kwargs"), str):
+        # rl_zoo3 evaluates this string too; the same names are available here.
+        model_kwargs["policy_kwargs"] = eval(model_kwargs["policy_kwargs"], {"dict": dict, "nn": th.nn})
+    return model_kwargs, env_kwargs, budget
+
+
+def parse_value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--algo", default="silri")
+    parser.add_argument("--env", required=True, help="a registered id, e.g. silri/Franka-v0")
+    parser.add_argument("--conf-file", default=None, help="zoo config (default: this package's <algo>.yml)")
+    parser.add_argument("--env-kwargs", nargs="*", default=[], help="key:value (JSON values) overriding the config")
+    parser.add_argument("--params", nargs="*", default=[], help="key:value (JSON values): model arguments overriding it")
+    parser.add_argument("--checkpoint-dir", required=True)
+    parser.add_argument("--checkpoint-every", type=int, default=1_000, help="transitions between checkpoints")
+    parser.add_argument("--resume", action="store_true", help="start the learner from its latest checkpoint")
+    parser.add_argument("--steps", type=int, default=None, help="env steps to run (default: the config's n_timesteps)")
+    parser.add_argument("--address", default=None, help="Ray cluster address; none starts a private local instance")
+    parser.add_argument("--learner-name", default="learner")
+    parser.add_argument("--learner-gpus", type=float, default=0)
+    parser.add_argument("--actor-id", default="actor-0")
+    parser.add_argument("--control-hz", type=float, default=10.0)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+
+    import gymnasium as gym
+    import ray
+
+    import silri_envs  # noqa: F401  (registers the silri/ ids)
+    from sb3_silri.zoo import ALGORITHMS, default_config
+
+    if args.algo not in ALGORITHMS:
+        raise SystemExit(f"unknown algorithm {args.algo!r}; known: {sorted(ALGORITHMS)}")
+    model_kwargs, env_kwargs, budget = read_config(args.conf_file or default_config(args.algo), args.env)
+    for target, items in ((env_kwargs, args.env_kwargs), (model_kwargs, args.params)):
+        for item in items:
+            key, _, value = item.partition(":")
+            target[key] = parse_value(value)
+    make_model = model_factory(ALGORITHMS[args.algo], seed=args.seed, **model_kwargs)
+    # The actor uses the policy only: no need for buffers of the learner's size on the robot's computer.
+    make_actor_model = model_factory(
+        ALGORITHMS[args.algo], seed=args.seed, **{**model_kwargs, "buffer_size": 1, "intervention_buffer_size": 1}
+    )
+    env = gym.make(args.env, **env_kwargs)
+    if args.address is None:
+        init_local()
+    else:
+        ray.init(address=args.address, namespace=NAMESPACE)
+    try:
+        ray.get_actor(args.learner_name, namespace=NAMESPACE)
+        print(f"sb3-silri-distributed: joining the running learner {args.learner_name!r}")
+    except ValueError:
+        start_learner(
+            name=args.learner_name,
+            num_gpus=args.learner_gpus,
+            make_model=make_model,
+            observation_space=env.observation_space,
+            action_space=env.action_space,
+            checkpoint_dir=args.checkpoint_dir,
+            checkpoint_every=args.checkpoint_every,
+            resume=args.resume,
+            detached=args.address is not None,
+        )
+        print(f"sb3-silri-distributed: learner {args.learner_name!r} started, checkpoints in {args.checkpoint_dir}")
+    actor = RobotActor(
+        lambda: env, make_actor_model, RayLearnerLink(args.learner_name), actor_id=args.actor_id, control_hz=args.control_hz
+    )
+    counters = actor.run(args.steps or budget, seed=args.seed)
+    print(f"sb3-silri-distributed: {json.dumps(counters)}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())
