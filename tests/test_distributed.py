@@ -23,6 +23,27 @@ def local_cluster():
     ray.shutdown()
 
 
+@pytest.mark.xfail(
+    strict=True,
+    reason="Ray 2.60 binds gcs_server, raylet, workers and its agents to all interfaces even with node IP "
+    "127.0.0.1; only its token authentication keeps other hosts out. Strict: this fails once Ray binds loopback.",
+)
+def test_the_local_cluster_listens_on_loopback_only(local_cluster):
+    import psutil
+
+    ray_processes = {
+        process.pid
+        for process in psutil.process_iter(["name", "cmdline"])
+        if any(part in " ".join(process.info["cmdline"] or []) for part in ("raylet", "gcs_server", "ray::", "ray/_private"))
+    }
+    listening = [
+        connection.laddr.ip
+        for connection in psutil.net_connections(kind="inet")
+        if connection.status == psutil.CONN_LISTEN and connection.pid in ray_processes
+    ]
+    assert listening and all(ip in ("127.0.0.1", "::1") for ip in listening), listening
+
+
 def start(name: str, checkpoint_dir, **kwargs):
     env = MAKE_ENV()
     return start_learner(

@@ -107,10 +107,11 @@ def main(argv: list[str] | None = None) -> None:
     else:
         ray.init(address=args.address, namespace=NAMESPACE)
     try:
-        ray.get_actor(args.learner_name, namespace=NAMESPACE)
+        learner = ray.get_actor(args.learner_name, namespace=NAMESPACE)
         print(f"sb3-silri-distributed: joining the running learner {args.learner_name!r}")
     except ValueError:
-        start_learner(
+        # Keep the handle: Ray ends a non-detached actor once no handle to it is left.
+        learner = start_learner(
             name=args.learner_name,
             num_gpus=args.learner_gpus,
             make_model=make_model,
@@ -126,6 +127,7 @@ def main(argv: list[str] | None = None) -> None:
         lambda: env, make_actor_model, RayLearnerLink(args.learner_name), actor_id=args.actor_id, control_hz=args.control_hz
     )
     counters = actor.run(args.steps or budget, seed=args.seed)
+    print(f"sb3-silri-distributed: learner {json.dumps(ray.get(learner.stats.remote()))}")
     print(f"sb3-silri-distributed: {json.dumps(counters)}")
 
 
