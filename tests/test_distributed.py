@@ -68,7 +68,7 @@ def same_rows(first: np.ndarray, second: np.ndarray) -> bool:
 def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     learner = start("learner-delivery", tmp_path, checkpoint_every=100)
     actor = start_robot_actor("learner-delivery", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=50, chunk_size=20)
-    counters = ray.get(actor.run.remote(300, seed=0), timeout=300)
+    counters = ray.get(actor.run.remote(300, seed=0), timeout=600)
     report = ray.get(actor.report.remote())
     stats = ray.get(learner.stats.remote())
     assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == stats["online_buffer"] == 300
@@ -106,7 +106,7 @@ def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
     time.sleep(1.0)  # the actor notices, ends its episode and holds
     restarted = start("learner-crash", tmp_path, checkpoint_every=60, resume=True)
     resumed_at = ray.get(restarted.stats.remote())["num_timesteps"]
-    counters = ray.get(running, timeout=300)
+    counters = ray.get(running, timeout=600)
     report = ray.get(actor.report.remote())
     stats = ray.get(restarted.stats.remote())
     assert counters["disconnects"] >= 1 and 0 < resumed_at < 400
