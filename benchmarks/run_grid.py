@@ -143,13 +143,15 @@ def execute(run: Run, output: pathlib.Path, trials: int, extra_params: list[str]
     result_path = output / f"{run.name}.json"
     if result_path.exists():
         return f"skip {run.name} (done)"
-    folder = output / "runs" / run.name
+    folder = (output / "runs" / run.name).resolve()
     command = train_command(run, folder, extra_params)
     started = time.perf_counter()
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / "train.log", "w") as log:
-        completed = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=env, check=False)
+        # In the run's folder, not the repository root: there "import sb3_silri" would find the source tree
+        # (whose zoo_configs live outside the package) instead of the installed package.
+        completed = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=folder, check=False)
     if completed.returncode != 0:
         return f"FAILED {run.name} (exit {completed.returncode}, see {folder / 'train.log'})"
     wall_clock = time.perf_counter() - started

@@ -115,7 +115,8 @@ def test_distributed_launcher_drives_the_simulated_franka(franky_sim, tmp_path):
         "--env-kwargs", "copilot_device:null", "--params", "buffer_size:2000", "intervention_buffer_size:500",
         "--steps", "60", "--checkpoint-every", "30", "--checkpoint-dir", str(tmp_path / "run"),
     ]  # fmt: skip
-    completed = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    # cwd: outside the repository, so that the installed package (with its zoo_configs) is imported
+    completed = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert completed.returncode == 0, completed.stdout[-2000:] + completed.stderr[-2000:]
     counters = json.loads(completed.stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
     assert counters["steps"] == counters["sent_transitions"] == 60 and counters["episodes"] == 0
