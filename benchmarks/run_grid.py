@@ -6,7 +6,7 @@ wall-clock and λ mean (the HILMetricsCallback CSV), and the success over ``--tr
 with and without the object disturbance. Runs whose JSON exists are skipped, so an interrupted grid resumes
 where it stopped. ``--workers`` runs go in parallel, one torch thread each.
 
-    python benchmarks/run_grid.py --quick
+    python benchmarks/run_grid.py --quick            # into runs/quick-grid
     python benchmarks/run_grid.py --tasks FetchPush FetchPickAndPlace --seeds 0 1 2 --budget 20000
     python benchmarks/summarize_grid.py benchmarks/results/grid
 """
@@ -179,7 +179,9 @@ def main() -> None:
     parser.add_argument("--trials", type=int, default=15, help="robustness trials per trained policy")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--conrft-params", nargs="*", default=[], help="-params for ConRFT runs")
-    parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/grid"))
+    parser.add_argument(
+        "--output", type=pathlib.Path, default=None, help="default: benchmarks/results/grid (--quick: runs/quick-grid)"
+    )
     parser.add_argument(
         "--quick", action="store_true", help="a reduced grid (FetchReach, 3 methods, 1 seed, 400 steps) in minutes"
     )
@@ -187,6 +189,9 @@ def main() -> None:
     if args.quick:
         args.methods, args.tasks, args.profiles = ["silri", "hil_serl", "hg_dagger"], ["FetchReach"], ["unskilled"]
         args.seeds, args.budget, args.trials = [0], 400, 3
+    if args.output is None:
+        # The quick grid's runs are named like the full grid's: they must not land among its results.
+        args.output = pathlib.Path("runs/quick-grid" if args.quick else "benchmarks/results/grid")
     runs = grid(args.methods, args.tasks, args.profiles, args.seeds, args.budget)
     args.output.mkdir(parents=True, exist_ok=True)
     print(f"{len(runs)} runs, {args.workers} at a time, results in {args.output}", flush=True)
