@@ -67,7 +67,9 @@ def same_rows(first: np.ndarray, second: np.ndarray) -> bool:
 
 def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     learner = start("learner-delivery", tmp_path, checkpoint_every=100)
-    actor = start_robot_actor("learner-delivery", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=50, chunk_size=20)
+    actor = start_robot_actor(
+        "learner-delivery", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=50, chunk_size=20, keep_log=True
+    )
     counters = ray.get(actor.run.remote(300, seed=0), timeout=600)
     report = ray.get(actor.report.remote())
     stats = ray.get(learner.stats.remote())
@@ -95,7 +97,13 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
 def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
     learner = start("learner-crash", tmp_path, checkpoint_every=60)
     actor = start_robot_actor(
-        "learner-crash", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=40, chunk_size=15, retry_period=0.2
+        "learner-crash",
+        make_env=MAKE_ENV,
+        make_model=MAKE_MODEL,
+        control_hz=40,
+        chunk_size=15,
+        retry_period=0.2,
+        keep_log=True,
     )
     running = actor.run.remote(400, seed=1)
     deadline = time.monotonic() + 120

@@ -213,6 +213,16 @@ class InterventionMixin:
         ]
         return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)  # type: ignore[attr-defined]
 
+    def _record_train_stats(self, stats: dict[str, list[float]]) -> None:
+        """Log the learner step's statistics (means over the gradient steps) and both buffers' sizes."""
+        logger = self.logger  # type: ignore[attr-defined]
+        logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
+        for key, values in stats.items():
+            logger.record(f"train/{key}", float(np.mean(values)))
+        replay_buffer = self.replay_buffer  # type: ignore[attr-defined]
+        logger.record("train/online_buffer_size", replay_buffer.size() if replay_buffer is not None else 0)
+        logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
+
     def _has_learning_data(self) -> bool:
         """Right after ``load()`` both buffers are empty: nothing to learn from yet."""
         replay_buffer = self.replay_buffer  # type: ignore[attr-defined]

@@ -9,12 +9,11 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import MaybeCallback
-from stable_baselines3.common.utils import polyak_update
 
 from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
 from sb3_silri.silri.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.silri import SiLRI, td_loss
+from sb3_silri.silri.silri import SiLRI
 
 SelfConRFT = TypeVar("SelfConRFT", bound="ConRFT")
 
@@ -178,14 +177,7 @@ class ConRFT(SiLRI):
 
     def _calql_critic_step(self, data: Samples, mc_returns: th.Tensor) -> dict[str, float]:
         batch, n = data.actions.shape[0], self.cql_n_actions
-        with th.no_grad():
-            noise = th.randn_like(data.actions) * self.target_policy_noise
-            next_actions = self.policy.with_gripper_command(
-                self.actor_target(data.next_observations) + noise, data.next_observations
-            )
-            next_q_values = self.critic_target(data.next_observations, next_actions)
-        q_data = self.critic(data.observations, data.actions)
-        loss = td_loss(q_data, next_q_values, data.rewards, data.dones, self.gamma)
+        loss, q_data = self._critic_td_loss(data)
         repeated = self._repeat(data.observations, n)
         random_actions = th.empty((batch * n, data.actions.shape[1]), device=self.device).uniform_(-1.0, 1.0)
         q_random = self.critic(repeated, random_actions)
@@ -212,10 +204,6 @@ class ConRFT(SiLRI):
         if self.gripper is not None:
             self._gripper_step(data)
         return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
-
-    def _update_targets(self) -> None:
-        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-        polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
 
     def pretrain_offline(self, gradient_steps: int) -> None:
         """
@@ -251,10 +239,7 @@ class ConRFT(SiLRI):
             for key, value in self._bc_q_actor_step(data, self.bc_weight, self.q_weight).items():
                 stats[key].append(value)
             self._update_targets()
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in stats.items():
-            self.logger.record(f"train/{key}", float(np.mean(values)))
-        self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
+        self._record_train_stats(stats)
 
     def learn(
         self: SelfConRFT,

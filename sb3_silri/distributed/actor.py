@@ -77,6 +77,8 @@ class RobotActor:
     :param chunk_size: Longest chunk, in steps
     :param sync_period: Seconds between parameter fetches within an episode
     :param retry_period: Seconds between reconnection attempts
+    :param keep_log: Keep every recorded chunk for :meth:`report` (tests, debugging); off on a long run,
+        where it would grow without bound
     """
 
     def __init__(
@@ -89,6 +91,7 @@ class RobotActor:
         chunk_size: int = 50,
         sync_period: float = 2.0,
         retry_period: float = 0.5,
+        keep_log: bool = False,
     ):
         th.set_num_threads(1)
         self.env = make_env()
@@ -105,6 +108,7 @@ class RobotActor:
         self.connected = True
         self.counters = {"steps": 0, "episodes": 0, "sent_transitions": 0, "parameter_updates": 0, "disconnects": 0}
         self.periods: list[float] = []
+        self.keep_log = keep_log
         self.sent_log: list[TransitionChunk] = []
 
     # ------------------------------------------------------------------ learner traffic
@@ -159,7 +163,8 @@ class RobotActor:
 
     def _seal(self, chunk: TransitionChunk) -> TransitionChunk:
         self.outbox.append(chunk)
-        self.sent_log.append(chunk)
+        if self.keep_log:
+            self.sent_log.append(chunk)
         self._flush()
         self.sequence += 1
         return TransitionChunk(self.actor_id, self.sequence + 1)

@@ -87,6 +87,7 @@ class Learner:
         self._lock = threading.Lock()
         self._version = 0
         self._parameters = self._snapshot()
+        self._parameters_version = 0
         self._running = True
         self._trainer = threading.Thread(target=self._train_forever, name="learner", daemon=True)
         self._trainer.start()
@@ -162,7 +163,6 @@ class Learner:
                     steps = self.updates_per_burst if budget is None else min(budget, self.updates_per_burst)
                     model.train(steps, model.batch_size)
                     self._version += 1
-                    self._parameters = self._snapshot()
             # Python's lock is not fair: without a pause here, insert() and get_parameters() could starve.
             time.sleep(0.01 if wait else 0.001)
 
@@ -174,8 +174,14 @@ class Learner:
         :param known_version: The version the actor has
         :return: The current version, and the policy's parameters if they are newer than ``known_version``
         """
-        version, parameters = self._version, self._parameters
-        return version, (parameters if version > known_version else None)
+        with self._lock:
+            version = self._version
+            if version <= known_version:
+                return version, None
+            # Copied when an actor asks, not after every burst: the training loop stays free of it.
+            if self._parameters_version != version:
+                self._parameters, self._parameters_version = self._snapshot(), version
+            return version, self._parameters
 
     def stats(self) -> dict[str, Any]:
         """:return: Counters for monitoring and tests"""

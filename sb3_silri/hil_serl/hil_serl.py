@@ -261,11 +261,7 @@ class HILSERL(InterventionMixin, SAC):
                 stats["critic_loss"].append(self._critic_step(data))
             for key, value in self._actor_step(data.observations).items():
                 stats[key].append(value)
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in stats.items():
-            self.logger.record(f"train/{key}", float(np.mean(values)))
-        self.logger.record("train/online_buffer_size", self.replay_buffer.size() if self.replay_buffer else 0)
-        self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
+        self._record_train_stats(stats)
 
     def learn(
         self: SelfHILSERL,

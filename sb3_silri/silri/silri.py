@@ -388,7 +388,11 @@ class SiLRI(InterventionMixin, TD3):
             self.train_behavior(self.behavior_gradient_steps)
             self._behavior_rounds_done += 1
 
-    def _critic_step(self, data: Samples) -> float:
+    def _critic_td_loss(self, data: Samples) -> tuple[th.Tensor, tuple[th.Tensor, ...]]:
+        """
+        :param data: A learner batch
+        :return: The TD loss of Eq. (9), and the online critics' Q(s, a) it was computed from
+        """
         discounts = data.discounts if data.discounts is not None else self.gamma
         with th.no_grad():
             noise = th.randn_like(data.actions) * self.target_policy_noise
@@ -398,11 +402,22 @@ class SiLRI(InterventionMixin, TD3):
                 self.actor_target(data.next_observations) + noise, data.next_observations
             )
             next_q_values = self.critic_target(data.next_observations, next_actions)
-        loss = td_loss(self.critic(data.observations, data.actions), next_q_values, data.rewards, data.dones, discounts)
+        current_q_values = self.critic(data.observations, data.actions)
+        return td_loss(current_q_values, next_q_values, data.rewards, data.dones, discounts), current_q_values
+
+    def _critic_step(self, data: Samples) -> float:
+        loss, _ = self._critic_td_loss(data)
         self.critic.optimizer.zero_grad()
         loss.backward()
         self.critic.optimizer.step()
         return loss.item()
+
+    def _update_targets(self) -> None:
+        """Polyak-average the target critic and actor (and copy their batch-norm statistics, if any)."""
+        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+        polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+        polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
+        polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
 
     def _imitation_targets(self, obs: Any) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """
@@ -497,16 +512,9 @@ class SiLRI(InterventionMixin, TD3):
             for key, value in step_stats.items():
                 stats[key].append(value)
 
-            polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-            polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-            polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
-            polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+            self._update_targets()
 
-        self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in stats.items():
-            self.logger.record(f"train/{key}", float(np.mean(values)))
-        self.logger.record("train/online_buffer_size", self.replay_buffer.size() if self.replay_buffer else 0)
-        self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
+        self._record_train_stats(stats)
 
     def learn(
         self: SelfSiLRI,
