@@ -9,6 +9,7 @@ every rl_zoo3 entry point reads), imports ``silri_envs`` so that the ``silri/`` 
 ``silri_envs``, makes evaluation episodes copilot-free. Every other rl_zoo3 option works as documented.
 """
 
+import ast
 import importlib.resources
 import os
 import pathlib
@@ -115,6 +116,41 @@ def register_algorithms() -> None:
     utils.ALGOS.update(ALGORITHMS)
     hyperparams_opt.HYPERPARAMS_SAMPLER.update(SAMPLERS)
     hyperparams_opt.HYPERPARAMS_CONVERTER.update({name: convert_sampled_params for name in SAMPLERS})
+
+
+#: Zoo keys that belong to rl_zoo3's training loop, not to the model's constructor.
+ZOO_ONLY_KEYS = ("n_timesteps", "env_kwargs", "callback", "env_wrapper", "frame_stack", "n_envs", "normalize")
+
+
+def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any], int, dict[str, Any] | None]:
+    """
+    One entry of a zoo config, for code that builds the model itself (the actor–learner split, benchmarks).
+
+    :param path: A zoo_configs YAML file
+    :param env_id: The entry to use
+    :return: Model arguments (``policy_kwargs`` evaluated as rl_zoo3 does), env arguments, the step budget,
+        and VecNormalize's arguments (None when the entry does not normalise)
+    :raises SystemExit: If the file has no entry for ``env_id``
+    """
+    import torch as th
+    import yaml
+
+    with open(path) as file:
+        configs = yaml.safe_load(file)
+    if env_id not in configs:
+        raise SystemExit(f"{path} has no entry for {env_id!r}; its entries: {sorted(k for k in configs if k != 'default')}")
+    hyperparams = dict(configs[env_id])
+    normalize = hyperparams.get("normalize", False)
+    if isinstance(normalize, str):
+        normalize = {"true": True, "True": True, "false": False, "False": False}.get(normalize) or ast.literal_eval(normalize)
+    normalize = {} if normalize is True else (normalize or None)
+    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
+    budget = int(float(hyperparams.get("n_timesteps", 1e5)))
+    model_kwargs = {key: value for key, value in hyperparams.items() if key not in ZOO_ONLY_KEYS}
+    if isinstance(model_kwargs.get("policy_kwargs"), str):
+        # rl_zoo3 evaluates this string too; the same names are available here.
+        model_kwargs["policy_kwargs"] = eval(model_kwargs["policy_kwargs"], {"dict": dict, "nn": th.nn})
+    return model_kwargs, env_kwargs, budget, normalize
 
 
 def default_config(algo: str) -> str:

@@ -23,25 +23,25 @@ def local_cluster():
     ray.shutdown()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="Ray 2.60 binds gcs_server, raylet, workers and its agents to all interfaces even with node IP "
-    "127.0.0.1; only its token authentication keeps other hosts out. Strict: this fails once Ray binds loopback.",
-)
-def test_the_local_cluster_listens_on_loopback_only(local_cluster):
+def test_the_local_cluster_listens_on_loopback_only(local_cluster, tmp_path):
     import psutil
 
+    learner = start("loopback-learner", tmp_path)  # a running learner: its worker process listens too
     ray_processes = {
         process.pid
-        for process in psutil.process_iter(["name", "cmdline"])
+        for process in psutil.process_iter(["cmdline"])
         if any(part in " ".join(process.info["cmdline"] or []) for part in ("raylet", "gcs_server", "ray::", "ray/_private"))
     }
-    listening = [
-        connection.laddr.ip
+    listening = {
+        (connection.laddr.ip, connection.pid)
         for connection in psutil.net_connections(kind="inet")
         if connection.status == psutil.CONN_LISTEN and connection.pid in ray_processes
-    ]
-    assert listening and all(ip in ("127.0.0.1", "::1") for ip in listening), listening
+    }
+    servers = {pid for _, pid in listening}
+    # GCS, raylet and the learner's worker at least; each bound to an IPv4 or IPv4-mapped loopback address.
+    assert len(servers) >= 3, listening
+    assert all(ip in ("127.0.0.1", "::1", "::ffff:127.0.0.1") for ip, _ in listening), listening
+    ray.kill(learner)
 
 
 def start(name: str, checkpoint_dir, **kwargs):
@@ -65,10 +65,19 @@ def same_rows(first: np.ndarray, second: np.ndarray) -> bool:
     return first.shape == second.shape and np.allclose(order(first), order(second))
 
 
+NORMALIZE = {"norm_obs": True, "norm_reward": False}
+
+
 def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
-    learner = start("learner-delivery", tmp_path, checkpoint_every=100)
+    learner = start("learner-delivery", tmp_path, checkpoint_every=100, normalize=NORMALIZE)
     actor = start_robot_actor(
-        "learner-delivery", make_env=MAKE_ENV, make_model=MAKE_MODEL, control_hz=50, chunk_size=20, keep_log=True
+        "learner-delivery",
+        make_env=MAKE_ENV,
+        make_model=MAKE_MODEL,
+        control_hz=50,
+        chunk_size=20,
+        keep_log=True,
+        normalize=NORMALIZE,
     )
     counters = ray.get(actor.run.remote(300, seed=0), timeout=600)
     report = ray.get(actor.report.remote())
@@ -90,8 +99,49 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     assert same_rows(buffers["online"]["observations"]["observation"], sent)
     scale = lambda actions: 2.0 * (actions + 1.0) / 2.0 - 1.0  # noqa: E731  (Fetch's action space is [-1, 1])
     assert same_rows(buffers["intervention"]["actions"], scale(report["actions"][intervened]))
+
+    # The learner's normaliser follows exactly the observations it received; the actor scales its policy's
+    # input by the statistics that came with its last parameters.
+    statistics = ray.get(learner.observation_statistics.remote())
+    assert statistics["obs_rms/observation/count"] == pytest.approx(300, abs=1e-3)
+    np.testing.assert_allclose(statistics["obs_rms/observation/mean"], sent.mean(axis=0), atol=1e-5)
+    actor_count = report["observation_statistics"]["obs_rms/observation/count"]
+    assert 20 <= actor_count <= 300 and report["observation_statistics"]["obs_rms/observation/mean"].any()
+
+    # A second robot actor dies mid-run: the learner keeps what it received, goes on training, and its
+    # checkpoint holds all of it.
     ray.kill(actor)
+    doomed = start_robot_actor(
+        "learner-delivery",
+        make_env=MAKE_ENV,
+        make_model=MAKE_MODEL,
+        actor_id="robot-2",
+        control_hz=50,
+        chunk_size=10,
+        normalize=NORMALIZE,
+    )
+    doomed.run.remote(10_000, seed=5)
+    deadline = time.monotonic() + 300
+    while ray.get(learner.stats.remote())["num_timesteps"] < 340:
+        assert time.monotonic() < deadline, "the second actor delivered nothing"
+        time.sleep(0.2)
+    ray.kill(doomed)
+    time.sleep(1.0)
+    before = ray.get(learner.stats.remote())
+    time.sleep(3.0)
+    after = ray.get(learner.stats.remote())
+    assert after["online_buffer"] == before["online_buffer"] == after["num_timesteps"] >= 340
+    assert after["n_updates"] > before["n_updates"], "the learner stopped training when the actor died"
+    assert after["delivered_chunks"]["robot-2"] >= 4
+    ray.get(learner.checkpoint.remote())
+    saved_statistics = ray.get(learner.observation_statistics.remote())
     ray.kill(learner)
+    resumed = start("learner-delivery", tmp_path, checkpoint_every=100, resume=True, normalize=NORMALIZE)
+    assert ray.get(resumed.stats.remote())["online_buffer"] == after["online_buffer"]
+    resumed_statistics = ray.get(resumed.observation_statistics.remote())
+    for key, value in saved_statistics.items():
+        np.testing.assert_array_equal(resumed_statistics[key], value)
+    ray.kill(resumed)
 
 
 def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):

@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 
-from sb3_silri.distributed.chunks import TransitionChunk
+from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics, unpack_statistics
 
 
 class LearnerUnavailable(Exception):
@@ -79,6 +79,8 @@ class RobotActor:
     :param retry_period: Seconds between reconnection attempts
     :param keep_log: Keep every recorded chunk for :meth:`report` (tests, debugging); off on a long run,
         where it would grow without bound
+    :param normalize: The learner's VecNormalize arguments, or None: the policy then sees observations scaled
+        by the statistics the learner publishes (the chunks carry them unscaled)
     """
 
     def __init__(
@@ -92,10 +94,17 @@ class RobotActor:
         sync_period: float = 2.0,
         retry_period: float = 0.5,
         keep_log: bool = False,
+        normalize: dict[str, Any] | None = None,
     ):
+        from sb3_silri.distributed.learner import learner_env
+
         th.set_num_threads(1)
         self.env = make_env()
         self.model = make_model(self.env)
+        self.normalizer = None
+        if normalize is not None:
+            self.normalizer = learner_env(self.env.observation_space, self.env.action_space, normalize)
+            self.normalizer.training = False
         self.link = link
         self.actor_id = actor_id
         self.period = 1.0 / control_hz
@@ -114,15 +123,20 @@ class RobotActor:
     # ------------------------------------------------------------------ learner traffic
 
     _sent_through = 0  # the last sequence number the current learner has received
+    # The last sequence number any learner has answered for. An answer that timed out may still have been
+    # delivered; its resend then comes back as a duplicate, and is counted here once all the same.
+    _answered_through = 0
 
     def _flush(self) -> None:
         """Send what the learner has not got yet, then drop what it has checkpointed."""
         try:
             for chunk in list(self.outbox):
                 if chunk.sequence > self._sent_through:
-                    if self.link.insert(chunk):
-                        self.counters["sent_transitions"] += len(chunk)
+                    self.link.insert(chunk)
                     self._sent_through = chunk.sequence
+                    if chunk.sequence > self._answered_through:
+                        self.counters["sent_transitions"] += len(chunk)
+                        self._answered_through = chunk.sequence
             confirmed = self.link.confirmed(self.actor_id)
         except LearnerUnavailable:
             self._lost_learner()
@@ -137,7 +151,8 @@ class RobotActor:
             self._lost_learner()
             return
         if parameters is not None:
-            self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in parameters.items()})
+            policy = unpack_statistics(parameters, self.normalizer)
+            self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in policy.items()})
             self.version = version
             self.counters["parameter_updates"] += 1
 
@@ -202,7 +217,7 @@ class RobotActor:
             last_tick = now
             next_tick = max(next_tick + self.period, now)
 
-            action = exploration_action(self.model, obs)
+            action = exploration_action(self.model, obs if self.normalizer is None else self.normalizer.normalize_obs(obs))
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             chunk.append(obs, action, next_obs, float(reward), terminated, truncated, info)
             self.counters["steps"] += 1
@@ -250,4 +265,7 @@ class RobotActor:
             "actions": np.array([t[1] for t in transitions]),
             "intervened": np.array([t[2] for t in transitions], dtype=bool),
             "periods": list(self.periods),
+            "observation_statistics": {
+                key: value for key, value in pack_statistics(self.normalizer).items() if key.endswith(("mean", "count"))
+            },
         }

@@ -66,3 +66,43 @@ class TransitionChunk:
         self.intervened.append(intervened)
         if (terminated or truncated) and EPISODE_STATS in info:
             self.episode_stats = dict(info[EPISODE_STATS])
+
+
+#: Prefix of the normaliser's statistics among the parameters the learner publishes.
+STATISTICS_PREFIX = "obs_rms/"
+
+
+def pack_statistics(normalizer: Any) -> dict[str, np.ndarray]:
+    """
+    :param normalizer: A VecNormalize (or None)
+    :return: Its observation statistics as named arrays, to travel with the policy's parameters
+    """
+    if normalizer is None or not normalizer.norm_obs:
+        return {}
+    running = normalizer.obs_rms if isinstance(normalizer.obs_rms, dict) else {"": normalizer.obs_rms}
+    packed = {}
+    for key, stats in running.items():
+        packed[f"{STATISTICS_PREFIX}{key}/mean"] = np.array(stats.mean, dtype=np.float64)
+        packed[f"{STATISTICS_PREFIX}{key}/var"] = np.array(stats.var, dtype=np.float64)
+        packed[f"{STATISTICS_PREFIX}{key}/count"] = np.array(stats.count, dtype=np.float64)
+    return packed
+
+
+def unpack_statistics(parameters: dict[str, np.ndarray], normalizer: Any) -> dict[str, np.ndarray]:
+    """
+    Copy the published statistics into ``normalizer`` (when there is one).
+
+    :param parameters: What the learner published
+    :param normalizer: The actor's VecNormalize, or None
+    :return: The policy's parameters alone
+    """
+    policy = {key: value for key, value in parameters.items() if not key.startswith(STATISTICS_PREFIX)}
+    if normalizer is not None and normalizer.norm_obs:
+        running = normalizer.obs_rms if isinstance(normalizer.obs_rms, dict) else {"": normalizer.obs_rms}
+        for key, stats in running.items():
+            name = f"{STATISTICS_PREFIX}{key}/"
+            if name + "mean" in parameters:
+                stats.mean = parameters[name + "mean"].copy()
+                stats.var = parameters[name + "var"].copy()
+                stats.count = float(parameters[name + "count"])
+    return policy

@@ -17,9 +17,6 @@ import json
 import sys
 from typing import Any
 
-import torch as th
-import yaml
-
 from sb3_silri.distributed.actor import RobotActor
 from sb3_silri.distributed.ray_backend import (
     NAMESPACE,
@@ -28,33 +25,6 @@ from sb3_silri.distributed.ray_backend import (
     model_factory,
     start_learner,
 )
-
-#: Zoo keys that belong to rl_zoo3's training loop, not to the model; the learner has its own metrics,
-#: checkpoints and step budget.
-ZOO_ONLY_KEYS = ("n_timesteps", "env_kwargs", "callback", "env_wrapper", "frame_stack", "n_envs", "normalize")
-
-
-def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any], int]:
-    """
-    :param path: A zoo_configs YAML file
-    :param env_id: The entry to use
-    :return: Model arguments, env arguments and the step budget
-    """
-    with open(path) as file:
-        configs = yaml.safe_load(file)
-    if env_id not in configs:
-        raise SystemExit(f"{path} has no entry for {env_id!r}; its entries: {sorted(k for k in configs if k != 'default')}")
-    hyperparams = dict(configs[env_id])
-    normalize = hyperparams.get("normalize", False)
-    if normalize not in (False, None, "false", "False"):
-        raise SystemExit(f"{env_id}: the actor-learner split does not support VecNormalize; set normalize: false")
-    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
-    budget = int(float(hyperparams.get("n_timesteps", 1e5)))
-    model_kwargs = {key: value for key, value in hyperparams.items() if key not in ZOO_ONLY_KEYS}
-    if isinstance(model_kwargs.get("policy_kwargs"), str):
-        # rl_zoo3 evaluates this string too; the same names are available here.
-        model_kwargs["policy_kwargs"] = eval(model_kwargs["policy_kwargs"], {"dict": dict, "nn": th.nn})
-    return model_kwargs, env_kwargs, budget
 
 
 def parse_value(text: str) -> Any:
@@ -87,11 +57,13 @@ def main(argv: list[str] | None = None) -> None:
     import ray
 
     import silri_envs  # noqa: F401  (registers the silri/ ids)
-    from sb3_silri.zoo import ALGORITHMS, default_config
+    from sb3_silri.zoo import ALGORITHMS, default_config, read_config
 
     if args.algo not in ALGORITHMS:
         raise SystemExit(f"unknown algorithm {args.algo!r}; known: {sorted(ALGORITHMS)}")
-    model_kwargs, env_kwargs, budget = read_config(args.conf_file or default_config(args.algo), args.env)
+    model_kwargs, env_kwargs, budget, normalize = read_config(args.conf_file or default_config(args.algo), args.env)
+    if normalize is not None and normalize.get("norm_reward", True):
+        raise SystemExit(f"{args.env}: the actor-learner split normalises observations only; set norm_reward: False")
     for target, items in ((env_kwargs, args.env_kwargs), (model_kwargs, args.params)):
         for item in items:
             key, _, value = item.partition(":")
@@ -121,10 +93,16 @@ def main(argv: list[str] | None = None) -> None:
             checkpoint_every=args.checkpoint_every,
             resume=args.resume,
             detached=args.address is not None,
+            normalize=normalize,
         )
         print(f"sb3-silri-distributed: learner {args.learner_name!r} started, checkpoints in {args.checkpoint_dir}")
     actor = RobotActor(
-        lambda: env, make_actor_model, RayLearnerLink(args.learner_name), actor_id=args.actor_id, control_hz=args.control_hz
+        lambda: env,
+        make_actor_model,
+        RayLearnerLink(args.learner_name),
+        actor_id=args.actor_id,
+        control_hz=args.control_hz,
+        normalize=normalize,
     )
     counters = actor.run(args.steps or budget, seed=args.seed)
     print(f"sb3-silri-distributed: learner {json.dumps(ray.get(learner.stats.remote()))}")

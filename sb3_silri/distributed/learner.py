@@ -9,10 +9,11 @@ import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_silri.common.buffers import select_env_row
 from sb3_silri.common.callbacks import HILCheckpointCallback
-from sb3_silri.distributed.chunks import Observation, TransitionChunk
+from sb3_silri.distributed.chunks import Observation, TransitionChunk, pack_statistics
 
 
 class SpacesEnv(gym.Env):
@@ -33,6 +34,24 @@ class SpacesEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         raise RuntimeError("the learner's env has spaces only; the actor steps the real env")
+
+
+def learner_env(
+    observation_space: gym.spaces.Space, action_space: gym.spaces.Space, normalize: dict[str, Any] | None = None
+) -> gym.Env | VecNormalize:
+    """
+    :param observation_space: The actor env's observation space
+    :param action_space: The actor env's action space
+    :param normalize: VecNormalize's arguments (as in a zoo config), or None
+    :return: The env a model of the split is built on: the spaces, under a VecNormalize when asked
+    :raises ValueError: If rewards are to be normalised, which needs the returns the split does not follow
+    """
+    spaces = SpacesEnv(observation_space, action_space)
+    if normalize is None:
+        return spaces
+    if normalize.get("norm_reward", True):
+        raise ValueError("the actor-learner split normalises observations only: set norm_reward: False")
+    return VecNormalize(DummyVecEnv([lambda: spaces]), **normalize)
 
 
 def _stack_row(observation: Observation) -> Observation:
@@ -60,6 +79,9 @@ class Learner:
     :param resume: Start from the latest checkpoint in ``checkpoint_dir``
     :param updates_per_burst: Learner steps per hold of the model lock
     :param max_updates_per_transition: Upper bound on learner steps per received transition (None: no bound)
+    :param normalize: VecNormalize's arguments (observations only): the learner keeps the running statistics
+        of the observations it receives, samples its batches through them, checkpoints them and publishes
+        them with the parameters so that the actor's policy sees the same scale; None for raw observations
     """
 
     def __init__(
@@ -72,9 +94,10 @@ class Learner:
         resume: bool = False,
         updates_per_burst: int = 10,
         max_updates_per_transition: float | None = None,
+        normalize: dict[str, Any] | None = None,
     ):
         th.set_num_threads(1)
-        self.model = make_model(SpacesEnv(observation_space, action_space))
+        self.model = make_model(learner_env(observation_space, action_space, normalize))
         self.model.set_logger(configure(checkpoint_dir, ["csv", "tensorboard"]))
         self.model.delivered_chunks = {}
         self.callback = HILCheckpointCallback(checkpoint_dir, save_freq=checkpoint_every, resume=resume)
@@ -127,6 +150,14 @@ class Learner:
                 model.intervention_buffer.add(select_env_row(obs, 0), select_env_row(next_obs, 0), *args[2:])
                 model.n_online_interventions += 1
             model.num_timesteps += 1
+        normalizer = model.get_vec_normalize_env()
+        if normalizer is not None and normalizer.norm_obs:
+            # What VecNormalize does at each env step, for the steps the actor took.
+            if isinstance(normalizer.obs_rms, dict):
+                for key, stats in normalizer.obs_rms.items():
+                    stats.update(np.stack([obs[key] for obs in chunk.observations]))
+            else:
+                normalizer.obs_rms.update(np.stack(chunk.observations))
         self.callback.num_timesteps = model.num_timesteps
         if chunk.episode_stats is not None:
             model._episode_num += 1
@@ -167,12 +198,14 @@ class Learner:
             time.sleep(0.01 if wait else 0.001)
 
     def _snapshot(self) -> dict[str, np.ndarray]:
-        return {key: value.detach().cpu().numpy().copy() for key, value in self.model.policy.state_dict().items()}
+        parameters = {key: value.detach().cpu().numpy().copy() for key, value in self.model.policy.state_dict().items()}
+        return {**parameters, **pack_statistics(self.model.get_vec_normalize_env())}
 
     def get_parameters(self, known_version: int = -1) -> tuple[int, dict[str, np.ndarray] | None]:
         """
         :param known_version: The version the actor has
-        :return: The current version, and the policy's parameters if they are newer than ``known_version``
+        :return: The current version, and the policy's parameters (with the observation statistics, when the
+            learner normalises) if they are newer than ``known_version``
         """
         with self._lock:
             version = self._version
@@ -182,6 +215,11 @@ class Learner:
             if self._parameters_version != version:
                 self._parameters, self._parameters_version = self._snapshot(), version
             return version, self._parameters
+
+    def observation_statistics(self) -> dict[str, np.ndarray]:
+        """:return: The normaliser's running observation statistics (empty without one)"""
+        with self._lock:
+            return pack_statistics(self.model.get_vec_normalize_env())
 
     def stats(self) -> dict[str, Any]:
         """:return: Counters for monitoring and tests"""

@@ -7,6 +7,7 @@ server, ``ray start --address <learner ip>:6379 --resources '{"robot": 1}'`` on 
 lands on its machine.
 """
 
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -18,18 +19,33 @@ from sb3_silri.distributed.learner import Learner
 
 NAMESPACE = "sb3_silri"
 
+#: Ray's switch for "this machine only" (its default on Windows and macOS). With it off, Ray takes the node
+#: IP to be 127.0.0.1 and every service it starts (GCS, raylet, workers, agents) binds there; with it on,
+#: ``ray.init`` replaces a given 127.0.0.1 by the machine's outward address and binds all interfaces.
+RAY_CLUSTER_SWITCH = "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"
+
 
 def init_local(num_cpus: int | None = None) -> None:
-    """Start (or join) a Ray instance on this machine that listens on loopback only, without a dashboard."""
-    import ray
+    """
+    Start (or join) a Ray instance on this machine whose services listen on loopback only, without a
+    dashboard. A cluster across machines is the user's explicit choice: ``ray.init(address=...)``.
 
+    :param num_cpus: CPUs Ray may schedule on (None: all)
+    :raises RuntimeError: If Ray would still take a non-loopback node address
+    """
+    os.environ[RAY_CLUSTER_SWITCH] = "0"  # inherited by the GCS, raylet and worker processes Ray spawns
+    import ray
+    from ray._private import ray_constants, services
+
+    # Read by Ray at import: an import of ray before this call has already taken the cluster default.
+    ray_constants.ENABLE_RAY_CLUSTER = False
     if not ray.is_initialized():
-        ray.init(
-            num_cpus=num_cpus,
-            include_dashboard=False,
-            _node_ip_address="127.0.0.1",
-            log_to_driver=False,
-            namespace=NAMESPACE,
+        ray.init(num_cpus=num_cpus, include_dashboard=False, log_to_driver=False, namespace=NAMESPACE)
+    node_address = services.get_node_ip_address()
+    if node_address not in ("127.0.0.1", "::1"):
+        raise RuntimeError(
+            f"this Ray instance runs on {node_address}, not on loopback: it was started before init_local "
+            "(ray.init or `ray start`); shut it down (`ray stop`) or join it with ray.init(address=...) on purpose"
         )
 
 
