@@ -6,7 +6,9 @@
    after every episode that brought corrections.
 3. Measure both error rates on ``--test-episodes`` held-out episodes, before and after.
 
-    python benchmarks/classifier_corrections.py --env-id silri/FetchPushImage-v0 --output benchmarks/results/classifier
+The camera is ``FETCH_TABLE_CAMERA`` (block and goal marker in view beside the gripper), 84 × 84.
+
+    python benchmarks/classifier_corrections.py --output benchmarks/results/classifier
 """
 
 import argparse
@@ -20,9 +22,9 @@ import torch as th
 import silri_envs  # noqa: F401
 from silri_envs.classifier import LabelBuffer, SuccessClassifier, collect_labelled_frames, error_rates, train_classifier
 from silri_envs.wrappers.classifier_reward import ClassifierReward, simulated_corrections
-from silri_envs.wrappers.observations import FETCH_TOP_CAMERA
+from silri_envs.wrappers.observations import FETCH_TABLE_CAMERA
 
-CAMERAS = {"top_image": FETCH_TOP_CAMERA}
+CAMERAS = {"table_image": FETCH_TABLE_CAMERA}
 
 
 def run(args: argparse.Namespace) -> dict:
@@ -50,7 +52,7 @@ def run(args: argparse.Namespace) -> dict:
         classifier,
         label_buffer=buffer,
         corrections=simulated_corrections(args.miss_rate, seed=args.seed),
-        retrain_epochs=args.epochs,
+        retrain_epochs=args.retrain_epochs,
     )
     idle = np.zeros(4, dtype=np.float32)
     for episode in range(args.online_episodes):
@@ -70,6 +72,9 @@ def run(args: argparse.Namespace) -> dict:
         "corrections": buffer.n_corrections,
         "retrains": env.n_retrains,
         "miss_rate": args.miss_rate,
+        "epochs": args.epochs,
+        "retrain_epochs": args.retrain_epochs,
+        "labelled_frames_after": len(buffer),
         "before": before,
         "after": after,
     }
@@ -80,11 +85,12 @@ def main() -> None:
     parser.add_argument("--env-id", default="silri/FetchPushImage-v0")
     parser.add_argument("--profile", default="unskilled")
     parser.add_argument("--image-size", type=int, default=84)
-    parser.add_argument("--initial-episodes", type=int, default=4)
-    parser.add_argument("--online-episodes", type=int, default=16)
-    parser.add_argument("--test-episodes", type=int, default=6)
+    parser.add_argument("--initial-episodes", type=int, default=20)
+    parser.add_argument("--online-episodes", type=int, default=20)
+    parser.add_argument("--test-episodes", type=int, default=10)
     parser.add_argument("--miss-rate", type=float, default=0.1)
-    parser.add_argument("--epochs", type=int, default=10)
+    parser.add_argument("--epochs", type=int, default=40, help="epochs of the first training")
+    parser.add_argument("--retrain-epochs", type=int, default=10, help="epochs of each retraining after corrections")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()

@@ -1,8 +1,15 @@
 """End to end on FetchPush: 20 unskilled demonstrations, then SiLRI with SOP-gated unskilled interventions.
 
-Reports the autonomous success (evaluation episodes without any human step, deterministic policy) of the
-policy fitted to the demonstrations alone (``--offline-steps`` learner steps on D_I, no env step) and then
-every ``--eval-every`` env steps of human-in-the-loop training.
+The run uses the shipped ``zoo_configs/silri.yml`` entry for the task (hyperparameters, VecNormalize on
+the observations) and reports, side by side:
+
+- **demonstrations alone**: the policy fitted to the 20 demonstrations (``--offline-steps`` learner steps
+  on D_I, no env step), its copilot-free success on ``--eval-episodes`` fixed episodes;
+- **human in the loop**: the copilot-free success of the same fixed episodes every ``--eval-every`` env
+  steps of training, and the training episodes' autonomous success (episodes without any human step).
+
+The normaliser starts from the demonstrations' observation statistics, so that the demonstrations-alone
+policy sees the same scale as the one trained online.
 
     python benchmarks/hil_push.py --budget 20000 --output benchmarks/results/hil_push.json
 """
@@ -11,51 +18,86 @@ import argparse
 import json
 import pathlib
 import time
+from collections.abc import Sequence
+from typing import Any
 
 import gymnasium as gym
+import numpy as np
 import torch as th
 from stable_baselines3.common.logger import configure
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
+from sb3_silri.zoo import default_config, read_config
 from silri_envs.copilots.simulated import SimulatedCopilot
 from silri_envs.evaluation import success_rate
 from silri_envs.record import record_demonstrations
+from silri_envs.wrappers.intervention import EPISODE_STATS
+
+EVAL_SEED = 50_000
 
 
-def autonomous_success(model: SiLRI, task: str, episodes: int, seed: int) -> float:
-    """The policy alone (no copilot in the env), deterministic actions."""
-    return success_rate(model, gym.make(f"silri/{task}-v0", copilot_profile=None), episodes, seed)
+def start_normalizer_from(normalizer: VecNormalize, episodes: Sequence[dict[str, Any]]) -> None:
+    """
+    :param normalizer: The training env's VecNormalize (its running statistics are updated in place)
+    :param episodes: Recorded episodes whose observations seed the statistics
+    """
+    for key in normalizer.norm_obs_keys:
+        normalizer.obs_rms[key].update(np.concatenate([np.asarray(e["observations"][key]) for e in episodes]))
+
+
+def copilot_free_success(model: SiLRI, task: str, normalizer: VecNormalize, episodes: int) -> float:
+    """The policy alone, deterministic, on the same fixed episodes at every call."""
+    env = gym.make(f"silri/{task}-v0", copilot_profile=None)
+    return success_rate(model, env, episodes, EVAL_SEED, normalize_obs=normalizer.normalize_obs)
 
 
 def run(
-    task: str,
-    budget: int,
-    offline_steps: int,
-    eval_every: int,
-    eval_episodes: int,
-    seed: int,
-    profile: str,
-    silri_kwargs: dict,
-) -> dict:
+    task: str = "FetchPush",
+    budget: int = 20_000,
+    offline_steps: int = 1_000,
+    eval_every: int = 5_000,
+    eval_episodes: int = 30,
+    seed: int = 0,
+    profile: str = "unskilled",
+) -> dict[str, Any]:
+    """
+    :param task: Fetch task
+    :param budget: Env steps of human-in-the-loop training
+    :param offline_steps: Learner steps on the demonstrations before the first env step
+    :param eval_every: Env steps between copilot-free evaluations
+    :param eval_episodes: Episodes per evaluation
+    :param seed: Seed of the model, the demonstrations and the human
+    :param profile: Simulated human profile
+    :return: The figures (also what ``main`` writes)
+    """
     th.manual_seed(seed)
-    demo_env = gym.make(f"silri/{task}-v0", copilot=SimulatedCopilot(task, profile, "always", seed=seed))
-    demonstrations = record_demonstrations(demo_env, n_episodes=20, seed=seed)
-    env = gym.make(f"silri/{task}-v0", copilot_profile=profile, gating="sop", copilot_seed=seed + 1)
-    model = SiLRI("MultiInputPolicy", env, learning_starts=0, seed=seed, **silri_kwargs)
+    env_id = f"silri/{task}-v0"
+    model_kwargs, env_kwargs, _, normalize = read_config(default_config("silri"), env_id)
+    env_kwargs.update(copilot_profile=profile, copilot_seed=seed + 1)
+    demonstrations = record_demonstrations(
+        gym.make(env_id, copilot=SimulatedCopilot(task, profile, "always", seed=seed)), n_episodes=20, seed=seed
+    )
+    normalizer = VecNormalize(DummyVecEnv([lambda: gym.make(env_id, **env_kwargs)]), **(normalize or {}))
+    start_normalizer_from(normalizer, demonstrations)
+    model = SiLRI(env=normalizer, seed=seed, **model_kwargs)
     model.add_demonstrations(demonstrations)
-    start = time.perf_counter()
     model.set_logger(configure(None, []))
+    start = time.perf_counter()
     model.train(offline_steps, model.batch_size)  # D_R is empty: these steps use the demonstrations alone
-    history = [{"env_steps": 0, "autonomous_success": autonomous_success(model, task, eval_episodes, 50_000)}]
+    demonstrations_alone = copilot_free_success(model, task, normalizer, eval_episodes)
+    print(f"demonstrations alone: copilot-free success {demonstrations_alone:.2f}", flush=True)
+
+    episodes: list[dict[str, Any]] = []
+    history = []
     while model.num_timesteps < budget:
-        model.learn(eval_every, reset_num_timesteps=False)
+        model.learn(eval_every, reset_num_timesteps=False, callback=_EpisodeLog(episodes))
         history.append(
             {
                 "env_steps": model.num_timesteps,
-                "autonomous_success": autonomous_success(model, task, eval_episodes, 50_000),
+                "copilot_free_success": copilot_free_success(model, task, normalizer, eval_episodes),
                 "intervention_buffer": model.intervention_buffer.size(),
-                "behavior_updates": model.n_behavior_updates,
                 "wall_clock_s": time.perf_counter() - start,
             }
         )
@@ -63,11 +105,28 @@ def run(
     return {
         "task": task,
         "profile": profile,
+        "seed": seed,
+        "budget": budget,
         "demonstration_steps": int(sum(len(e["actions"]) for e in demonstrations)),
         "offline_steps": offline_steps,
-        "silri_kwargs": silri_kwargs,
+        "eval_episodes": eval_episodes,
+        "demonstrations_alone": demonstrations_alone,
         "history": history,
+        "episodes": episodes,
     }
+
+
+class _EpisodeLog:
+    """A callable callback (SB3 accepts ``callback(locals, globals)``) that keeps each episode's statistics."""
+
+    def __init__(self, episodes: list[dict[str, Any]]):
+        self.episodes = episodes
+
+    def __call__(self, local_vars: dict[str, Any], _globals: dict[str, Any]) -> bool:
+        for info in local_vars.get("infos", []):
+            if EPISODE_STATS in info:
+                self.episodes.append({"env_steps": int(local_vars["self"].num_timesteps), **info[EPISODE_STATS]})
+        return True
 
 
 def main() -> None:
@@ -76,23 +135,13 @@ def main() -> None:
     parser.add_argument("--profile", default="unskilled")
     parser.add_argument("--budget", type=int, default=20_000)
     parser.add_argument("--offline-steps", type=int, default=1_000)
-    parser.add_argument("--eval-every", type=int, default=2_000)
+    parser.add_argument("--eval-every", type=int, default=5_000)
     parser.add_argument("--eval-episodes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--silri-kwargs", type=json.loads, default={}, help="JSON dict of SiLRI arguments")
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
     th.set_num_threads(1)
-    result = run(
-        args.task,
-        args.budget,
-        args.offline_steps,
-        args.eval_every,
-        args.eval_episodes,
-        args.seed,
-        args.profile,
-        args.silri_kwargs,
-    )
+    result = run(args.task, args.budget, args.offline_steps, args.eval_every, args.eval_episodes, args.seed, args.profile)
     print(json.dumps(result["history"], indent=1))
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -66,7 +66,7 @@ def record_demonstrations(
     return minari.create_dataset_from_buffers(
         dataset_id=dataset_id,
         buffer=buffers,
-        env=spec,
+        env=_DescribedSpaces(spec, env.observation_space, env.action_space),
         eval_env=spec,
         observation_space=env.observation_space,
         action_space=env.action_space,
@@ -74,6 +74,16 @@ def record_demonstrations(
         description=description or f"{n_episodes} successful copilot episodes",
         data_format="hdf5",
     )
+
+
+class _DescribedSpaces(gym.Env):
+    """The recorded env's spec and spaces without the env: given a spec, Minari would make the env again,
+    which on a real arm is a second connection to the robot."""
+
+    def __init__(self, spec: Any, observation_space: gym.Space, action_space: gym.Space):
+        self.spec = spec
+        self.observation_space = observation_space
+        self.action_space = action_space
 
 
 def _copilot_for(args: argparse.Namespace, task: str) -> Copilot:
@@ -101,9 +111,17 @@ def main(argv: list[str] | None = None) -> None:
     import json
 
     spec = gym.spec(args.env_id)
-    task = spec.kwargs["task"]
-    env = gym.make(args.env_id, copilot=_copilot_for(args, task), **json.loads(args.env_kwargs))
-    dataset = record_demonstrations(env, args.episodes, args.dataset_id, seed=args.seed)
+    env_kwargs = json.loads(args.env_kwargs)
+    if "task" in spec.kwargs:  # a simulated Fetch task: any copilot, success from the simulator
+        env = gym.make(args.env_id, copilot=_copilot_for(args, spec.kwargs["task"]), **env_kwargs)
+    elif args.device == "simulated":
+        raise SystemExit(f"{args.env_id} is a real arm: record with --device spacemouse, keyboard or gamepad")
+    else:  # a real arm: the person drives, and their success key keeps an episode (their failure key drops it)
+        env = gym.make(args.env_id, copilot_device=args.device, **env_kwargs)
+    try:
+        dataset = record_demonstrations(env, args.episodes, args.dataset_id, seed=args.seed)
+    finally:
+        env.close()  # a real arm: stop its motion and release the connection before the interpreter tears down
     print(f"recorded {dataset.total_episodes} episodes ({dataset.total_steps} steps) into Minari dataset {args.dataset_id}")
 
 

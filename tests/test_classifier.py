@@ -7,10 +7,10 @@ import torch as th
 
 from silri_envs.classifier import LabelBuffer, SuccessClassifier, collect_labelled_frames, error_rates, train_classifier
 from silri_envs.wrappers.classifier_reward import ClassifierReward, simulated_corrections
-from silri_envs.wrappers.observations import FETCH_TOP_CAMERA
+from silri_envs.wrappers.observations import FETCH_TABLE_CAMERA
 
 SIZE = 48
-CAMERAS = {"top_image": FETCH_TOP_CAMERA}
+CAMERAS = {"table_image": FETCH_TABLE_CAMERA}
 
 
 def _env(**kwargs) -> gym.Env:
@@ -27,14 +27,14 @@ def _env(**kwargs) -> gym.Env:
 
 @pytest.fixture(scope="module")
 def labelled():
-    return collect_labelled_frames(_env(reward_mode="env", copilot_seed=0), 4, ["top_image"], seed=0)
+    return collect_labelled_frames(_env(reward_mode="env", copilot_seed=0), 4, ["table_image"], seed=0)
 
 
 def test_classifier_fits_labelled_frames_and_round_trips(labelled, tmp_path):
     th.manual_seed(0)
     frames, labels = labelled
-    assert frames["top_image"].shape == (len(labels), 3, SIZE, SIZE) and labels.any() and not labels.all()
-    classifier = SuccessClassifier(["top_image"], SIZE)
+    assert frames["table_image"].shape == (len(labels), 3, SIZE, SIZE) and labels.any() and not labels.all()
+    classifier = SuccessClassifier(["table_image"], SIZE)
     untrained = error_rates(classifier, frames, labels)
     train_classifier(classifier, frames, labels, epochs=40, shift=0)
     trained = error_rates(classifier, frames, labels)
@@ -51,12 +51,12 @@ def test_classifier_fits_labelled_frames_and_round_trips(labelled, tmp_path):
 def test_ever_correcting_loop_labels_mistakes_and_retrains(labelled):
     th.manual_seed(0)
     frames, labels = labelled
-    classifier = SuccessClassifier(["top_image"], SIZE)
+    classifier = SuccessClassifier(["table_image"], SIZE)
     with th.no_grad():
         classifier.net[-1].bias.fill_(3.0)  # says "success" to every frame at first
-    buffer = LabelBuffer(["top_image"])
+    buffer = LabelBuffer(["table_image"])
     for index in range(len(labels)):
-        buffer.add({"top_image": frames["top_image"][index]}, bool(labels[index]))
+        buffer.add({"table_image": frames["table_image"][index]}, bool(labels[index]))
     env = ClassifierReward(
         _env(reward_mode="env", copilot_seed=1),
         classifier,
@@ -74,11 +74,37 @@ def test_ever_correcting_loop_labels_mistakes_and_retrains(labelled):
         _, _, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
         done = terminated or truncated
     assert env.n_retrains == 1 and env._new_corrections == 0
+    assert len(buffer) == len(labels) + buffer.n_corrections  # only corrections were added
     corrected_frames, corrected_labels = buffer.arrays()
     assert error_rates(classifier, corrected_frames, corrected_labels)["false_positive_rate"] < 1.0
 
 
 def test_classifier_needs_its_cameras():
-    classifier = SuccessClassifier(["top_image"], SIZE)
-    with pytest.raises(ValueError, match=r"looks at \['top_image'\]"):
+    classifier = SuccessClassifier(["table_image"], SIZE)
+    with pytest.raises(ValueError, match=r"looks at \['table_image'\]"):
         ClassifierReward(gym.make("silri/FetchReachImage-v0", image_size=SIZE, copilot_profile=None), classifier)
+
+
+def test_a_persons_label_key_corrects_the_classifier(labelled):
+    import os
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    pygame = pytest.importorskip("pygame")
+    from silri_envs.copilots.teleop import KeyboardDevice
+    from silri_envs.wrappers.classifier_reward import device_corrections
+
+    keyboard = KeyboardDevice()
+    pygame.event.clear()
+    classifier = SuccessClassifier(["table_image"], SIZE)
+    with th.no_grad():
+        classifier.net[-1].bias.fill_(3.0)  # says "success" to every frame
+    env = ClassifierReward(_env(reward_mode="env", copilot_seed=1), classifier, corrections=device_corrections(keyboard))
+    env.reset(seed=100)
+    key = pygame.key.key_code("backspace")
+    pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=key, mod=0, unicode="", scancode=0))
+    _, reward, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
+    assert info["label_correction"] is False and reward == -0.05 and not terminated
+    assert env.label_buffer.n_corrections == 1 and env.label_buffer.labels == [False]
+    # No key pressed: the classifier's "success" stands and ends the episode.
+    _, reward, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
+    assert "label_correction" not in info and reward == 10.0 and terminated

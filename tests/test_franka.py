@@ -122,3 +122,40 @@ def test_distributed_launcher_drives_the_simulated_franka(franky_sim, tmp_path):
     assert counters["steps"] == counters["sent_transitions"] == 60 and counters["episodes"] == 0
     latest = json.loads((tmp_path / "run" / "latest.json").read_text())
     assert latest["num_timesteps"] == 60
+
+
+def test_a_demonstration_recorded_on_the_arm_ends_by_the_persons_success_key(franky_sim, tmp_path, monkeypatch):
+    """``python -m silri_envs.record`` on the simulated Franka: the keyboard drives, RETURN keeps the episode."""
+    import os
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    pygame = pytest.importorskip("pygame")
+    import minari
+
+    from silri_envs.record import main as record
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path / "datasets"))
+    with pytest.raises(SystemExit, match="is a real arm: record with --device"):
+        record(["--env-id", "silri/Franka-v0", "--device", "simulated", "--dataset-id", "test/franka-sim-v0"])
+    pygame.init()  # the display for the keyboard's window, the timer for the key presses below
+    pygame.event.clear()
+
+    def key_down(name: str) -> pygame.event.Event:
+        return pygame.event.Event(pygame.KEYDOWN, key=pygame.key.key_code(name), mod=0, unicode="", scancode=0)
+
+    pygame.event.post(key_down("space"))  # engage (held)
+    pygame.event.post(key_down("w"))  # drive +x (held)
+    # The person says "success" every half second (SDL's timer posts the key press): a press during the
+    # reset (the arm going home) is dropped, the first during the episode ends it.
+    pygame.time.set_timer(key_down("return"), 500)
+    env_kwargs = json.dumps({"hostname": franky_sim, "workspace": [list(corner) for corner in WORKSPACE]})
+    try:
+        record(["--env-id", "silri/Franka-v0", "--device", "keyboard", "--episodes", "1",
+                "--dataset-id", "test/franka-sim-v0", "--env-kwargs", env_kwargs])  # fmt: skip
+    finally:
+        pygame.time.set_timer(pygame.KEYDOWN, 0)
+    episode = next(minari.load_dataset("test/franka-sim-v0").iterate_episodes())
+    np.testing.assert_allclose(episode.actions, np.tile([1, 0, 0, 0, 0, 0, 1], (len(episode.actions), 1)))
+    assert 1 <= len(episode.actions) <= 10  # ended by the key, not by the 100-step limit
+    assert episode.terminations[-1] and episode.rewards[-1] == 10.0 and np.all(episode.rewards[:-1] == -0.05)
+    assert episode.observations["tcp_pose"][-1][0] > episode.observations["tcp_pose"][0][0]  # the arm moved +x

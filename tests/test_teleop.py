@@ -17,7 +17,7 @@ from silri_envs.copilots.teleop import (  # noqa: E402
     TeleopCopilot,
     make_teleop_copilot,
 )
-from silri_envs.wrappers import InterventionWrapper  # noqa: E402
+from silri_envs.wrappers import InterventionWrapper, SparseRewardWrapper  # noqa: E402
 
 
 def _key(kind: int, name: str) -> None:
@@ -125,3 +125,44 @@ def test_spacemouse_reports_become_end_effector_commands():
 def test_unknown_device_is_refused():
     with pytest.raises(ValueError, match="unknown teleop device 'joystick'"):
         make_teleop_copilot("joystick")
+
+
+def test_label_keys_of_each_device_are_taken_once(keyboard):
+    _key(pygame.KEYDOWN, "return")
+    assert keyboard.take_label() is True and keyboard.take_label() is None
+    _key(pygame.KEYDOWN, "backspace")
+    assert keyboard.take_label() is False
+
+    gamepad = GamepadDevice(joystick_index=None)
+    pygame.event.clear()
+    pygame.event.post(pygame.event.Event(pygame.JOYBUTTONDOWN, joy=0, instance_id=0, button=1))
+    assert gamepad.take_label() is True
+    pygame.event.post(pygame.event.Event(pygame.JOYBUTTONDOWN, joy=0, instance_id=0, button=2))
+    assert gamepad.take_label() is False
+
+    hid = FakeHidDevice([bytes([3, 0b100])])
+    spacemouse = SpaceMouseDevice(hid, success_button_mask=0b100, failure_button_mask=0b1000)
+    assert spacemouse.take_label() is True and not spacemouse.state.engaged and spacemouse.state.gripper == 1.0
+    hid.reports = [bytes([3, 0b000]), bytes([3, 0b1000])]
+    assert spacemouse.take_label() is False
+    # The two-button default: no label bits, so the right button stays the gripper's.
+    assert SpaceMouseDevice(FakeHidDevice([bytes([3, 0b11])])).take_label() is None
+
+
+def test_operator_success_ends_the_episode_by_the_persons_word(keyboard):
+    from silri_envs.wrappers.operator_labels import OperatorSuccess
+
+    env = SparseRewardWrapper(OperatorSuccess(gym.make("FetchReach-v4", max_episode_steps=50), keyboard))
+    env.reset(seed=0)
+    _, reward, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+    assert (reward, terminated, truncated, info["is_success"]) == (-0.05, False, False, False)
+    _key(pygame.KEYDOWN, "return")
+    _, reward, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+    assert (reward, terminated, truncated, info["is_success"], info["operator_label"]) == (10.0, True, False, True, True)
+    _key(pygame.KEYDOWN, "backspace")  # pressed between episodes: dropped by the reset
+    env.reset(seed=1)
+    _, _, terminated, truncated, _ = env.step(np.zeros(4, dtype=np.float32))
+    assert not terminated and not truncated
+    _key(pygame.KEYDOWN, "backspace")
+    _, reward, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
+    assert (reward, terminated, truncated, info["is_success"]) == (-0.05, False, True, False)

@@ -69,7 +69,7 @@ silri/FetchPickAndPlaceImage-v0:
 
 # Real arms (the actor-learner split: sb3-silri-distributed, or synchronous: sb3-silri-zoo train). 6-DoF pose
 # increments + a discrete gripper head (κ = 6 continuous dims), 100 steps at 10 Hz, the person's SpaceMouse as
-# copilot, and no VecNormalize (the split does not carry its statistics). hostname 127.0.0.1 is franky-sim;
+# copilot, and no VecNormalize (proprioception is already in metres and radians). hostname 127.0.0.1 is franky-sim;
 # put your robot's address. Record the 20 initial demonstrations with the device first
 # (python -m silri_envs.record) and pass the dataset as `demonstrations: <dataset id>`.
 silri/Franka-v0: &silri-arm

@@ -4,7 +4,9 @@ Libraries: pygame (SDL) for keyboard and gamepad events, hidapi for the SpaceMou
 Every device turns its events into a :class:`TeleopState`: whether the person holds control (a dead-man
 button, a foot pedal, or a toggle), the end-effector translation and rotation commands in [-1, 1], and
 the gripper command. Most USB foot pedals present themselves as a keyboard key or a HID button, so a
-pedal is configured as the device's engage key or button.
+pedal is configured as the device's engage key or button. Two more keys (or buttons) let the person label
+what the robot did: "this is a success" and "this is not", for the success classifier's corrections and
+for ending a demonstration that succeeded (:meth:`TeleopDevice.take_label`).
 """
 
 import struct
@@ -26,19 +28,31 @@ class TeleopState:
     :param translation: x, y, z command in [-1, 1]
     :param rotation: roll, pitch, yaw command in [-1, 1]
     :param gripper: +1 to open, -1 to close
+    :param label: The person's last success (True) or failure (False) label not yet taken, or None
     """
 
     engaged: bool = False
     translation: np.ndarray = field(default_factory=lambda: np.zeros(3))
     rotation: np.ndarray = field(default_factory=lambda: np.zeros(3))
     gripper: float = 1.0
+    label: bool | None = None
 
 
 class TeleopDevice:
     """A source of :class:`TeleopState`; ``poll`` drains the device's pending events."""
 
+    state: TeleopState
+
     def poll(self) -> TeleopState:
         raise NotImplementedError
+
+    def take_label(self) -> bool | None:
+        """
+        :return: The success (True) or failure (False) label the person gave since the last call, or None;
+            a press is returned once
+        """
+        label, self.state.label = self.poll().label, None
+        return label
 
     def close(self) -> None:
         """Release the device."""
@@ -47,7 +61,9 @@ class TeleopDevice:
 def _init_pygame(joystick: bool) -> Any:
     import os
 
-    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+        # Headless: SDL's dummy video driver still queues joystick and injected events.
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     import pygame
 
     if not pygame.display.get_init():
@@ -61,11 +77,16 @@ class KeyboardDevice(TeleopDevice):
     """
     Keyboard teleoperation through pygame's event queue. Defaults: W/S ±x, A/D ±y, R/F ±z, I/K pitch,
     J/L yaw, U/O roll, G toggles the gripper, holding SPACE engages (``engage_mode="hold"``) or each press
-    of it toggles control (``engage_mode="toggle"``, e.g. for a pedal that sends a key).
+    of it toggles control (``engage_mode="toggle"``, e.g. for a pedal that sends a key); RETURN labels
+    success, BACKSPACE failure. SDL delivers key presses to a focused window only: the device opens a small
+    one ("sb3-silri teleop"), which must have the focus while the person types (it needs a desktop session;
+    on a headless computer use a gamepad or SpaceMouse).
 
     :param engage_key: pygame key name that engages control
     :param engage_mode: "hold" (dead-man) or "toggle"
     :param gripper_key: pygame key name that toggles the gripper
+    :param success_key: pygame key name that labels success
+    :param failure_key: pygame key name that labels failure
     """
 
     TRANSLATION_KEYS: ClassVar[dict[str, tuple[int, float]]] = {
@@ -85,12 +106,23 @@ class KeyboardDevice(TeleopDevice):
         "l": (2, -1.0),
     }
 
-    def __init__(self, engage_key: str = "space", engage_mode: str = "hold", gripper_key: str = "g"):
+    def __init__(
+        self,
+        engage_key: str = "space",
+        engage_mode: str = "hold",
+        gripper_key: str = "g",
+        success_key: str = "return",
+        failure_key: str = "backspace",
+    ):
         if engage_mode not in ("hold", "toggle"):
             raise ValueError(f"engage_mode must be 'hold' or 'toggle', got {engage_mode!r}")
         self.pygame = _init_pygame(joystick=False)
+        if self.pygame.display.get_surface() is None:
+            self.pygame.display.set_mode((360, 40))
+            self.pygame.display.set_caption("sb3-silri teleop: keep this window focused")
         self.engage_key = self.pygame.key.key_code(engage_key)
         self.gripper_key = self.pygame.key.key_code(gripper_key)
+        self.label_keys = {self.pygame.key.key_code(success_key): True, self.pygame.key.key_code(failure_key): False}
         self.engage_mode = engage_mode
         self._down: set[int] = set()
         self.state = TeleopState()
@@ -102,6 +134,8 @@ class KeyboardDevice(TeleopDevice):
                 self._down.add(event.key)
                 if event.key == self.gripper_key:
                     self.state.gripper = -self.state.gripper
+                if event.key in self.label_keys:
+                    self.state.label = self.label_keys[event.key]
                 if event.key == self.engage_key and self.engage_mode == "toggle":
                     self.state.engaged = not self.state.engaged
             else:
@@ -124,15 +158,25 @@ class GamepadDevice(TeleopDevice):
     """
     Gamepad teleoperation through pygame's joystick events (SDL's game-controller layout). Left stick:
     x (up is +x) and y (left is +y); right stick vertical: z; right stick horizontal: yaw; holding the
-    right shoulder button engages; button A toggles the gripper.
+    right shoulder button engages; button A toggles the gripper; B labels success, X failure.
 
     :param joystick_index: Which joystick; None attaches no joystick (events still arrive once posted)
     :param engage_button: Button that engages control while held
     :param gripper_button: Button that toggles the gripper
     :param deadzone: Stick deflection ignored around the centre
+    :param success_button: Button that labels success
+    :param failure_button: Button that labels failure
     """
 
-    def __init__(self, joystick_index: int | None = 0, engage_button: int = 5, gripper_button: int = 0, deadzone: float = 0.1):
+    def __init__(
+        self,
+        joystick_index: int | None = 0,
+        engage_button: int = 5,
+        gripper_button: int = 0,
+        deadzone: float = 0.1,
+        success_button: int = 1,
+        failure_button: int = 2,
+    ):
         self.pygame = _init_pygame(joystick=True)
         self.joystick = None
         if joystick_index is not None:
@@ -141,6 +185,7 @@ class GamepadDevice(TeleopDevice):
             self.joystick = self.pygame.joystick.Joystick(joystick_index)
         self.engage_button = engage_button
         self.gripper_button = gripper_button
+        self.label_buttons = {success_button: True, failure_button: False}
         self.deadzone = deadzone
         self._axes = np.zeros(4)
         self.state = TeleopState()
@@ -155,6 +200,8 @@ class GamepadDevice(TeleopDevice):
                     self.state.engaged = True
                 elif event.button == self.gripper_button:
                     self.state.gripper = -self.state.gripper
+                elif event.button in self.label_buttons:
+                    self.state.label = self.label_buttons[event.button]
             elif event.type == pygame.JOYBUTTONUP and event.button == self.engage_button:
                 self.state.engaged = False
         left_x, left_y, right_x, right_y = self._axes
@@ -172,12 +219,16 @@ class SpaceMouseDevice(TeleopDevice):
     """
     3Dconnexion SpaceMouse over raw HID reports (hidapi): report 1 carries x, y, z translation (and on
     newer devices rotation too, in one 13-byte report), report 2 rotation, report 3 the buttons. Holding
-    the left button engages; the right button toggles the gripper.
+    the left button engages; the right button toggles the gripper. The two-button models have no button
+    left for labels (use a second device for them, e.g. ``label_device="keyboard"`` of the arm tasks);
+    models with more buttons can name theirs.
 
     :param hid_device: An opened hidapi device; None opens the first SpaceMouse found
     :param full_scale: Raw reading that maps to 1.0 (about 350 on most models)
     :param engage_button_mask: Button bit that engages while held
     :param gripper_button_mask: Button bit that toggles the gripper
+    :param success_button_mask: Button bit that labels success (None: no success label)
+    :param failure_button_mask: Button bit that labels failure (None: no failure label)
     """
 
     def __init__(
@@ -186,12 +237,15 @@ class SpaceMouseDevice(TeleopDevice):
         full_scale: float = 350.0,
         engage_button_mask: int = 0x1,
         gripper_button_mask: int = 0x2,
+        success_button_mask: int | None = None,
+        failure_button_mask: int | None = None,
     ):
         self.device = hid_device if hid_device is not None else self._open()
         self.device.set_nonblocking(True)
         self.full_scale = full_scale
         self.engage_button_mask = engage_button_mask
         self.gripper_button_mask = gripper_button_mask
+        self.label_masks = {mask: label for mask, label in ((success_button_mask, True), (failure_button_mask, False)) if mask}
         self._buttons = 0
         self.state = TeleopState()
 
@@ -228,6 +282,9 @@ class SpaceMouseDevice(TeleopDevice):
                 pressed = buttons & ~self._buttons
                 if pressed & self.gripper_button_mask:
                     self.state.gripper = -self.state.gripper
+                for mask, label in self.label_masks.items():
+                    if pressed & mask:
+                        self.state.label = label
                 self.state.engaged = bool(buttons & self.engage_button_mask)
                 self._buttons = buttons
         return self.state

@@ -198,3 +198,7 @@ class FrankaEnv(gym.Env):
             camera.release()
         with contextlib.suppress(self._franky.ControlException):
             self.robot.join_motion()
+        if self._gripper_future is not None:
+            # franky's future of a gripper command still running crashes the process when it is destroyed.
+            self._gripper_future.wait()
+            self._gripper_future = None

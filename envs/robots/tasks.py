@@ -12,6 +12,7 @@ def make_arm_task(
     robot: str = "franka",
     copilot_device: str | None = "spacemouse",
     copilot_kwargs: dict[str, Any] | None = None,
+    label_device: str | None = None,
     reward_classifier: str | None = None,
     max_episode_steps: int = 100,
     **robot_kwargs: Any,
@@ -20,8 +21,12 @@ def make_arm_task(
     :param robot: "franka" (franky) or "ur" (ur_rtde)
     :param copilot_device: "spacemouse", "keyboard" or "gamepad" for a person, None for no copilot
     :param copilot_kwargs: Keyword arguments of the device (engage button, speeds, ...)
-    :param reward_classifier: Path of a trained ``SuccessClassifier`` (``python -m silri_envs.classifier``);
-        None leaves the reward at 0 (demonstration recording, tests)
+    :param label_device: Device whose label keys give success/failure ("keyboard", "gamepad",
+        "spacemouse"); None: the copilot's own device (a two-button SpaceMouse has no label buttons)
+    :param reward_classifier: Path of a trained ``SuccessClassifier`` (``python -m silri_envs.classifier``),
+        whose verdicts the person corrects with the device's label keys (retrained after each episode with
+        corrections); None: the person's success key ends a successful episode and the reward is the
+        paper's sparse one on it (no device: reward 0, for tests)
     :param max_episode_steps: Time limit (paper: 90-200 steps at 10 Hz)
     :param robot_kwargs: Keyword arguments of the robot env (hostname, workspace, cameras, control_hz, ...)
     :return: The composed env
@@ -37,16 +42,32 @@ def make_arm_task(
     else:
         raise ValueError(f"unknown robot {robot!r}; known robots: {list(ROBOTS)}")
     env = gym.wrappers.TimeLimit(env, max_episode_steps)
-    if reward_classifier is not None:
-        from silri_envs.classifier import SuccessClassifier
-        from silri_envs.wrappers.classifier_reward import ClassifierReward
-
-        env = ClassifierReward(env, SuccessClassifier.load(reward_classifier))
+    copilot = None
     if copilot_device is not None:
         from silri_envs.copilots.teleop import make_teleop_copilot
-        from silri_envs.wrappers.intervention import InterventionWrapper
 
         copilot = make_teleop_copilot(copilot_device, action_dim=7, **(copilot_kwargs or {}))
+    labels = None
+    if label_device is not None and label_device != copilot_device:
+        from silri_envs.copilots.teleop import make_teleop_copilot
+
+        labels = make_teleop_copilot(label_device).device
+    elif copilot is not None:
+        labels = copilot.device
+    if reward_classifier is not None:
+        from silri_envs.classifier import SuccessClassifier
+        from silri_envs.wrappers.classifier_reward import ClassifierReward, device_corrections
+
+        corrections = None if labels is None else device_corrections(labels)
+        env = ClassifierReward(env, SuccessClassifier.load(reward_classifier), corrections=corrections)
+    elif labels is not None:
+        from silri_envs.wrappers.operator_labels import OperatorSuccess
+        from silri_envs.wrappers.rewards import SparseRewardWrapper
+
+        env = SparseRewardWrapper(OperatorSuccess(env, labels))
+    if copilot is not None:
+        from silri_envs.wrappers.intervention import InterventionWrapper
+
         env = InterventionWrapper(env, copilot)
     return env
 

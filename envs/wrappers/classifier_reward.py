@@ -33,6 +33,22 @@ def simulated_corrections(error_rate: float = 0.1, seed: int | None = None) -> C
     return correct
 
 
+def device_corrections(device: Any) -> CorrectionSource:
+    """
+    A person's corrections from the label keys of their teleop device: a success or failure label that
+    contradicts the classifier's verdict on the current frame corrects it.
+
+    :param device: A :class:`~silri_envs.copilots.teleop.TeleopDevice`
+    :return: A correction source
+    """
+
+    def correct(observation: dict[str, Any], predicted: bool, info: dict[str, Any]) -> bool | None:
+        label = device.take_label()
+        return label if label is not None and label != predicted else None
+
+    return correct
+
+
 class ClassifierReward(gym.Wrapper):
     """
     Reward from a success classifier on the camera images: ``success_reward`` (and the end of the episode)

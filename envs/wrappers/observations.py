@@ -18,19 +18,29 @@ FETCH_CAMERAS: dict[str, CameraSpec] = {
     "side_image": {"lookat": (1.3, 0.75, 0.42), "distance": 1.0, "azimuth": 90.0, "elevation": -45.0},
     "wrist_image": "gripper_camera_rgb",
 }
-#: A close top-down view of the table, where a 5 cm success radius spans several pixels at 84 × 84: the
-#: success classifier's camera.
-FETCH_TOP_CAMERA: CameraSpec = {"lookat": (1.3, 0.75, 0.42), "distance": 0.75, "azimuth": 90.0, "elevation": -89.0}
+#: The success classifier's camera: a close oblique view of the table from the robot's left, in which the
+#: block and the goal marker stay visible beside the gripper (from straight above, the gripper hides them
+#: whenever it is near the block, which is when success is decided).
+FETCH_TABLE_CAMERA: CameraSpec = {"lookat": (1.3, 0.75, 0.42), "distance": 0.8, "azimuth": 90.0, "elevation": -55.0}
 
 
 _OPEN_RENDERERS: "weakref.WeakSet[mujoco.Renderer]" = weakref.WeakSet()
 
 
-@atexit.register
 def _close_renderers() -> None:
     # Renderers left to the garbage collector at interpreter exit outlive their EGL context and fail loudly.
     for renderer in list(_OPEN_RENDERERS):
         renderer.close()
+    _OPEN_RENDERERS.clear()
+
+
+def _track(renderer: mujoco.Renderer) -> None:
+    if not _OPEN_RENDERERS and not getattr(_track, "registered", False):
+        # Registered after the first renderer exists, hence after mujoco's EGL module registered its own
+        # display teardown: exit handlers run last-in first-out, so the renderers close while EGL still lives.
+        atexit.register(_close_renderers)
+        _track.registered = True  # type: ignore[attr-defined]
+    _OPEN_RENDERERS.add(renderer)
 
 
 class CameraObservation(gym.ObservationWrapper):
@@ -63,7 +73,7 @@ class CameraObservation(gym.ObservationWrapper):
     def _render(self, camera: CameraSpec) -> np.ndarray:
         if self._renderer is None:
             self._renderer = mujoco.Renderer(self.env.unwrapped.model, self.size, self.size)  # type: ignore[attr-defined]
-            _OPEN_RENDERERS.add(self._renderer)
+            _track(self._renderer)
         if isinstance(camera, dict):
             free = mujoco.MjvCamera()
             free.type = mujoco.mjtCamera.mjCAMERA_FREE
