@@ -1,0 +1,80 @@
+"""Every algorithm of the package through the actor–learner split, in one process (no Ray): the learner
+trains it from the actor's chunks and the actor runs the parameters it publishes."""
+
+import functools
+
+import numpy as np
+import pytest
+
+from sb3_silri import HGDAgger, HILSERL, ConRFT, SiLRI
+from sb3_silri.distributed.actor import LearnerLink, RobotActor
+from sb3_silri.distributed.learner import Learner
+from sb3_silri.distributed.ray_backend import model_factory
+from silri_envs import make_task
+
+MAKE_ENV = functools.partial(make_task, "FetchReach", copilot_profile="unskilled", gating="distance", copilot_seed=0)
+
+
+class InProcessLink(LearnerLink):
+    """The learner's methods called directly: the split's protocol without a transport."""
+
+    def __init__(self, learner: Learner):
+        self.learner = learner
+
+    def insert(self, chunk):
+        return self.learner.insert(chunk)
+
+    def confirmed(self, actor_id):
+        return self.learner.confirmed(actor_id)
+
+    def get_parameters(self, known_version):
+        return self.learner.get_parameters(known_version)
+
+    def request_checkpoint(self):
+        self.learner.checkpoint()
+
+    def reconnect(self):
+        pass
+
+
+@pytest.mark.parametrize("algorithm", [SiLRI, HGDAgger, HILSERL, ConRFT], ids=lambda algorithm: algorithm.__name__)
+def test_each_algorithm_learns_through_the_split(algorithm, tmp_path):
+    kwargs = dict(policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, intervention_buffer_size=1_000, seed=0)
+    if algorithm is ConRFT:
+        kwargs["offline_steps"] = 20
+    make_model = model_factory(algorithm, **kwargs)
+    env = MAKE_ENV()
+    learner = Learner(
+        make_model,
+        env.observation_space,
+        env.action_space,
+        str(tmp_path),
+        checkpoint_every=50,
+        normalize={"norm_obs": True, "norm_reward": False},
+        max_updates_per_transition=1.0,
+    )
+    try:
+        actor = RobotActor(
+            MAKE_ENV,
+            make_model,
+            InProcessLink(learner),
+            control_hz=200,
+            chunk_size=25,
+            sync_period=0.2,
+            keep_log=True,
+            normalize={"norm_obs": True, "norm_reward": False},
+        )
+        counters = actor.run(150, seed=0)
+        stats = learner.stats()
+        assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == 150
+        assert 0 < stats["n_updates"] <= 150 and counters["parameter_updates"] >= 1
+        report = actor.report()
+        assert stats["intervention_buffer"] == report["intervened"].sum() > 0
+        # The actor's policy is the learner's, as published.
+        version, parameters = learner.get_parameters(-1)
+        if version == actor.version:
+            policy = {k: v for k, v in parameters.items() if not k.startswith("obs_rms/")}
+            for key, value in policy.items():
+                np.testing.assert_array_equal(report["policy_parameters"][key], value)
+    finally:
+        learner.stop()
