@@ -6,7 +6,7 @@ import functools
 import numpy as np
 import pytest
 
-from sb3_silri import HGDAgger, HILSERL, ConRFT, SiLRI
+from sb3_silri import HILSERL, ConRFT, HGDAgger, SiLRI
 from sb3_silri.distributed.actor import LearnerLink, RobotActor
 from sb3_silri.distributed.learner import Learner
 from sb3_silri.distributed.ray_backend import model_factory
