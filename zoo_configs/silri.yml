@@ -71,7 +71,9 @@ silri/FetchPickAndPlaceImage-v0:
 # increments + a discrete gripper head (κ = 6 continuous dims), 100 steps at 10 Hz, the person's SpaceMouse as
 # copilot, and no VecNormalize (proprioception is already in metres and radians). hostname 127.0.0.1 is franky-sim;
 # put your robot's address. Record the 20 initial demonstrations with the device first
-# (python -m silri_envs.record) and pass the dataset as `demonstrations: <dataset id>`.
+# (python -m silri_envs.record) and pass the dataset as `demonstrations: <dataset id>`. Success comes from the
+# person's success key (add `label_device: keyboard`: a two-button SpaceMouse has no button for it) or from
+# `reward_classifier: <path>`, whose verdicts the same keys correct.
 silri/Franka-v0: &silri-arm
   <<: *silri-state
   n_timesteps: !!float 2e4

@@ -1,6 +1,7 @@
 """Registered real-arm tasks: a Franka or UR env with its time limit, a success-classifier reward and the
 person's teleop device as copilot."""
 
+import warnings
 from typing import Any
 
 import gymnasium as gym
@@ -61,6 +62,13 @@ def make_arm_task(
         corrections = None if labels is None else device_corrections(labels)
         env = ClassifierReward(env, SuccessClassifier.load(reward_classifier), corrections=corrections)
     elif labels is not None:
+        if not getattr(labels, "label_masks", True):
+            warnings.warn(
+                f"{robot}: no success signal — the {copilot_device} has no label buttons and no reward_classifier "
+                "is given; pass label_device='keyboard' (or 'gamepad'), success_button_mask in copilot_kwargs, "
+                "or a reward_classifier",
+                stacklevel=2,
+            )
         from silri_envs.wrappers.operator_labels import OperatorSuccess
         from silri_envs.wrappers.rewards import SparseRewardWrapper
 
