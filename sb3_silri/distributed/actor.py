@@ -11,6 +11,7 @@ import numpy as np
 import torch as th
 
 from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics, unpack_statistics
+from sb3_silri.distributed.learner import learner_env
 
 
 class LearnerUnavailable(Exception):
@@ -96,13 +97,12 @@ class RobotActor:
         keep_log: bool = False,
         normalize: dict[str, Any] | None = None,
     ):
-        from sb3_silri.distributed.learner import learner_env
-
         th.set_num_threads(1)
         self.env = make_env()
         self.model = make_model(self.env)
         self.normalizer = None
         if normalize is not None:
+            # The learner's normaliser, without its statistics until the first parameters arrive.
             self.normalizer = learner_env(self.env.observation_space, self.env.action_space, normalize)
             self.normalizer.training = False
         self.link = link
