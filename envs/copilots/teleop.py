@@ -120,6 +120,18 @@ class KeyboardDevice(TeleopDevice):
         if self.pygame.display.get_surface() is None:
             self.pygame.display.set_mode((360, 40))
             self.pygame.display.set_caption("sb3-silri teleop: keep this window focused")
+        pygame = self.pygame
+        # poll() takes key events only: events of other kinds that a window produces would fill SDL's queue.
+        pygame.event.set_blocked(
+            [
+                pygame.MOUSEMOTION,
+                pygame.MOUSEBUTTONDOWN,
+                pygame.MOUSEBUTTONUP,
+                pygame.MOUSEWHEEL,
+                pygame.TEXTINPUT,
+                pygame.TEXTEDITING,
+            ]
+        )
         self.engage_key = self.pygame.key.key_code(engage_key)
         self.gripper_key = self.pygame.key.key_code(gripper_key)
         self.label_keys = {self.pygame.key.key_code(success_key): True, self.pygame.key.key_code(failure_key): False}
