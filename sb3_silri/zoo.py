@@ -158,7 +158,13 @@ def default_config(algo: str) -> str:
     :param algo: Algorithm name
     :return: Path of this package's rl-zoo hyperparameter file for it
     """
-    return str(importlib.resources.files("sb3_silri.zoo_configs") / f"{algo}.yml")
+    try:
+        folder = importlib.resources.files("sb3_silri.zoo_configs")
+    except ModuleNotFoundError:
+        # A source checkout ahead of the installed package on sys.path (run from the repository root):
+        # there the configs sit beside the package, where pyproject.toml maps them from.
+        folder = pathlib.Path(__file__).resolve().parents[1] / "zoo_configs"
+    return str(folder / f"{algo}.yml")
 
 
 def _value_of(argv: list[str], *flags: str) -> str | None:
