@@ -106,7 +106,8 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     assert statistics["obs_rms/observation/count"] == pytest.approx(300, abs=1e-3)
     np.testing.assert_allclose(statistics["obs_rms/observation/mean"], sent.mean(axis=0), atol=1e-5)
     actor_count = report["observation_statistics"]["obs_rms/observation/count"]
-    assert 20 <= actor_count <= 300 and report["observation_statistics"]["obs_rms/observation/mean"].any()
+    # RunningMeanStd starts at a count of 1e-4.
+    assert 20 <= actor_count <= 300 + 1e-3 and report["observation_statistics"]["obs_rms/observation/mean"].any()
 
     # A second robot actor dies mid-run: the learner keeps what it received, goes on training, and its
     # checkpoint holds all of it.
