@@ -1,6 +1,6 @@
 """End to end on FetchPush: 20 unskilled demonstrations, SiLRI, SOP-gated unskilled interventions.
 
-Budget: 20,000 env steps (about ten minutes on 2 CPU cores), the shipped ``zoo_configs/silri.yml`` entry,
+Budget: 20,000 env steps (about eight minutes on 2 CPU cores), the shipped ``zoo_configs/silri.yml`` entry,
 seed 0: the run of ``benchmarks/hil_push.py`` (``benchmarks/results/hil_push.json``: the policy fitted to
 the demonstrations alone succeeds in 0.03 of 30 fixed copilot-free episodes, after 5k/10k/15k/20k steps of
 human-in-the-loop training in 0.03/0.10/0.13/0.17; the last 100 training episodes without any human step
