@@ -29,11 +29,11 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
+from sb3_silri.common.callbacks import HILMetricsCallback
 from sb3_silri.zoo import default_config, read_config
 from silri_envs.copilots.simulated import SimulatedCopilot
 from silri_envs.evaluation import success_rate
 from silri_envs.record import record_demonstrations
-from silri_envs.wrappers.intervention import EPISODE_STATS
 
 EVAL_SEED = 50_000
 
@@ -89,10 +89,10 @@ def run(
     demonstrations_alone = copilot_free_success(model, task, normalizer, eval_episodes)
     print(f"demonstrations alone: copilot-free success {demonstrations_alone:.2f}", flush=True)
 
-    episodes: list[dict[str, Any]] = []
+    metrics = HILMetricsCallback()  # one across the learn() calls: its history is every training episode
     history = []
     while model.num_timesteps < budget:
-        model.learn(eval_every, reset_num_timesteps=False, callback=_EpisodeLog(episodes))
+        model.learn(eval_every, reset_num_timesteps=False, callback=metrics)
         history.append(
             {
                 "env_steps": model.num_timesteps,
@@ -112,21 +112,8 @@ def run(
         "eval_episodes": eval_episodes,
         "demonstrations_alone": demonstrations_alone,
         "history": history,
-        "episodes": episodes,
+        "episodes": metrics.history,
     }
-
-
-class _EpisodeLog:
-    """A callable callback (SB3 accepts ``callback(locals, globals)``) that keeps each episode's statistics."""
-
-    def __init__(self, episodes: list[dict[str, Any]]):
-        self.episodes = episodes
-
-    def __call__(self, local_vars: dict[str, Any], _globals: dict[str, Any]) -> bool:
-        for info in local_vars.get("infos", []):
-            if EPISODE_STATS in info:
-                self.episodes.append({"env_steps": int(local_vars["self"].num_timesteps), **info[EPISODE_STATS]})
-        return True
 
 
 def main() -> None:

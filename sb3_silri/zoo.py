@@ -142,7 +142,9 @@ def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any],
     hyperparams = dict(configs[env_id])
     normalize = hyperparams.get("normalize", False)
     if isinstance(normalize, str):
-        normalize = {"true": True, "True": True, "false": False, "False": False}.get(normalize) or ast.literal_eval(normalize)
+        # rl_zoo3 accepts a quoted boolean or a dict literal here.
+        word = normalize.strip().lower()
+        normalize = word == "true" if word in ("true", "false") else ast.literal_eval(normalize)
     normalize = {} if normalize is True else (normalize or None)
     env_kwargs = dict(hyperparams.get("env_kwargs") or {})
     budget = int(float(hyperparams.get("n_timesteps", 1e5)))

@@ -46,6 +46,11 @@ class TeleopDevice:
     def poll(self) -> TeleopState:
         raise NotImplementedError
 
+    @property
+    def has_labels(self) -> bool:
+        """Whether the device has success/failure keys (or buttons) at all."""
+        return True
+
     def take_label(self) -> bool | None:
         """
         :return: The success (True) or failure (False) label the person gave since the last call, or None;
@@ -272,6 +277,10 @@ class SpaceMouseDevice(TeleopDevice):
                 return device
         raise RuntimeError("no SpaceMouse found among the HID devices; plug it in and check its udev permissions")
 
+    @property
+    def has_labels(self) -> bool:
+        return bool(self.label_masks)
+
     def _axes(self, payload: bytes) -> np.ndarray:
         x, y, z = struct.unpack("<hhh", bytes(payload[:6]))
         # The device's frame: +y towards the user, +z down; the arm's: +x forward, +z up.
@@ -341,6 +350,17 @@ DEVICES: dict[str, Callable[..., TeleopDevice]] = {
 }
 
 
+def make_teleop_device(device: str, **device_kwargs: Any) -> TeleopDevice:
+    """
+    :param device: "keyboard", "gamepad" or "spacemouse"
+    :param device_kwargs: Keyword arguments of the device
+    :return: The device
+    """
+    if device not in DEVICES:
+        raise ValueError(f"unknown teleop device {device!r}; known devices: {sorted(DEVICES)}")
+    return DEVICES[device](**device_kwargs)
+
+
 def make_teleop_copilot(device: str, action_dim: int = 4, **device_kwargs: Any) -> TeleopCopilot:
     """
     :param device: "keyboard", "gamepad" or "spacemouse"
@@ -348,6 +368,4 @@ def make_teleop_copilot(device: str, action_dim: int = 4, **device_kwargs: Any) 
     :param device_kwargs: Keyword arguments of the device
     :return: A copilot driven by that device
     """
-    if device not in DEVICES:
-        raise ValueError(f"unknown teleop device {device!r}; known devices: {sorted(DEVICES)}")
-    return TeleopCopilot(DEVICES[device](**device_kwargs), action_dim=action_dim)
+    return TeleopCopilot(make_teleop_device(device, **device_kwargs), action_dim=action_dim)

@@ -43,18 +43,14 @@ def make_arm_task(
     else:
         raise ValueError(f"unknown robot {robot!r}; known robots: {list(ROBOTS)}")
     env = gym.wrappers.TimeLimit(env, max_episode_steps)
+    from silri_envs.copilots.teleop import make_teleop_copilot, make_teleop_device
+
     copilot = None
     if copilot_device is not None:
-        from silri_envs.copilots.teleop import make_teleop_copilot
-
         copilot = make_teleop_copilot(copilot_device, action_dim=7, **(copilot_kwargs or {}))
-    labels = None
+    labels = copilot.device if copilot is not None else None
     if label_device is not None and label_device != copilot_device:
-        from silri_envs.copilots.teleop import make_teleop_copilot
-
-        labels = make_teleop_copilot(label_device).device
-    elif copilot is not None:
-        labels = copilot.device
+        labels = make_teleop_device(label_device)
     if reward_classifier is not None:
         from silri_envs.classifier import SuccessClassifier
         from silri_envs.wrappers.classifier_reward import ClassifierReward, device_corrections
@@ -62,7 +58,7 @@ def make_arm_task(
         corrections = None if labels is None else device_corrections(labels)
         env = ClassifierReward(env, SuccessClassifier.load(reward_classifier), corrections=corrections)
     elif labels is not None:
-        if not getattr(labels, "label_masks", True):
+        if not labels.has_labels:
             warnings.warn(
                 f"{robot}: no success signal — the {copilot_device} has no label buttons and no reward_classifier "
                 "is given; pass label_device='keyboard' (or 'gamepad'), success_button_mask in copilot_kwargs, "

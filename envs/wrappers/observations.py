@@ -25,6 +25,7 @@ FETCH_TABLE_CAMERA: CameraSpec = {"lookat": (1.3, 0.75, 0.42), "distance": 0.8, 
 
 
 _OPEN_RENDERERS: "weakref.WeakSet[mujoco.Renderer]" = weakref.WeakSet()
+_EXIT_HANDLER_REGISTERED = False
 
 
 def _close_renderers() -> None:
@@ -35,11 +36,12 @@ def _close_renderers() -> None:
 
 
 def _track(renderer: mujoco.Renderer) -> None:
-    if not _OPEN_RENDERERS and not getattr(_track, "registered", False):
+    global _EXIT_HANDLER_REGISTERED
+    if not _EXIT_HANDLER_REGISTERED:
         # Registered after the first renderer exists, hence after mujoco's EGL module registered its own
         # display teardown: exit handlers run last-in first-out, so the renderers close while EGL still lives.
         atexit.register(_close_renderers)
-        _track.registered = True  # type: ignore[attr-defined]
+        _EXIT_HANDLER_REGISTERED = True
     _OPEN_RENDERERS.add(renderer)
 
 

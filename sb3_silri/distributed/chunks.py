@@ -72,6 +72,11 @@ class TransitionChunk:
 STATISTICS_PREFIX = "obs_rms/"
 
 
+def _running_statistics(normalizer: Any) -> dict[str, Any]:
+    """:return: The normaliser's observation RunningMeanStd per key ("" for a non-dict observation)"""
+    return normalizer.obs_rms if isinstance(normalizer.obs_rms, dict) else {"": normalizer.obs_rms}
+
+
 def pack_statistics(normalizer: Any) -> dict[str, np.ndarray]:
     """
     :param normalizer: A VecNormalize (or None)
@@ -79,9 +84,8 @@ def pack_statistics(normalizer: Any) -> dict[str, np.ndarray]:
     """
     if normalizer is None or not normalizer.norm_obs:
         return {}
-    running = normalizer.obs_rms if isinstance(normalizer.obs_rms, dict) else {"": normalizer.obs_rms}
     packed = {}
-    for key, stats in running.items():
+    for key, stats in _running_statistics(normalizer).items():
         packed[f"{STATISTICS_PREFIX}{key}/mean"] = np.array(stats.mean, dtype=np.float64)
         packed[f"{STATISTICS_PREFIX}{key}/var"] = np.array(stats.var, dtype=np.float64)
         packed[f"{STATISTICS_PREFIX}{key}/count"] = np.array(stats.count, dtype=np.float64)
@@ -98,8 +102,7 @@ def unpack_statistics(parameters: dict[str, np.ndarray], normalizer: Any) -> dic
     """
     policy = {key: value for key, value in parameters.items() if not key.startswith(STATISTICS_PREFIX)}
     if normalizer is not None and normalizer.norm_obs:
-        running = normalizer.obs_rms if isinstance(normalizer.obs_rms, dict) else {"": normalizer.obs_rms}
-        for key, stats in running.items():
+        for key, stats in _running_statistics(normalizer).items():
             name = f"{STATISTICS_PREFIX}{key}/"
             if name + "mean" in parameters:
                 stats.mean = parameters[name + "mean"].copy()
