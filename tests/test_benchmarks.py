@@ -65,3 +65,19 @@ def test_quick_grid_runs_resumes_and_summarises(tmp_path):
     summary = (output / "summary.md").read_text()
     assert "| FetchReach | silri | 1 |" in summary and "### RQ2" in summary
     assert all((output / f"{name}_FetchReach.png").stat().st_size > 10_000 for name in ("rq1", "rq3", "rq4"))
+
+
+@pytest.mark.slow
+def test_pure_rl_reference_learns_fetch_reach(tmp_path):
+    """TQC + HER with rl-zoo's FetchReach hyperparameters (``zoo_configs/tqc_her.yml``), no human, through the
+    grid's own run: the reference row is a policy that learned, not a misconfigured one. Budget: 4,000 env
+    steps, about a minute; the grid's 3 seeds gave 0.80-1.00 over 15 copilot-free trials."""
+    import run_grid
+
+    run = run_grid.Run("tqc", "FetchReach", "none", seed=0, budget=4_000)
+    message = run_grid.execute(run, tmp_path, trials=15, extra_params=[])
+    assert message.startswith("done "), message
+    result = json.loads((tmp_path / f"{run.name}.json").read_text())
+    assert "reward_mode:'env'" in result["command"] and "copilot_profile:None" in result["command"]
+    assert all(episode["intervention_ratio"] == 0.0 for episode in result["episodes"])
+    assert result["robustness"]["without_disturbance"] >= 0.7
