@@ -92,24 +92,35 @@ def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
     return lines
 
 
+def censored_median(values: list[float | None]) -> float:
+    """Median of steps-to-90 % with "not reached" as +inf: a run that did not reach 90 % within its budget took
+    longer than any that did. Finite only where more than half of the seeds reached 90 %."""
+    return float(np.median([np.inf if value is None else value for value in values]))
+
+
 def headline(groups: dict, profile: str = "unskilled") -> list[str]:
+    """SiLRI's median steps to 90 % over HIL-SERL's, per task. A seed that did not reach 90 % counts as
+    slower than the budget, so a median over more than half reached seeds is exact and otherwise a bound."""
     lines = ["### Headline: SiLRI's median env steps to 90 % divided by HIL-SERL's", ""]
     for task in sorted({key[0] for key in groups}):
-        silri = [time_to_target(r)[0] for r in groups.get((task, "silri", profile), [])]
-        hil_serl = [time_to_target(r)[0] for r in groups.get((task, "hil_serl", profile), [])]
-        if not silri or not hil_serl:
+        silri_runs = groups.get((task, "silri", profile), [])
+        hil_serl_runs = groups.get((task, "hil_serl", profile), [])
+        if not silri_runs or not hil_serl_runs:
             continue
-        if any(value is None for value in silri + hil_serl):
-            lines.append(
-                f"- {task}: not defined, a seed did not reach 90 % "
-                f"(SiLRI {reached_cell(silri)}; HIL-SERL {reached_cell(hil_serl)})"
-            )
-            continue
-        ratio = np.median(silri) / np.median(hil_serl)
-        lines.append(
-            f"- {task}: **{ratio:.2f}** (SiLRI {spread(silri, 0)}, HIL-SERL {spread(hil_serl, 0)} env steps, "
-            "median [min, max] over seeds)"
-        )
+        silri = [time_to_target(r)[0] for r in silri_runs]
+        hil_serl = [time_to_target(r)[0] for r in hil_serl_runs]
+        budget = max(r.get("budget", r["episodes"][-1]["env_steps"]) for r in silri_runs + hil_serl_runs)
+        silri_median, hil_serl_median = censored_median(silri), censored_median(hil_serl)
+        seeds = f"(SiLRI {reached_cell(silri)}; HIL-SERL {reached_cell(hil_serl)} env steps, median [min, max])"
+        if np.isfinite(silri_median) and np.isfinite(hil_serl_median):
+            ratio = f"**{silri_median / hil_serl_median:.2f}**"
+        elif np.isfinite(hil_serl_median):
+            ratio = f"**> {budget / hil_serl_median:.2f}** (SiLRI's median seed did not reach 90 % in {budget:,.0f} steps)"
+        elif np.isfinite(silri_median):
+            ratio = f"**< {silri_median / budget:.2f}** (HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps)"
+        else:
+            ratio = "not defined, neither median seed reached 90 %"
+        lines.append(f"- {task}: {ratio} {seeds}")
     return [*lines, ""]
 
 

@@ -35,16 +35,26 @@ def test_steps_to_90_percent_needs_a_full_window():
     assert summarize_grid.time_to_target({"episodes": episodes([1, 0] * 10)}) == (None, None)
 
 
-def test_headline_ratio_and_not_reached():
+def test_headline_ratio_counts_not_reached_as_slower_than_the_budget():
+    reached_at_140 = {"episodes": episodes([0] * 5 + [1] * 10), "budget": 300}
+    reached_at_240 = {"episodes": episodes([0] * 15 + [1] * 10), "budget": 300}
+    never = {"episodes": episodes([0] * 30), "budget": 300}
     runs = {
-        ("FetchPush", "silri", "unskilled"): [{"episodes": episodes([0] * 5 + [1] * 10)}],
-        ("FetchPush", "hil_serl", "unskilled"): [{"episodes": episodes([0] * 15 + [1] * 10)}],
-        ("FetchReach", "silri", "unskilled"): [{"episodes": episodes([0] * 20)}],
-        ("FetchReach", "hil_serl", "unskilled"): [{"episodes": episodes([1] * 20)}],
+        # SiLRI reaches 90 % at episode 14 (140 steps) in both seeds, HIL-SERL at 24 (240 steps).
+        ("FetchPush", "silri", "unskilled"): [reached_at_140, reached_at_140],
+        ("FetchPush", "hil_serl", "unskilled"): [reached_at_240, reached_at_240],
+        # SiLRI: 1 of 3 seeds, so its median seed is beyond the budget; HIL-SERL: 2 of 3, median 240.
+        ("FetchPickAndPlace", "silri", "unskilled"): [reached_at_140, never, never],
+        ("FetchPickAndPlace", "hil_serl", "unskilled"): [reached_at_240, reached_at_240, never],
+        ("FetchReach", "silri", "unskilled"): [never],
+        ("FetchReach", "hil_serl", "unskilled"): [never],
     }
     lines = "\n".join(summarize_grid.headline(runs))
-    # SiLRI reaches 90 % at episode 14 (140 steps), HIL-SERL at 24 (240 steps).
-    assert "FetchPush: **0.58**" in lines and "FetchReach: not defined" in lines
+    assert "FetchPush: **0.58**" in lines
+    assert "FetchPickAndPlace: **> 1.25**" in lines and "reached 1/3" in lines  # 300 / 240
+    assert "FetchReach: not defined" in lines
+    assert summarize_grid.censored_median([100, None, 300]) == 300
+    assert summarize_grid.censored_median([100, None]) == float("inf")
 
 
 @pytest.mark.slow
