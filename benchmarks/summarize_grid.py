@@ -111,15 +111,18 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
         hil_serl = [time_to_target(r)[0] for r in hil_serl_runs]
         budget = max(r.get("budget", r["episodes"][-1]["env_steps"]) for r in silri_runs + hil_serl_runs)
         silri_median, hil_serl_median = censored_median(silri), censored_median(hil_serl)
-        seeds = f"(SiLRI {reached_cell(silri)}; HIL-SERL {reached_cell(hil_serl)} env steps, median [min, max])"
+        seeds = (
+            f"env steps to 90 %, median [min, max] over the seeds that reached it: SiLRI {reached_cell(silri)}; "
+            f"HIL-SERL {reached_cell(hil_serl)}"
+        )
         if np.isfinite(silri_median) and np.isfinite(hil_serl_median):
-            ratio = f"**{silri_median / hil_serl_median:.2f}**"
+            ratio = f"**{silri_median / hil_serl_median:.2f}**;"
         elif np.isfinite(hil_serl_median):
-            ratio = f"**> {budget / hil_serl_median:.2f}** (SiLRI's median seed did not reach 90 % in {budget:,.0f} steps)"
+            ratio = f"**> {budget / hil_serl_median:.2f}**, SiLRI's median seed did not reach 90 % in {budget:,.0f} steps;"
         elif np.isfinite(silri_median):
-            ratio = f"**< {silri_median / budget:.2f}** (HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps)"
+            ratio = f"**< {silri_median / budget:.2f}**, HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps;"
         else:
-            ratio = "not defined, neither median seed reached 90 %"
+            ratio = "not defined, neither median seed reached 90 %;"
         lines.append(f"- {task}: {ratio} {seeds}")
     return [*lines, ""]
 
