@@ -1,7 +1,7 @@
 """Where SiLRI's constraint binds: β's σ, λ(s) and the slack of Eq. (3) per task phase, for trained runs.
 
 For each SiLRI run of the grid (its zoo log folder holds the model and VecNormalize's statistics), the
-unskilled simulated human drives ``--episodes`` episodes of the run's task; at every state it visits the
+run's own simulated human (its copilot profile) drives ``--episodes`` episodes of the run's task; at every state it visits the
 script records the phase of the human's task (the scripted expert's phase), and, from the trained model,
 β's mean standard deviation σ̄β(s), λ(s), ‖π(s) − μβ(s)‖² and the slack ‖π − μβ‖² − κσ̄β − c. A state
 with positive slack is one where the constraint is violated and Eq. (11) raises λ(s).
@@ -25,14 +25,15 @@ from sb3_silri import SiLRI
 from silri_envs.copilots.simulated import SimulatedCopilot
 
 
-def run_folder_parts(run: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path, str]:
-    """:return: The model file, the VecNormalize statistics and the task of a grid run folder"""
+def run_folder_parts(run: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path, str, str]:
+    """:return: The model file, the VecNormalize statistics, the task and the copilot profile of a grid run folder"""
     models = sorted(run.glob("logs/*/*/*.zip"))
     if not models:
         raise SystemExit(f"{run}: no trained model under logs/ (was the run finished?)")
     model = models[-1]
     statistics = model.with_suffix("") / "vecnormalize.pkl"
-    return model, statistics, run.name.split("__")[1]
+    _, task, profile, _ = run.name.split("__")
+    return model, statistics, task, profile
 
 
 @th.no_grad()
@@ -44,11 +45,11 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
     :return: Per phase: states, mean σ̄β, λ, ‖π − μβ‖², slack, the fraction of states with positive slack,
         the mean λ over those states and the largest λ
     """
-    model_path, statistics_path, task = run_folder_parts(run)
+    model_path, statistics_path, task, profile = run_folder_parts(run)
     model = SiLRI.load(model_path, device="cpu")
     with open(statistics_path, "rb") as file:
         normalizer = pickle.load(file)
-    copilot = SimulatedCopilot(task, "unskilled", "always", seed=seed)
+    copilot = SimulatedCopilot(task, profile, "always", seed=seed)
     env = gym.make(f"silri/{task}-v0", copilot=copilot)
     policy, kappa, relaxation = model.policy, model.kappa_value, model.constraint_relaxation
     rows: dict[str, list[tuple[float, float, float, float]]] = collections.defaultdict(list)
