@@ -12,6 +12,7 @@ with positive slack is one where the constraint is violated and Eq. (11) raises 
 
 import argparse
 import collections
+import dataclasses
 import json
 import pathlib
 import pickle
@@ -36,14 +37,26 @@ def run_folder_parts(run: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path, str
     return model, statistics, task, profile
 
 
+@dataclasses.dataclass
+class VisitedStates:
+    """The states a run's human visited, as the trained SiLRI model sees them."""
+
+    model: SiLRI
+    observations: dict[str, np.ndarray]  # normalised as the model was trained, stacked over states
+    phases: np.ndarray  # the human's task phase in each state
+    behavior_std_mean: np.ndarray  # σ̄β(s)
+    lagrange: np.ndarray  # λ(s)
+    distance: np.ndarray  # ‖π(s) − μβ(s)‖²
+    slack: np.ndarray  # ‖π − μβ‖² − κσ̄β − c
+
+
 @th.no_grad()
-def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str, dict[str, float]]:
+def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
     """
     :param run: A grid run folder of SiLRI
-    :param episodes: Episodes the human drives
+    :param episodes: Episodes the run's simulated human drives
     :param seed: Seed of the human and of the first reset
-    :return: Per phase: states, mean σ̄β, λ, ‖π − μβ‖², slack, the fraction of states with positive slack,
-        the mean λ over those states and the largest λ
+    :return: Every state visited, with the trained model's β, λ and constraint there
     """
     model_path, statistics_path, task, profile = run_folder_parts(run)
     model = SiLRI.load(model_path, device="cpu")
@@ -52,34 +65,56 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
     copilot = SimulatedCopilot(task, profile, "always", seed=seed)
     env = gym.make(f"silri/{task}-v0", copilot=copilot)
     policy, kappa, relaxation = model.policy, model.kappa_value, model.constraint_relaxation
-    rows: dict[str, list[tuple[float, float, float, float]]] = collections.defaultdict(list)
+    observations, phases, rows = collections.defaultdict(list), [], []
     idle = np.zeros(env.action_space.shape, dtype=np.float32)
     for episode in range(episodes):
         obs, _ = env.reset(seed=seed + episode)
         done = False
         while not done:
-            tensor, _ = policy.obs_to_tensor(normalizer.normalize_obs(obs))
+            normalized = normalizer.normalize_obs(obs)
+            tensor, _ = policy.obs_to_tensor(normalized)
             mean, std = policy.behavior(tensor)
             actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
             distance = float(((actions - mean) ** 2).sum())
             std_mean = float(std.mean())
-            lagrange = float(policy.lagrange(tensor))
-            rows[copilot.human.phase(obs)].append((std_mean, lagrange, distance, distance - kappa * std_mean - relaxation))
+            rows.append((std_mean, float(policy.lagrange(tensor)), distance, distance - kappa * std_mean - relaxation))
+            phases.append(copilot.human.phase(obs))
+            for key, value in normalized.items():
+                observations[key].append(np.asarray(value, dtype=np.float32))
             obs, _, terminated, truncated, _ = env.step(idle)
             done = terminated or truncated
     env.close()
+    table = np.array(rows)
+    return VisitedStates(
+        model,
+        {key: np.stack(values) for key, values in observations.items()},
+        np.array(phases),
+        *table.T,
+    )
+
+
+def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str, dict[str, float]]:
+    """
+    :param run: A grid run folder of SiLRI
+    :param episodes: Episodes the human drives
+    :param seed: Seed of the human and of the first reset
+    :return: Per phase: states, mean σ̄β, λ, ‖π − μβ‖², slack, the fraction of states with positive slack,
+        the mean λ over those states and the largest λ
+    """
+    visited = visit_states(run, episodes, seed)
     summary = {}
-    for phase, values in rows.items():
-        table = np.array(values)
-        summary[phase] = {
-            "states": len(table),
-            "behavior_std_mean": float(table[:, 0].mean()),
-            "lagrange": float(table[:, 1].mean()),
-            "bc_distance": float(table[:, 2].mean()),
-            "constraint_slack": float(table[:, 3].mean()),
-            "violated_fraction": float((table[:, 3] > 0).mean()),
-            "lagrange_where_violated": float(table[table[:, 3] > 0, 1].mean()) if (table[:, 3] > 0).any() else None,
-            "lagrange_max": float(table[:, 1].max()),
+    for phase in dict.fromkeys(visited.phases):
+        here = visited.phases == phase
+        violated = here & (visited.slack > 0)
+        summary[str(phase)] = {
+            "states": int(here.sum()),
+            "behavior_std_mean": float(visited.behavior_std_mean[here].mean()),
+            "lagrange": float(visited.lagrange[here].mean()),
+            "bc_distance": float(visited.distance[here].mean()),
+            "constraint_slack": float(visited.slack[here].mean()),
+            "violated_fraction": float(violated.sum() / here.sum()),
+            "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
+            "lagrange_max": float(visited.lagrange[here].max()),
         }
     return summary
 
