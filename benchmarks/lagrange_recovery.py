@@ -34,6 +34,7 @@ def train_multiplier(
     behavior_std_mean: th.Tensor,
     kappa: float,
     relaxation: float,
+    violated: th.Tensor,
     updates: int,
     batch_size: int,
     log_every: int,
@@ -49,13 +50,13 @@ def train_multiplier(
     :param behavior_std_mean: σ̄β(s) per state
     :param kappa: κ of the run
     :param relaxation: c of the run
+    :param violated: Whether each state's constraint is violated (positive slack), for the records
     :param updates: Gradient steps
     :param batch_size: States per step, drawn uniformly
     :param log_every: Steps between two records
     :param generator: Source of the minibatches
     :return: Every ``log_every`` updates: the update count, mean λ over violated and over satisfied states
     """
-    violated = (distance - kappa * behavior_std_mean - relaxation) > 0
     history = []
     count = len(distance)
     for update in range(updates + 1):
@@ -104,6 +105,7 @@ def main() -> None:
         distance = th.as_tensor(visited.distance, dtype=th.float32)
         behavior_std_mean = th.as_tensor(visited.behavior_std_mean, dtype=th.float32)
         constraint = (visited.model.kappa_value, visited.model.constraint_relaxation)
+        violated = th.as_tensor(visited.slack > 0)
         violated_fraction = float((visited.slack > 0).mean())
         trained = visited.model.policy.lagrange
         paper_learning_rate = trained.optimizer.param_groups[0]["lr"]
@@ -127,6 +129,7 @@ def main() -> None:
                     distance,
                     behavior_std_mean,
                     *constraint,
+                    violated,
                     args.updates,
                     args.batch_size,
                     args.log_every,

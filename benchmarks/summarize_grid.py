@@ -109,7 +109,7 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
             continue
         silri = [time_to_target(r)[0] for r in silri_runs]
         hil_serl = [time_to_target(r)[0] for r in hil_serl_runs]
-        budget = max(r.get("budget", r["episodes"][-1]["env_steps"]) for r in silri_runs + hil_serl_runs)
+        budget = max(r["budget"] for r in silri_runs + hil_serl_runs)
         silri_median, hil_serl_median = censored_median(silri), censored_median(hil_serl)
         seeds = (
             f"env steps to 90 %, median [min, max] over the seeds that reached it: SiLRI {reached_cell(silri)}; "
