@@ -27,6 +27,8 @@ from dataclasses import asdict, dataclass
 #: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human).
 METHODS = (
     "silri",
+    "silri_printed",
+    "silri_released",
     "hil_serl",
     "hg_dagger",
     "conrft",
@@ -107,8 +109,11 @@ def read_episodes(folder: pathlib.Path) -> list[dict]:
         return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
 
 
-def robustness(run: Run, folder: pathlib.Path, trials: int) -> dict[str, float]:
-    """Success of the trained policy over ``trials`` copilot-free episodes, with and without the disturbance."""
+def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, float], dict[str, float]]:
+    """
+    :return: Success of the trained policy over ``trials`` copilot-free episodes, with and without the disturbance;
+        and the compute the run received (critic and actor updates, pre-training updates, learner seconds)
+    """
     import gymnasium as gym
     import torch as th
 
@@ -123,8 +128,11 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> dict[str, float]:
 
         # A HER model loads only with an env to relabel goals with.
         model = TQC.load(model_path, env=gym.make(f"silri/{run.task}-v0", copilot_profile=None, reward_mode="env"))
+        # One critic and one actor step per gradient step; SB3 does not time its learner.
+        counts = {"critic_updates": model._n_updates, "actor_updates": model._n_updates, "pretrain_updates": 0}
     else:
         model = ALGORITHMS[run.method].load(model_path, device="cpu")
+        counts = model.update_counts
     statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
     normalize_obs = None
     if statistics:
@@ -136,7 +144,7 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> dict[str, float]:
     for label, disturbance in (("without_disturbance", False), ("with_disturbance", True)):
         env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, disturbance=disturbance, copilot_seed=run.seed)
         results[label] = success_rate(model, env, trials, seed=100_000, normalize_obs=normalize_obs)
-    return results
+    return results, counts
 
 
 def execute(run: Run, output: pathlib.Path, trials: int, extra_params: list[str]) -> str:
@@ -155,13 +163,15 @@ def execute(run: Run, output: pathlib.Path, trials: int, extra_params: list[str]
     if completed.returncode != 0:
         return f"FAILED {run.name} (exit {completed.returncode}, see {folder / 'train.log'})"
     wall_clock = time.perf_counter() - started
+    trial_results, counts = robustness(run, folder, trials)
     result = {
         **asdict(run),
         "command": " ".join(command[1:]),
         "wall_clock_s": wall_clock,
         "episodes": read_episodes(folder),
-        "robustness": robustness(run, folder, trials),
+        "robustness": trial_results,
         "trials": trials,
+        "updates": counts,
     }
     partial = result_path.with_suffix(".json.partial")
     partial.write_text(json.dumps(result))

@@ -28,6 +28,8 @@ from sb3_silri.silri import SiLRI
 #: The ablations are SiLRI with one switch set in their own zoo_configs/<name>.yml.
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
     "silri": SiLRI,
+    "silri_printed": SiLRI,
+    "silri_released": SiLRI,
     "silri_no_bc": SiLRI,
     "silri_no_rl": SiLRI,
     "silri_constant_lambda": SiLRI,

@@ -1,4 +1,7 @@
 # ConRFT (state-based, no VLA): 2,000 offline Cal-QL + BC steps on the demonstrations, then online TD with 0.5·BC + 1.0·(−Q) over the mixed batch.
+# Equal compute in the grid: every method gets 2 critic steps and 1 actor step per env step (HG-DAgger: its 1 actor
+# step), the same Linear → LayerNorm → SiLU networks and gradient clipping at norm 40 as SiLRI as released; set here
+# and recorded in each run's JSON.
 # Every config of this package shares the paper's settings where the paper says the methods share them
 # ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
 # [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
@@ -27,7 +30,10 @@ default: &conrft-state
   cql_n_actions: 10
   bc_weight: 0.5
   q_weight: 1.0
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  critic_updates_per_step: 2
+  target_update: critic_step
+  max_grad_norm: 40.0
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

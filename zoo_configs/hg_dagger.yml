@@ -1,4 +1,7 @@
 # HG-DAgger: behavior cloning of the actor on D_I (demonstrations and takeovers) only; no critic, β or λ.
+# Equal compute in the grid: every method gets 2 critic steps and 1 actor step per env step (HG-DAgger: its 1 actor
+# step), the same Linear → LayerNorm → SiLU networks and gradient clipping at norm 40 as SiLRI as released; set here
+# and recorded in each run's JSON.
 # Every config of this package shares the paper's settings where the paper says the methods share them
 # ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
 # [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
@@ -20,7 +23,8 @@ default: &hg-dagger-state
   gamma: 0.97
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   exploration_noise_std: 0.0
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  max_grad_norm: 40.0
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

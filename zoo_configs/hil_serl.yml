@@ -1,4 +1,7 @@
 # HIL-SERL: SAC + RLPD symmetric sampling (128 D_R + 128 D_I), LayerNorm twin critics, critic-to-actor ratio 2, target entropy −dims/2.
+# Equal compute in the grid: every method gets 2 critic steps and 1 actor step per env step (HG-DAgger: its 1 actor
+# step), the same Linear → LayerNorm → SiLU networks and gradient clipping at norm 40 as SiLRI as released; set here
+# and recorded in each run's JSON.
 # Every config of this package shares the paper's settings where the paper says the methods share them
 # ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
 # [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
@@ -21,9 +24,11 @@ default: &hil-serl-state
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   tau: 0.005
   critic_actor_ratio: 2
+  actor_critic_reduction: min
+  max_grad_norm: 40.0
   ent_coef: auto_0.01
   target_entropy: auto
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
   env_kwargs:
     copilot_profile: unskilled
     gating: sop
@@ -74,7 +79,7 @@ silri/Franka-v0: &hil-serl-arm
   <<: *hil-serl-state
   n_timesteps: !!float 2e4
   normalize: false
-  policy_kwargs: "dict(net_arch=[256, 256])"
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
   env_kwargs:
     hostname: 127.0.0.1
     copilot_device: spacemouse

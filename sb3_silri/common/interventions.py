@@ -5,12 +5,15 @@ human's executed action in place of the policy's, routes the intervened rows to 
 D_I with demonstrations, and draws the symmetric D_R + D_I learner batch.
 """
 
+import functools
 import io
 import pathlib
-from collections.abc import Iterable, Mapping
-from typing import Any
+import time
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, TypeVar
 
 import numpy as np
+import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
@@ -29,6 +32,28 @@ from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_
 INTERVENED = "intervened"
 INTERVENE_ACTION = "intervene_action"
 
+TrainMethod = TypeVar("TrainMethod", bound=Callable[..., None])
+
+
+def counts_learner_time(train: TrainMethod) -> TrainMethod:
+    """
+    Decorate an algorithm's ``train`` so that the wall-clock seconds spent in it add up in ``learner_seconds``:
+    the compute each method of a comparison received, recorded beside its update counts.
+
+    :param train: The algorithm's ``train(gradient_steps, batch_size)``
+    :return: The same method, timed
+    """
+
+    @functools.wraps(train)
+    def timed(self: "InterventionMixin", *args: Any, **kwargs: Any) -> None:
+        started = time.perf_counter()
+        try:
+            train(self, *args, **kwargs)
+        finally:
+            self.learner_seconds += time.perf_counter() - started
+
+    return timed  # type: ignore[return-value]
+
 
 class InterventionMixin:
     """
@@ -41,6 +66,14 @@ class InterventionMixin:
     intervention_batch_size: int
     n_online_interventions: int = 0
     n_demonstration_transitions: int = 0
+    #: Global gradient-norm bound applied to every optimizer step (None: no clipping).
+    max_grad_norm: float | None = None
+    # The compute a run received, saved with the model (class defaults keep older saved models loadable):
+    # critic and actor gradient steps during online learning, steps of any pre-training stage, learner seconds.
+    n_critic_updates: int = 0
+    n_actor_updates: int = 0
+    n_pretrain_updates: int = 0
+    learner_seconds: float = 0.0
 
     def _setup_intervention_buffer(self) -> None:
         assert isinstance(self.action_space, spaces.Box)  # type: ignore[attr-defined]
@@ -50,6 +83,32 @@ class InterventionMixin:
             self.action_space,  # type: ignore[attr-defined]
             self.device,  # type: ignore[attr-defined]
         )
+
+    def _optimize(self, loss: th.Tensor, optimizer: th.optim.Optimizer) -> None:
+        """
+        One gradient step of ``loss`` with ``optimizer``, the gradient's global norm over that optimizer's
+        parameters first clipped to ``max_grad_norm`` when it is set (the authors' released code clips every
+        optimizer at 40).
+
+        :param loss: A scalar loss
+        :param optimizer: The optimizer of the network the loss trains
+        """
+        optimizer.zero_grad()
+        loss.backward()
+        if self.max_grad_norm is not None:
+            parameters = [parameter for group in optimizer.param_groups for parameter in group["params"]]
+            th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)
+        optimizer.step()
+
+    @property
+    def update_counts(self) -> dict[str, float]:
+        """The compute this model has received: online critic and actor steps, pre-training steps, learner seconds."""
+        return {
+            "critic_updates": self.n_critic_updates,
+            "actor_updates": self.n_actor_updates,
+            "pretrain_updates": self.n_pretrain_updates,
+            "learner_seconds": self.learner_seconds,
+        }
 
     def _on_demonstrations_added(self, n_transitions: int) -> None:
         """Called after demonstrations (or a loaded D_I) entered the buffer; SiLRI schedules β's pre-training."""

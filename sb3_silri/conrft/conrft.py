@@ -12,6 +12,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
+from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.silri.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.silri import SiLRI
 
@@ -187,9 +188,7 @@ class ConRFT(SiLRI):
             for q_k, q_r, q_p in zip(q_data, q_random, q_policy, strict=True)
         )
         total = loss + penalty
-        self.critic.optimizer.zero_grad()
-        total.backward()
-        self.critic.optimizer.step()
+        self._optimize(total, self.critic.optimizer)
         return {"critic_loss": loss.item(), "cql_penalty": penalty.item()}
 
     def _bc_q_actor_step(self, data: Samples, bc_weight: float, q_weight: float) -> dict[str, float]:
@@ -198,9 +197,7 @@ class ConRFT(SiLRI):
         q_input = self.policy.with_gripper_command(actions, data.observations)
         q_values = th.min(th.cat(self.critic(data.observations, q_input), dim=1), dim=1, keepdim=True).values
         loss = bc_q_actor_loss(q_values, actions[:, :n_continuous], data.actions[:, :n_continuous], bc_weight, q_weight)
-        self.actor.optimizer.zero_grad()
-        loss.backward()
-        self.actor.optimizer.step()
+        self._optimize(loss, self.actor.optimizer)
         if self.gripper is not None:
             self._gripper_step(data)
         return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
@@ -219,9 +216,11 @@ class ConRFT(SiLRI):
             for key, value in self._bc_q_actor_step(data, self.offline_bc_weight, self.offline_q_weight).items():
                 stats[key].append(value)
             self._update_targets()
+            self.n_pretrain_updates += 1
         for key, values in stats.items():
             self.logger.record(f"offline/{key}", float(np.mean(values)))
 
+    @counts_learner_time
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
@@ -238,7 +237,9 @@ class ConRFT(SiLRI):
                 stats["critic_loss"].append(self._critic_step(data))
             for key, value in self._bc_q_actor_step(data, self.bc_weight, self.q_weight).items():
                 stats[key].append(value)
-            self._update_targets()
+            self.n_actor_updates += 1
+            if self.target_update == "learner_step":
+                self._update_targets()
         self._record_train_stats(stats)
 
     def learn(

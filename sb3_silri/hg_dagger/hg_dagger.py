@@ -7,6 +7,7 @@ import torch as th
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import MaybeCallback
 
+from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.hg_dagger.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.silri import SiLRI
 
@@ -48,6 +49,7 @@ class HGDAgger(SiLRI):
         kwargs.setdefault("exploration_noise_std", 0.0)
         super().__init__(policy, env, **kwargs)
 
+    @counts_learner_time
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
         if self.intervention_buffer.size() == 0:
             return
@@ -59,9 +61,8 @@ class HGDAgger(SiLRI):
             self._n_updates += 1
             data = self.intervention_buffer.sample(self.intervention_batch_size, env=self._vec_normalize_env)
             loss = behavior_cloning_loss(self.actor(data.observations)[:, :n_continuous], data.actions[:, :n_continuous])
-            self.actor.optimizer.zero_grad()
-            loss.backward()
-            self.actor.optimizer.step()
+            self._optimize(loss, self.actor.optimizer)
+            self.n_actor_updates += 1
             losses.append(loss.item())
             if self.gripper is not None:
                 gripper_losses.append(self._gripper_step(data))

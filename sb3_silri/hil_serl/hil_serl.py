@@ -16,7 +16,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac import SAC
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import InterventionMixin
+from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
 
 SelfHILSERL = TypeVar("SelfHILSERL", bound="HILSERL")
@@ -50,17 +50,33 @@ def soft_td_loss(
     return sum(F.mse_loss(current_q, target) for current_q in current_q_values)  # type: ignore[return-value]
 
 
-def soft_actor_loss(q_values: tuple[th.Tensor, ...], log_prob: th.Tensor, ent_coef: th.Tensor | float) -> th.Tensor:
+#: How the actor's objective combines the critics: "min" (the SiLRI authors' SAC, and SB3's) or "mean"
+#: (RLPD's ensemble mean, as the serl / HIL-SERL code computes it).
+CRITIC_REDUCTIONS = ("min", "mean")
+
+
+def soft_actor_loss(
+    q_values: tuple[th.Tensor, ...], log_prob: th.Tensor, ent_coef: th.Tensor | float, critic_reduction: str = "min"
+) -> th.Tensor:
     """
-    SAC's actor loss with RLPD's ensemble mean: ``mean_s[α·log π(a|s) − mean_k Q_k(s, a)]``, ``a ~ π(·|s)``
-    reparameterised. No imitation term: HIL-SERL uses the human's data only as off-policy experience.
+    SAC's actor loss: ``mean_s[α·log π(a|s) − min_k Q_k(s, a)]`` (or ``mean_k`` with ``critic_reduction="mean"``,
+    RLPD's), ``a ~ π(·|s)`` reparameterised. No imitation term: HIL-SERL uses the human's data only as
+    off-policy experience.
 
     :param q_values: Q_k(s, a) of each online critic, each of shape (batch, 1)
     :param log_prob: log π(a|s), shape (batch, 1)
     :param ent_coef: The entropy temperature α (held fixed here)
+    :param critic_reduction: One of :data:`CRITIC_REDUCTIONS`
     :return: The scalar loss
     """
-    return (ent_coef * log_prob - th.cat(q_values, dim=1).mean(dim=1, keepdim=True)).mean()
+    stacked = th.cat(q_values, dim=1)
+    if critic_reduction == "min":
+        q_value = stacked.min(dim=1, keepdim=True).values
+    elif critic_reduction == "mean":
+        q_value = stacked.mean(dim=1, keepdim=True)
+    else:
+        raise ValueError(f"critic_reduction must be one of {CRITIC_REDUCTIONS}, got {critic_reduction!r}")
+    return (ent_coef * log_prob - q_value).mean()
 
 
 def temperature_loss(log_ent_coef: th.Tensor, log_prob: th.Tensor, target_entropy: float) -> th.Tensor:
@@ -102,6 +118,10 @@ class HILSERL(InterventionMixin, SAC):
     :param ent_coef: Entropy temperature α, or "auto" / "auto_<initial value>" to learn it
     :param target_entropy: H̄; "auto" means −(action dims)/2 as in HIL-SERL
     :param critic_actor_ratio: Critic steps per actor (and temperature) step
+    :param actor_critic_reduction: How the actor's objective combines the critics, one of
+        :data:`CRITIC_REDUCTIONS`: ``"min"`` as the SiLRI authors ran HIL-SERL, ``"mean"`` as RLPD / serl do
+    :param max_grad_norm: Global gradient-norm bound of every optimizer step (critic, actor, temperature);
+        None does not clip (the SiLRI authors clip at 40)
     :param intervention_buffer_size: Capacity of the intervention buffer D_I
     :param intervention_batch_size: Minibatch size drawn from D_I for each critic step
     :param demonstrations: Id of a local Minari dataset whose episodes fill D_I when the model is created
@@ -141,6 +161,8 @@ class HILSERL(InterventionMixin, SAC):
         ent_coef: str | float = "auto_0.01",
         target_entropy: str | float = "auto",
         critic_actor_ratio: int = 2,
+        actor_critic_reduction: str = "min",
+        max_grad_norm: float | None = None,
         intervention_buffer_size: int = 200_000,
         intervention_batch_size: int = 128,
         demonstrations: str | None = None,
@@ -155,6 +177,10 @@ class HILSERL(InterventionMixin, SAC):
         for name, value in (("critic_actor_ratio", critic_actor_ratio), ("intervention_batch_size", intervention_batch_size)):
             if value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")
+        if actor_critic_reduction not in CRITIC_REDUCTIONS:
+            raise ValueError(f"actor_critic_reduction must be one of {CRITIC_REDUCTIONS}, got {actor_critic_reduction!r}")
+        if max_grad_norm is not None and not max_grad_norm > 0:
+            raise ValueError(f"max_grad_norm must be a positive number or None (no clipping), got {max_grad_norm!r}")
         super().__init__(
             policy,
             env,
@@ -182,6 +208,8 @@ class HILSERL(InterventionMixin, SAC):
             _init_setup_model=False,
         )
         self.critic_actor_ratio = critic_actor_ratio
+        self.actor_critic_reduction = actor_critic_reduction
+        self.max_grad_norm = max_grad_norm
         self.intervention_buffer_size = intervention_buffer_size
         self.intervention_batch_size = intervention_batch_size
         self.demonstrations = demonstrations
@@ -218,9 +246,8 @@ class HILSERL(InterventionMixin, SAC):
             discounts,
             self._temperature(),
         )
-        self.critic.optimizer.zero_grad()
-        loss.backward()
-        self.critic.optimizer.step()
+        self._optimize(loss, self.critic.optimizer)
+        self.n_critic_updates += 1
         polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
         polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
         return loss.item()
@@ -232,19 +259,17 @@ class HILSERL(InterventionMixin, SAC):
         if self.log_ent_coef is not None and self.ent_coef_optimizer is not None:
             assert isinstance(self.target_entropy, float)
             loss = temperature_loss(self.log_ent_coef, log_prob, self.target_entropy)
-            self.ent_coef_optimizer.zero_grad()
-            loss.backward()
-            self.ent_coef_optimizer.step()
+            self._optimize(loss, self.ent_coef_optimizer)
             stats["ent_coef_loss"] = loss.item()
         ent_coef = self._temperature()
         q_values = self.critic(obs, actions)
-        loss = soft_actor_loss(q_values, log_prob, ent_coef)
-        self.actor.optimizer.zero_grad()
-        loss.backward()
-        self.actor.optimizer.step()
+        loss = soft_actor_loss(q_values, log_prob, ent_coef, self.actor_critic_reduction)
+        self._optimize(loss, self.actor.optimizer)
+        self.n_actor_updates += 1
         stats.update(actor_loss=loss.item(), ent_coef=ent_coef.item(), q_mean=th.cat(q_values, 1).mean().item())
         return stats
 
+    @counts_learner_time
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
         self.policy.set_training_mode(True)
         optimizers = [self.actor.optimizer, self.critic.optimizer]

@@ -1,73 +1,38 @@
-"""HIL-SERL's policies: SB3's SAC actor with RLPD's LayerNorm critics (Linear → LayerNorm → ReLU)."""
+"""HIL-SERL's policies: SB3's SAC actor with RLPD's LayerNorm critics (Linear → LayerNorm → activation)."""
 
 from typing import Any
 
-from gymnasium import spaces
 from stable_baselines3.common.policies import ContinuousCritic
-from stable_baselines3.common.preprocessing import get_action_dim
-from stable_baselines3.common.torch_layers import (
-    BaseFeaturesExtractor,
-    CombinedExtractor,
-    NatureCNN,
-    create_mlp,
-)
-from stable_baselines3.sac.policies import SACPolicy
-from torch import nn
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, NatureCNN
+from stable_baselines3.sac.policies import Actor, SACPolicy
 
-
-class LayerNormContinuousCritic(ContinuousCritic):
-    """
-    SB3's twin Q-networks with a LayerNorm after every hidden linear layer, as RLPD (Ball et al., 2023)
-    and HIL-SERL build their critics: it keeps Q from diverging when half of every batch is off-policy data.
-
-    :param observation_space: Observation space
-    :param action_space: Action space
-    :param net_arch: Hidden layer sizes of each Q-network
-    :param features_extractor: Features extractor of the critic
-    :param features_dim: Its output size
-    :param activation_fn: Activation function
-    :param normalize_images: Whether to divide images by 255
-    :param n_critics: Number of Q-networks
-    :param share_features_extractor: Whether the features extractor is the actor's
-    """
-
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        net_arch: list[int],
-        features_extractor: BaseFeaturesExtractor,
-        features_dim: int,
-        activation_fn: type[nn.Module] = nn.ReLU,
-        normalize_images: bool = True,
-        n_critics: int = 2,
-        share_features_extractor: bool = True,
-    ):
-        super().__init__(
-            observation_space,
-            action_space,
-            net_arch,
-            features_extractor,
-            features_dim,
-            activation_fn,
-            normalize_images,
-            n_critics,
-            share_features_extractor,
-        )
-        action_dim = get_action_dim(self.action_space)
-        self.q_networks = []
-        for index in range(n_critics):
-            layers = create_mlp(features_dim + action_dim, 1, net_arch, activation_fn, post_linear_modules=[nn.LayerNorm])
-            q_network = nn.Sequential(*layers)
-            self.add_module(f"qf{index}", q_network)  # replaces the plain MLP registered under the same name
-            self.q_networks.append(q_network)
+from sb3_silri.common.policies import LayerNormContinuousCritic, LayerNormSACActor
 
 
 class HILSERLPolicy(SACPolicy):
     """
-    SAC policy with :class:`LayerNormContinuousCritic` critics; every other argument is ``SACPolicy``'s.
-    The default network size is SiLRI's, [256, 256] ("identical network architectures").
+    SAC policy with :class:`LayerNormContinuousCritic` critics (always: they are RLPD's and HIL-SERL's) and,
+    with ``layer_norm=True``, a LayerNorm actor as well, as the SiLRI authors build their SAC (pass
+    ``activation_fn=nn.SiLU`` too for their Linear → LayerNorm → SiLU). The default network size is SiLRI's,
+    [256, 256] ("identical network architectures").
+
+    :param args: The positional arguments of ``SACPolicy``
+    :param layer_norm: Whether the actor's hidden layers are followed by a LayerNorm too
+    :param kwargs: Every other argument of ``SACPolicy``
     """
+
+    def __init__(self, *args: Any, layer_norm: bool = False, **kwargs: Any):
+        self.layer_norm = layer_norm
+        super().__init__(*args, **kwargs)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "layer_norm": self.layer_norm}
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        if not self.layer_norm:
+            return super().make_actor(features_extractor)
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return LayerNormSACActor(**actor_kwargs).to(self.device)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)

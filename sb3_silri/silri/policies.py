@@ -7,7 +7,7 @@ from typing import Any
 import torch as th
 import torch.nn.functional as F
 from gymnasium import spaces
-from stable_baselines3.common.policies import BaseModel
+from stable_baselines3.common.policies import BaseModel, ContinuousCritic
 from stable_baselines3.common.torch_layers import (
     BaseFeaturesExtractor,
     CombinedExtractor,
@@ -16,8 +16,10 @@ from stable_baselines3.common.torch_layers import (
     create_mlp,
 )
 from stable_baselines3.common.type_aliases import PyTorchObs, Schedule
-from stable_baselines3.td3.policies import TD3Policy
+from stable_baselines3.td3.policies import Actor, TD3Policy
 from torch import nn
+
+from sb3_silri.common.policies import LayerNormContinuousCritic, LayerNormTD3Actor, hidden_layer_modules
 
 #: Bounds of β's standard deviation in the normalised action space [-1, 1]. The ceiling matters: without
 #: it a few outlying interventions inflate σβ, and with it the tolerance κ·σ̄β, without limit.
@@ -37,6 +39,7 @@ class _StateHead(BaseModel):
     :param features_dim: Number of features it outputs
     :param activation_fn: Activation function
     :param normalize_images: Whether to divide images by 255
+    :param layer_norm: Whether every hidden linear layer is followed by a LayerNorm
     """
 
     def __init__(
@@ -48,6 +51,7 @@ class _StateHead(BaseModel):
         features_dim: int,
         activation_fn: type[nn.Module] = nn.ReLU,
         normalize_images: bool = True,
+        layer_norm: bool = False,
     ):
         super().__init__(
             observation_space, action_space, features_extractor=features_extractor, normalize_images=normalize_images
@@ -55,7 +59,10 @@ class _StateHead(BaseModel):
         self.net_arch = net_arch
         self.features_dim = features_dim
         self.activation_fn = activation_fn
-        self.latent = nn.Sequential(*create_mlp(features_dim, -1, net_arch, activation_fn))
+        self.layer_norm = layer_norm
+        self.latent = nn.Sequential(
+            *create_mlp(features_dim, -1, net_arch, activation_fn, post_linear_modules=hidden_layer_modules(layer_norm))
+        )
         self.latent_dim = net_arch[-1] if len(net_arch) > 0 else features_dim
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
@@ -66,6 +73,7 @@ class _StateHead(BaseModel):
                 features_dim=self.features_dim,
                 activation_fn=self.activation_fn,
                 features_extractor=self.features_extractor,
+                layer_norm=self.layer_norm,
             )
         )
         return data
@@ -102,19 +110,34 @@ class BehaviorNetwork(_StateHead):
         return th.tanh(self.mean_head(latent)), log_std.exp()
 
 
+#: How the output layer of λ(s) starts: "zero" (every state at softplus(0) = ln 2; the paper is silent, and this was
+#: our first reading) or "orthogonal" (the authors' released code: λ(s) starts state-dependent, around softplus(N(0, 1))).
+LAGRANGE_OUTPUT_INITS = ("zero", "orthogonal")
+
+
 class LagrangeNetwork(_StateHead):
     """
-    State-wise Lagrange multiplier λ(s) ≥ 0 (Softplus output). The last layer starts at zero so that every
-    state starts from the same multiplier, softplus(0) = ln 2.
+    State-wise Lagrange multiplier λ(s) ≥ 0 (Softplus output).
 
+    :param output_init: How the output layer starts, one of :data:`LAGRANGE_OUTPUT_INITS`: ``"zero"`` gives every
+        state the same multiplier ln 2; ``"orthogonal"`` (the released code's) a state-dependent one
     :param kwargs: Arguments of the shared network body (spaces, net_arch, features extractor, ...)
     """
 
-    def __init__(self, **kwargs: Any):
+    def __init__(self, output_init: str = "zero", **kwargs: Any):
+        if output_init not in LAGRANGE_OUTPUT_INITS:
+            raise ValueError(f"lagrange_output_init must be one of {LAGRANGE_OUTPUT_INITS}, got {output_init!r}")
         super().__init__(**kwargs)
+        self.output_init = output_init
         self.output = nn.Linear(self.latent_dim, 1)
-        nn.init.zeros_(self.output.weight)
+        if output_init == "zero":
+            nn.init.zeros_(self.output.weight)
+        else:
+            nn.init.orthogonal_(self.output.weight)
         nn.init.zeros_(self.output.bias)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "output_init": self.output_init}
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """
@@ -173,6 +196,10 @@ class SiLRIPolicy(TD3Policy):
     :param behavior_learning_rate: Learning rate of β and of the gripper head (fixed, paper: 3e-4)
     :param lagrange_learning_rate: Learning rate of λ, slow on purpose (paper: 0.01 × the critic's, 3e-6)
     :param discrete_gripper: Whether the last action dimension is a binary gripper command from its own head
+    :param layer_norm: Whether every hidden layer of every network (actor, critics, β, λ, gripper head) is followed
+        by a LayerNorm, as in the authors' released code (with ``activation_fn=nn.SiLU``: their Linear → LayerNorm
+        → SiLU); the paper is silent. False: plain MLPs
+    :param lagrange_output_init: How λ's output layer starts, one of :data:`LAGRANGE_OUTPUT_INITS`
     """
 
     def __init__(
@@ -194,6 +221,8 @@ class SiLRIPolicy(TD3Policy):
         behavior_learning_rate: float = 3e-4,
         lagrange_learning_rate: float = 3e-6,
         discrete_gripper: bool = False,
+        layer_norm: bool = False,
+        lagrange_output_init: str = "zero",
     ):
         if share_features_extractor:
             raise ValueError(
@@ -207,6 +236,10 @@ class SiLRIPolicy(TD3Policy):
         self.behavior_learning_rate = behavior_learning_rate
         self.lagrange_learning_rate = lagrange_learning_rate
         self.discrete_gripper = discrete_gripper
+        self.layer_norm = layer_norm
+        if lagrange_output_init not in LAGRANGE_OUTPUT_INITS:
+            raise ValueError(f"lagrange_output_init must be one of {LAGRANGE_OUTPUT_INITS}, got {lagrange_output_init!r}")
+        self.lagrange_output_init = lagrange_output_init
         if discrete_gripper and action_space.shape[0] < 2:
             raise ValueError("discrete_gripper=True needs at least one continuous action dimension besides the gripper")
         super().__init__(
@@ -232,7 +265,20 @@ class SiLRIPolicy(TD3Policy):
     def _head_kwargs(self, net_arch: list[int] | None) -> dict[str, Any]:
         kwargs = self._update_features_extractor(self.net_args, None)
         kwargs["net_arch"] = list(self.actor_kwargs["net_arch"]) if net_arch is None else list(net_arch)
+        kwargs["layer_norm"] = self.layer_norm
         return kwargs
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
+        if not self.layer_norm:
+            return super().make_actor(features_extractor)
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
+        return LayerNormTD3Actor(**actor_kwargs).to(self.device)
+
+    def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
+        if not self.layer_norm:
+            return super().make_critic(features_extractor)
+        critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
+        return LayerNormContinuousCritic(**critic_kwargs).to(self.device)
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
@@ -242,7 +288,9 @@ class SiLRIPolicy(TD3Policy):
         self.behavior.optimizer = self.optimizer_class(
             self.behavior.parameters(), lr=self.behavior_learning_rate, **self.optimizer_kwargs
         )
-        self.lagrange = LagrangeNetwork(**self._head_kwargs(self.lagrange_net_arch)).to(self.device)
+        self.lagrange = LagrangeNetwork(**self._head_kwargs(self.lagrange_net_arch), output_init=self.lagrange_output_init).to(
+            self.device
+        )
         self.lagrange.optimizer = self.optimizer_class(
             self.lagrange.parameters(), lr=self.lagrange_learning_rate, **self.optimizer_kwargs
         )
@@ -262,6 +310,8 @@ class SiLRIPolicy(TD3Policy):
                 behavior_learning_rate=self.behavior_learning_rate,
                 lagrange_learning_rate=self.lagrange_learning_rate,
                 discrete_gripper=self.discrete_gripper,
+                layer_norm=self.layer_norm,
+                lagrange_output_init=self.lagrange_output_init,
             )
         )
         return data

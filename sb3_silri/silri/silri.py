@@ -15,7 +15,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3 import TD3
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import InterventionMixin
+from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
     CnnPolicy,
@@ -27,6 +27,32 @@ from sb3_silri.silri.policies import (
 )
 
 SelfSiLRI = TypeVar("SelfSiLRI", bound="SiLRI")
+
+#: The distance between π(s) and μβ(s) in the constraint: "squared" ‖π − μβ‖², as the paper prints Eq. (3), (10) and
+#: (11), or "norm" ‖π − μβ‖, as the authors' released code computes it in the actor and the λ loss.
+CONSTRAINT_DISTANCES = ("squared", "norm")
+#: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
+#: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
+TARGET_UPDATES = ("learner_step", "critic_step")
+
+
+def constraint_distance(actions: th.Tensor, behavior_mean: th.Tensor, kind: str = "squared") -> th.Tensor:
+    """
+    The distance of the constraint of Eq. (3), ``‖π(s) − μβ(s)‖²`` (``kind="squared"``, the paper's) or
+    ``‖π(s) − μβ(s)‖`` (``kind="norm"``, the authors' released code).
+
+    :param actions: π(s) over the continuous action dimensions, shape (batch, n)
+    :param behavior_mean: μβ(s), shape (batch, n)
+    :param kind: One of :data:`CONSTRAINT_DISTANCES`
+    :return: The distance per state, shape (batch, 1)
+    """
+    squared = ((actions - behavior_mean) ** 2).sum(dim=1, keepdim=True)
+    if kind == "squared":
+        return squared
+    if kind == "norm":
+        # sqrt's gradient is infinite at 0; where π = μβ exactly, the subgradient 0 is the norm's own.
+        return th.where(squared > 0, squared.clamp_min(1e-12).sqrt(), th.zeros_like(squared))
+    raise ValueError(f"constraint distance must be one of {CONSTRAINT_DISTANCES}, got {kind!r}")
 
 
 def td_loss(
@@ -63,10 +89,12 @@ def actor_loss(
     behavior_mean: th.Tensor,
     lagrange: th.Tensor,
     rl_term: bool = True,
+    distance_kind: str = "squared",
 ) -> th.Tensor:
     """
     Actor loss, Eq. (10) (``eqn:actor_loss``):
-    ``mean_s[(−Q(s, π(s)) + λ(s)·‖π(s) − μβ(s)‖²) / (λ(s) + 1)]``, λ and β held fixed.
+    ``mean_s[(−Q(s, π(s)) + λ(s)·‖π(s) − μβ(s)‖²) / (λ(s) + 1)]``, λ and β held fixed; with
+    ``distance_kind="norm"`` the distance is ``‖π(s) − μβ(s)‖`` (the released code's).
 
     With λ = 0 it is TD3's ``−Q`` (the "w/o BC" ablation); with ``rl_term=False`` the Q term is dropped and
     the loss is plain behavior cloning towards μβ, ``mean ‖π − μβ‖²`` (the "w/o RL" ablation).
@@ -76,10 +104,11 @@ def actor_loss(
     :param behavior_mean: μβ(s), shape (batch, n)
     :param lagrange: λ(s) ≥ 0, shape (batch, 1)
     :param rl_term: Whether the Q term takes part
+    :param distance_kind: One of :data:`CONSTRAINT_DISTANCES`
     :return: The scalar loss
     """
     lagrange = lagrange.detach()
-    distance = ((actions - behavior_mean.detach()) ** 2).sum(dim=1, keepdim=True)
+    distance = constraint_distance(actions, behavior_mean.detach(), distance_kind)
     if not rl_term:
         return distance.mean()
     return ((-q_values + lagrange * distance) / (lagrange + 1.0)).mean()
@@ -98,7 +127,8 @@ def lagrange_loss(
     where the constraint is violated and lowers it where it holds.
 
     :param lagrange: λ(s), shape (batch, 1)
-    :param distance: ‖π(s) − μβ(s)‖², shape (batch, 1)
+    :param distance: The constraint distance (:func:`constraint_distance`: ‖π(s) − μβ(s)‖² as printed, or
+        ‖π(s) − μβ(s)‖ as released), shape (batch, 1)
     :param behavior_std_mean: σ̄β(s), β's standard deviation averaged over the continuous dims, (batch, 1)
     :param kappa: κ, the tightness of the constraint (paper: the number of continuous action dims)
     :param relaxation: c, the constant relaxing the constraint (paper: 0.1)
@@ -167,7 +197,20 @@ class SiLRI(InterventionMixin, TD3):
     :param behavior_update_interval: Run a round of β steps each time this many online intervention
         transitions have entered D_I
     :param behavior_gradient_steps: β steps per round
-    :param critic_updates_per_step: Critic steps per learner step (the extra ones are critic-only)
+    :param critic_updates_per_step: Critic steps per learner step (the extra ones are critic-only); the paper does
+        not say, the released code runs 2 (``utd_ratio``) for SiLRI and HIL-SERL alike
+    :param target_update: When the targets are Polyak-averaged, one of :data:`TARGET_UPDATES`: ``"learner_step"``
+        (once, after critic, actor and λ: the paper's Algorithm 1) or ``"critic_step"`` (after every critic step,
+        target actor included: the released code)
+    :param actor_pretrain_steps: Behavior-cloning steps of the actor on D_I (towards the human's actions) run once,
+        right after β's pre-training, the target actor then copied from the result; 0 skips it (the paper does not
+        mention it, the released code runs 500)
+    :param max_grad_norm: Global gradient-norm bound of every optimizer step (critic, actor, β, λ, gripper head);
+        None does not clip (the paper does not say, the released code clips at 40)
+    :param behavior_batch_size: Minibatch size of D_I for each β (and gripper-head and actor pre-training) step
+        (the paper does not say, the released code uses 256)
+    :param constraint_distance: The distance in Eq. (10) and (11), one of :data:`CONSTRAINT_DISTANCES`:
+        ``"squared"`` ‖π − μβ‖² as the paper prints it, ``"norm"`` ‖π − μβ‖ as the released code computes it
     :param fixed_lambda: When set, λ(s) is this constant and the Lagrange network is not trained
         (the paper's "constant λ" ablation)
     :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
@@ -222,6 +265,11 @@ class SiLRI(InterventionMixin, TD3):
         behavior_update_interval: int = 50,
         behavior_gradient_steps: int = 50,
         critic_updates_per_step: int = 1,
+        target_update: str = "learner_step",
+        actor_pretrain_steps: int = 0,
+        max_grad_norm: float | None = None,
+        behavior_batch_size: int = 128,
+        constraint_distance: str = "squared",
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
@@ -244,9 +292,18 @@ class SiLRI(InterventionMixin, TD3):
             ("intervention_batch_size", intervention_batch_size),
             ("behavior_update_interval", behavior_update_interval),
             ("critic_updates_per_step", critic_updates_per_step),
+            ("behavior_batch_size", behavior_batch_size),
         ):
             if value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")
+        if target_update not in TARGET_UPDATES:
+            raise ValueError(f"target_update must be one of {TARGET_UPDATES}, got {target_update!r}")
+        if constraint_distance not in CONSTRAINT_DISTANCES:
+            raise ValueError(f"constraint_distance must be one of {CONSTRAINT_DISTANCES}, got {constraint_distance!r}")
+        if actor_pretrain_steps < 0:
+            raise ValueError(f"actor_pretrain_steps must be >= 0, got {actor_pretrain_steps}")
+        if max_grad_norm is not None and not max_grad_norm > 0:
+            raise ValueError(f"max_grad_norm must be a positive number or None (no clipping), got {max_grad_norm!r}")
         super().__init__(
             policy,
             env,
@@ -283,6 +340,11 @@ class SiLRI(InterventionMixin, TD3):
         self.behavior_update_interval = behavior_update_interval
         self.behavior_gradient_steps = behavior_gradient_steps
         self.critic_updates_per_step = critic_updates_per_step
+        self.target_update = target_update
+        self.actor_pretrain_steps = actor_pretrain_steps
+        self.max_grad_norm = max_grad_norm
+        self.behavior_batch_size = behavior_batch_size
+        self.constraint_distance = constraint_distance
         self.fixed_lambda = fixed_lambda
         self.demonstrations = demonstrations
         self.bc_term = bc_term
@@ -293,6 +355,7 @@ class SiLRI(InterventionMixin, TD3):
         self.n_behavior_updates = 0
         self._behavior_rounds_done = 0
         self._behavior_pretrain_pending = False
+        self._actor_pretrained = False
         if _init_setup_model:
             self._setup_model()
             if demonstrations is not None:
@@ -347,12 +410,10 @@ class SiLRI(InterventionMixin, TD3):
         n_continuous = self.policy.n_continuous_actions
         losses, gripper_losses = [], []
         for _ in range(gradient_steps):
-            data = self.intervention_buffer.sample(self.intervention_batch_size, env=self._vec_normalize_env)
+            data = self.intervention_buffer.sample(self.behavior_batch_size, env=self._vec_normalize_env)
             mean, std = self.behavior(data.observations)
             loss = behavior_nll_loss(mean, std, data.actions[:, :n_continuous])
-            self.behavior.optimizer.zero_grad()
-            loss.backward()
-            self.behavior.optimizer.step()
+            self._optimize(loss, self.behavior.optimizer)
             losses.append(loss.item())
             if self.gripper is not None:
                 gripper_losses.append(self._gripper_step(data))
@@ -370,10 +431,30 @@ class SiLRI(InterventionMixin, TD3):
         """
         assert self.gripper is not None
         loss = gripper_bc_loss(self.gripper(data.observations), data.actions[:, -1])
-        self.gripper.optimizer.zero_grad()
-        loss.backward()
-        self.gripper.optimizer.step()
+        self._optimize(loss, self.gripper.optimizer)
         return loss.item()
+
+    def pretrain_actor(self, gradient_steps: int) -> None:
+        """
+        Behavior cloning of the actor on D_I, ``mean ‖π(s) − a_human‖²``, then the target actor copied from it:
+        the released code's warm start before online learning (not in the paper).
+
+        :param gradient_steps: Number of actor steps
+        """
+        from sb3_silri.hg_dagger.hg_dagger import behavior_cloning_loss
+
+        n_continuous = self.policy.n_continuous_actions
+        losses = []
+        for _ in range(gradient_steps):
+            data = self.intervention_buffer.sample(self.behavior_batch_size, env=self._vec_normalize_env)
+            loss = behavior_cloning_loss(self.actor(data.observations)[:, :n_continuous], data.actions[:, :n_continuous])
+            self._optimize(loss, self.actor.optimizer)
+            losses.append(loss.item())
+            self.n_pretrain_updates += 1
+        self.actor_target.load_state_dict(self.actor.state_dict())
+        self._actor_pretrained = True
+        if losses:
+            self.logger.record("train/actor_pretrain_loss", float(np.mean(losses)))
 
     def _train_behavior_on_schedule(self) -> None:
         if self.intervention_buffer.size() == 0:
@@ -381,6 +462,8 @@ class SiLRI(InterventionMixin, TD3):
         if self._behavior_pretrain_pending:
             self.train_behavior(self.behavior_pretrain_steps)
             self._behavior_pretrain_pending = False
+            if self.actor_pretrain_steps > 0 and not self._actor_pretrained:
+                self.pretrain_actor(self.actor_pretrain_steps)
             # Interventions already in D_I were part of the pre-training data.
             self._behavior_rounds_done = self.n_online_interventions // self.behavior_update_interval
         rounds_due = self.n_online_interventions // self.behavior_update_interval - self._behavior_rounds_done
@@ -407,9 +490,10 @@ class SiLRI(InterventionMixin, TD3):
 
     def _critic_step(self, data: Samples) -> float:
         loss, _ = self._critic_td_loss(data)
-        self.critic.optimizer.zero_grad()
-        loss.backward()
-        self.critic.optimizer.step()
+        self._optimize(loss, self.critic.optimizer)
+        self.n_critic_updates += 1
+        if self.target_update == "critic_step":
+            self._update_targets()
         return loss.item()
 
     def _update_targets(self) -> None:
@@ -448,10 +532,11 @@ class SiLRI(InterventionMixin, TD3):
         if behavior_mean is None or lagrange is None:
             behavior_mean = policy_actions[:, :n_continuous].detach()
             lagrange = th.zeros_like(q_values)
-        loss = actor_loss(q_values, policy_actions[:, :n_continuous], behavior_mean, lagrange, self.rl_term)
-        self.actor.optimizer.zero_grad()
-        loss.backward()
-        self.actor.optimizer.step()
+        loss = actor_loss(
+            q_values, policy_actions[:, :n_continuous], behavior_mean, lagrange, self.rl_term, self.constraint_distance
+        )
+        self._optimize(loss, self.actor.optimizer)
+        self.n_actor_updates += 1
         return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
 
     def _lagrange_step(self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> dict[str, float]:
@@ -466,7 +551,7 @@ class SiLRI(InterventionMixin, TD3):
         """
         with th.no_grad():
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
-            distance = ((actions - behavior_mean) ** 2).sum(dim=1, keepdim=True)
+            distance = constraint_distance(actions, behavior_mean, self.constraint_distance)
             std_mean = behavior_std.mean(dim=1, keepdim=True)
             slack = distance - self.kappa_value * std_mean - self.constraint_relaxation
         stats = {
@@ -477,12 +562,11 @@ class SiLRI(InterventionMixin, TD3):
         if self.fixed_lambda is None:
             lagrange = self.lagrange(obs)
             loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
-            self.lagrange.optimizer.zero_grad()
-            loss.backward()
-            self.lagrange.optimizer.step()
+            self._optimize(loss, self.lagrange.optimizer)
             stats["lagrange_loss"] = loss.item()
         return stats
 
+    @counts_learner_time
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
         self.policy.set_training_mode(True)
         self._update_learning_rate([self.actor.optimizer, self.critic.optimizer])
@@ -512,7 +596,8 @@ class SiLRI(InterventionMixin, TD3):
             for key, value in step_stats.items():
                 stats[key].append(value)
 
-            self._update_targets()
+            if self.target_update == "learner_step":
+                self._update_targets()
 
         self._record_train_stats(stats)
 
@@ -542,3 +627,34 @@ class SiLRI(InterventionMixin, TD3):
         if self.gripper is not None:
             state_dicts.append("gripper.optimizer")
         return state_dicts, []
+
+
+#: Two complete settings of SiLRI, for ``SiLRI(policy, env, **SILRI_PRESETS[name])`` (and the zoo's ``silri_printed``
+#: and ``silri_released`` configs): "printed" is the paper as printed (squared distance, c = 0.1), with every choice
+#: it leaves open made as this package first made it (one critic step per learner step, targets once per learner
+#: step, no actor pre-training, no clipping, plain ReLU MLPs, λ's output layer at zero, β batch 128); "released" is
+#: what the authors' released code runs where the paper is silent or differs (spec §8): 2 critic steps with the
+#: targets after each, 500 actor BC steps, gradient norm 40, LayerNorm + SiLU in every network, λ's output layer
+#: orthogonal, β batch 256, the Euclidean-norm distance and c = 0.2.
+SILRI_PRESETS: dict[str, dict[str, Any]] = {
+    "printed": dict(
+        critic_updates_per_step=1,
+        target_update="learner_step",
+        actor_pretrain_steps=0,
+        max_grad_norm=None,
+        behavior_batch_size=128,
+        constraint_distance="squared",
+        constraint_relaxation=0.1,
+        policy_kwargs=dict(layer_norm=False, activation_fn=th.nn.ReLU, lagrange_output_init="zero"),
+    ),
+    "released": dict(
+        critic_updates_per_step=2,
+        target_update="critic_step",
+        actor_pretrain_steps=500,
+        max_grad_norm=40.0,
+        behavior_batch_size=256,
+        constraint_distance="norm",
+        constraint_relaxation=0.2,
+        policy_kwargs=dict(layer_norm=True, activation_fn=th.nn.SiLU, lagrange_output_init="orthogonal"),
+    ),
+}
