@@ -26,11 +26,15 @@ def test_soft_td_loss_by_hand():
     assert loss.item() == pytest.approx(expected, rel=1e-5)
 
 
-def test_soft_actor_loss_uses_the_ensemble_mean_and_the_temperature():
+def test_soft_actor_loss_uses_the_min_over_critics_by_default_and_the_temperature():
     q_values = (th.tensor([[1.0], [4.0]]), th.tensor([[3.0], [0.0]]))
     log_prob = th.tensor([[-2.0], [1.0]])
-    # mean over rows of (0.5 * log π − mean_k Q): (−1 − 2 + 0.5 − 2) / 2
-    assert soft_actor_loss(q_values, log_prob, 0.5).item() == pytest.approx(-2.25)
+    # As the SiLRI authors' SAC: mean over rows of (0.5 * log π − min_k Q): (−1 − 1 + 0.5 − 0) / 2
+    assert soft_actor_loss(q_values, log_prob, 0.5).item() == pytest.approx(-0.75)
+    # RLPD's ensemble mean: (−1 − 2 + 0.5 − 2) / 2
+    assert soft_actor_loss(q_values, log_prob, 0.5, critic_reduction="mean").item() == pytest.approx(-2.25)
+    with pytest.raises(ValueError, match="critic_reduction must be one of"):
+        soft_actor_loss(q_values, log_prob, 0.5, critic_reduction="max")
 
 
 def test_temperature_loss_raises_alpha_when_entropy_is_below_target():

@@ -630,15 +630,17 @@ class SiLRI(InterventionMixin, TD3):
 
 
 #: Two complete settings of SiLRI, for ``SiLRI(policy, env, **SILRI_PRESETS[name])`` (and the zoo's ``silri_printed``
-#: and ``silri_released`` configs): "printed" is the paper as printed (squared distance, c = 0.1), with every choice
-#: it leaves open made as this package first made it (one critic step per learner step, targets once per learner
-#: step, no actor pre-training, no clipping, plain ReLU MLPs, λ's output layer at zero, β batch 128); "released" is
+#: and ``silri_released`` configs): "printed" is the paper as printed (squared distance, c = 0.1, targets once per
+#: learner step as Algorithm 1 orders it), with every other choice it leaves open made as this package first made it
+#: (no actor pre-training, no clipping, plain ReLU MLPs, λ's output layer at zero, β batch 128) except the
+#: update-to-data ratio: the paper raises it without a number, so both settings take the released code's 2 critic
+#: steps per actor step (and so does every method of the benchmark); "released" is
 #: what the authors' released code runs where the paper is silent or differs (spec §8): 2 critic steps with the
 #: targets after each, 500 actor BC steps, gradient norm 40, LayerNorm + SiLU in every network, λ's output layer
 #: orthogonal, β batch 256, the Euclidean-norm distance and c = 0.2.
 SILRI_PRESETS: dict[str, dict[str, Any]] = {
     "printed": dict(
-        critic_updates_per_step=1,
+        critic_updates_per_step=2,
         target_update="learner_step",
         actor_pretrain_steps=0,
         max_grad_norm=None,
