@@ -24,7 +24,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 
-#: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human).
+#: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human) with
+#: rl-zoo's published hyperparameters, "tqc_small" the same at the HIL methods' size (zoo_configs/tqc_her_small.yml).
 METHODS = (
     "silri",
     "silri_printed",
@@ -36,8 +37,9 @@ METHODS = (
     "silri_no_rl",
     "silri_constant_lambda",
     "tqc",
+    "tqc_small",
 )
-NO_HUMAN = frozenset({"tqc"})
+NO_HUMAN = frozenset({"tqc", "tqc_small"})
 
 
 @dataclass(frozen=True)

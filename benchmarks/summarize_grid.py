@@ -22,6 +22,8 @@ import numpy as np
 WINDOW = 10
 TARGET = 0.9
 ABLATIONS = ("silri", "silri_no_bc", "silri_no_rl", "silri_constant_lambda")
+#: Every SiLRI setting whose steps to 90 % the headline divides by HIL-SERL's.
+SILRI_VARIANTS = ("silri", "silri_printed", "silri_released")
 
 
 def smoothed(values: list[float], window: int = WINDOW) -> np.ndarray:
@@ -71,13 +73,28 @@ def group(results: list[dict]) -> dict[tuple[str, str, str], list[dict]]:
     return groups
 
 
+def compute_cell(runs: list[dict]) -> str:
+    """The compute the runs received: critic / actor updates per env step, pre-training updates, learner seconds."""
+    counts = [run["updates"] for run in runs if run.get("updates")]
+    if not counts:
+        return "not recorded"
+    steps = [run["episodes"][-1]["env_steps"] for run in runs if run.get("updates")]
+    critic = np.median([c["critic_updates"] / n for c, n in zip(counts, steps, strict=True)])
+    actor = np.median([c["actor_updates"] / n for c, n in zip(counts, steps, strict=True)])
+    seconds = [c["learner_seconds"] for c in counts if c.get("learner_seconds") is not None]
+    learner = f"{np.median(seconds):.0f} s" if seconds else "–"
+    return f"{critic:.2f} / {actor:.2f} (+{np.median([c['pretrain_updates'] for c in counts]):.0f}) / {learner}"
+
+
 def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
     lines = [
         f"### RQ1: time to 90 % autonomous success ({profile} human; pure RL has none)",
         "",
+        "Compute: critic / actor updates per env step (+ pre-training updates) / learner seconds, medians over seeds.",
+        "",
         "| task | method | seeds | env steps to 90 % | wall-clock to 90 % (s) | final success "
-        "| final intervention ratio | final episode length |",
-        "|---|---|---|---|---|---|---|---|",
+        "| final intervention ratio | final episode length | compute |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for (task, method, run_profile), runs in sorted(groups.items()):
         if run_profile not in (profile, "none"):
@@ -87,7 +104,7 @@ def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
             f"| {task} | {method} | {len(runs)} | {reached_cell([t[0] for t in times])} | "
             f"{reached_cell([t[1] for t in times])} | {spread([final(r, 'autonomous_success') for r in runs])} | "
             f"{spread([final(r, 'intervention_ratio') for r in runs])} | "
-            f"{spread([final(r, 'episode_length') for r in runs], 1)} |"
+            f"{spread([final(r, 'episode_length') for r in runs], 1)} | {compute_cell(runs)} |"
         )
     return lines
 
@@ -102,8 +119,8 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
     """SiLRI's median steps to 90 % over HIL-SERL's, per task. A seed that did not reach 90 % counts as
     slower than the budget, so a median over more than half reached seeds is exact and otherwise a bound."""
     lines = ["### Headline: SiLRI's median env steps to 90 % divided by HIL-SERL's", ""]
-    for task in sorted({key[0] for key in groups}):
-        silri_runs = groups.get((task, "silri", profile), [])
+    for task, variant in sorted({(key[0], method) for key in groups for method in SILRI_VARIANTS}):
+        silri_runs = groups.get((task, variant, profile), [])
         hil_serl_runs = groups.get((task, "hil_serl", profile), [])
         if not silri_runs or not hil_serl_runs:
             continue
@@ -123,7 +140,8 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
             ratio = f"**< {silri_median / budget:.2f}**, HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps;"
         else:
             ratio = "not defined, neither median seed reached 90 %;"
-        lines.append(f"- {task}: {ratio} {seeds}")
+        label = task if variant == "silri" else f"{task}, {variant}"
+        lines.append(f"- {label}: {ratio} {seeds}")
     return [*lines, ""]
 
 

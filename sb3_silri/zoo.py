@@ -37,8 +37,10 @@ ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
     "hil_serl": HILSERL,
     "conrft": ConRFT,
 }
-#: rl_zoo3's own algorithms with a config of ours for the silri/ tasks (the pure-RL reference).
-REFERENCE_CONFIGS = {"tqc": "tqc_her"}
+#: rl_zoo3's own algorithms with a config of ours for the silri/ tasks (the pure-RL reference): our name →
+#: (rl_zoo3's algorithm, our config). "tqc" is rl-zoo's published TQC + HER; "tqc_small" the same algorithm at the
+#: HIL methods' size (networks, batch, one update per env step), which these CPUs can run at the grid's budget.
+REFERENCE_CONFIGS = {"tqc": ("tqc", "tqc_her"), "tqc_small": ("tqc", "tqc_her_small")}
 COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy", "record_video": "rl_zoo3.record_video"}
 
 
@@ -240,7 +242,9 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
         if algo in ALGORITHMS:
             argv += ["--conf-file", default_config(algo)]
         elif algo in REFERENCE_CONFIGS and env_id.startswith("silri/"):
-            argv += ["--conf-file", default_config(REFERENCE_CONFIGS[algo])]
+            zoo_algo, config = REFERENCE_CONFIGS[algo]
+            argv = [zoo_algo if token == algo else token.replace(f"={algo}", f"={zoo_algo}") for token in argv]
+            argv += ["--conf-file", default_config(config)]
     if command == "train" and env_id.startswith("silri/") and _value_of(argv, "--eval-env-kwargs") is None:
         argv += ["--eval-env-kwargs", "copilot_profile:None"]
     if command in ("enjoy", "record_video") and env_id.startswith("silri/") and _value_of(argv, "--env-kwargs") is None:
