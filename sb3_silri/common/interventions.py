@@ -9,7 +9,8 @@ import functools
 import io
 import pathlib
 import time
-from collections.abc import Callable, Iterable, Mapping
+import warnings
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, TypeVar
 
 import numpy as np
@@ -32,7 +33,63 @@ from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_
 INTERVENED = "intervened"
 INTERVENE_ACTION = "intervene_action"
 
+#: The info-key conventions for a person's takeover that every algorithm reads, as (flag, executed action): ours and
+#: HIL-SERL's, and LeRobot's (its HIL-SERL port and gym-hil). A model built with ``intervention_info_keys=(flag,
+#: action)`` reads that pair instead.
+INTERVENTION_INFO_KEYS: dict[str, tuple[str, str]] = {
+    "hil_serl": (INTERVENED, INTERVENE_ACTION),
+    "lerobot": ("is_intervention", "teleop_action"),
+}
+#: Parts of an info key that suggest a takeover reported under a convention we do not read.
+_TAKEOVER_HINTS = ("interven", "teleop", "takeover", "override", "human")
+#: Env steps without any takeover after which a model that expects interventions says so.
+EXPECTED_TAKEOVER_WITHIN = 1_000
+
 TrainMethod = TypeVar("TrainMethod", bound=Callable[..., None])
+
+
+def validate_info_keys(keys: Sequence[str] | None) -> tuple[str, str] | None:
+    """
+    :param keys: A user-named (flag, executed action) pair of info keys, or None for the known conventions
+    :return: The pair as a tuple
+    """
+    if keys is None:
+        return None
+    if isinstance(keys, str) or len(keys) != 2 or not all(isinstance(key, str) and key for key in keys):
+        raise ValueError(
+            f"intervention_info_keys must be a (flag key, executed-action key) pair such as "
+            f"('is_intervention', 'teleop_action'), got {keys!r}"
+        )
+    return (keys[0], keys[1])
+
+
+def takeover_action(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> Any | None:
+    """
+    The action a person executed in this step, if ``info`` reports a takeover.
+
+    :param info: One env step's info
+    :param keys: The (flag, action) pair to read; None reads every convention of :data:`INTERVENTION_INFO_KEYS`
+    :return: The executed action as the env reported it (env units), or None when nobody took over
+    """
+    for flag, action_key in [keys] if keys is not None else INTERVENTION_INFO_KEYS.values():
+        if bool(info.get(flag, False)):
+            if action_key not in info:
+                raise KeyError(
+                    f"info[{flag!r}] is True but info[{action_key!r}] is missing: the intervention wrapper must put "
+                    f"the action it executed (env units) under {action_key!r}"
+                )
+            return info[action_key]
+    return None
+
+
+def unknown_takeover_keys(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> list[str]:
+    """:return: Info keys that look like a takeover report but are none of the keys read (``keys`` or the known ones)"""
+    read = set(keys) if keys is not None else {key for pair in INTERVENTION_INFO_KEYS.values() for key in pair}
+    return sorted(
+        key
+        for key in info
+        if isinstance(key, str) and key not in read and any(hint in key.lower() for hint in _TAKEOVER_HINTS)
+    )
 
 
 def counts_learner_time(train: TrainMethod) -> TrainMethod:
@@ -68,6 +125,12 @@ class InterventionMixin:
     n_demonstration_transitions: int = 0
     #: Global gradient-norm bound applied to every optimizer step (None: no clipping).
     max_grad_norm: float | None = None
+    #: The (flag, executed action) info keys of a takeover; None reads every known convention.
+    intervention_info_keys: tuple[str, str] | None = None
+    #: Whether the env is expected to report takeovers (a copilot is attached): silence is then said once.
+    expect_interventions: bool = False
+    _warned_unknown_keys: bool = False
+    _warned_no_takeover: bool = False
     # The compute a run received, saved with the model (class defaults keep older saved models loadable):
     # critic and actor gradient steps during online learning, steps of any pre-training stage, learner seconds.
     n_critic_updates: int = 0
@@ -124,26 +187,61 @@ class InterventionMixin:
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        intervened = np.array([bool(info.get(INTERVENED, False)) for info in infos])
+        human_actions = [takeover_action(info, self.intervention_info_keys) for info in infos]
+        intervened = np.array([action is not None for action in human_actions])
+        if not intervened.all():
+            self._check_takeover_reports(infos)
         if intervened.any():
             buffer_action = buffer_action.copy()
             for env_index in np.flatnonzero(intervened):
-                human_action = self._executed_human_action(infos[env_index])
+                human_action = self._executed_human_action(human_actions[env_index])
                 buffer_action[env_index] = self.policy.scale_action(human_action)  # type: ignore[attr-defined]
             self.n_online_interventions += int(intervened.sum())
             replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
 
-    def _executed_human_action(self, info: dict[str, Any]) -> np.ndarray:
-        action_space = self.action_space  # type: ignore[attr-defined]
-        if INTERVENE_ACTION not in info:
-            raise KeyError(
-                f"info[{INTERVENED!r}] is True but info[{INTERVENE_ACTION!r}] is missing: the intervention wrapper "
-                f"must put the action it executed (env units) under {INTERVENE_ACTION!r}"
+    def _check_takeover_reports(self, infos: list[dict[str, Any]]) -> None:
+        """Say once, loudly, when takeovers seem to be reported under unknown keys, or expected and never reported."""
+        if not self._warned_unknown_keys:
+            unknown = sorted({key for info in infos for key in unknown_takeover_keys(info, self.intervention_info_keys)})
+            if unknown:
+                self._warned_unknown_keys = True
+                warnings.warn(
+                    f"the env's info has {unknown} but none of the takeover keys this model reads "
+                    f"({self._read_keys_text()}): takeovers reported there never reach D_I. Name them with "
+                    f"intervention_info_keys=(flag key, executed-action key)",
+                    UserWarning,
+                    stacklevel=2,
+                )
+        num_timesteps = self.num_timesteps  # type: ignore[attr-defined]
+        if (
+            self.expect_interventions
+            and not self._warned_no_takeover
+            and self.n_online_interventions == 0
+            and num_timesteps >= EXPECTED_TAKEOVER_WITHIN
+        ):
+            self._warned_no_takeover = True
+            warnings.warn(
+                f"no takeover in {num_timesteps} env steps although expect_interventions=True: the env reports none "
+                f"under {self._read_keys_text()}; D_I holds only the demonstrations. Check the copilot, or name the "
+                f"env's keys with intervention_info_keys=(flag key, executed-action key)",
+                UserWarning,
+                stacklevel=2,
             )
-        action = np.asarray(info[INTERVENE_ACTION], dtype=np.float32).reshape(-1)
+
+    def _read_keys_text(self) -> str:
+        pairs = [self.intervention_info_keys] if self.intervention_info_keys else list(INTERVENTION_INFO_KEYS.values())
+        return " or ".join(f"{flag!r} + {action!r}" for flag, action in pairs)
+
+    def _executed_human_action(self, reported: Any) -> np.ndarray:
+        """
+        :param reported: The executed action as the env reported it (a sequence, array or CPU tensor, env units)
+        :return: It as a float32 array inside the action space
+        """
+        action_space = self.action_space  # type: ignore[attr-defined]
+        action = np.asarray(reported, dtype=np.float32).reshape(-1)
         if action.shape != action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"info[{INTERVENE_ACTION!r}] must be a finite action of shape {action_space.shape}, got {action}")
+            raise ValueError(f"the takeover's executed action must be finite and of shape {action_space.shape}, got {action}")
         return np.clip(action, action_space.low, action_space.high)
 
     # ------------------------------------------------------------------ demonstrations

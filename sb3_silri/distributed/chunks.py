@@ -6,7 +6,7 @@ from typing import Any
 import numpy as np
 
 from sb3_silri.common.callbacks import EPISODE_STATS
-from sb3_silri.common.interventions import INTERVENE_ACTION, INTERVENED
+from sb3_silri.common.interventions import takeover_action
 
 Observation = np.ndarray | dict[str, np.ndarray]
 
@@ -55,8 +55,9 @@ class TransitionChunk:
         info: dict[str, Any],
     ) -> None:
         """Record one env step; the executed action is the human's when ``info`` says the human intervened."""
-        intervened = bool(info.get(INTERVENED, False))
-        executed = info[INTERVENE_ACTION] if intervened else policy_action
+        human_action = takeover_action(info)
+        intervened = human_action is not None
+        executed = human_action if intervened else policy_action
         self.observations.append(obs)
         self.next_observations.append(next_obs)
         self.actions.append(np.asarray(executed, dtype=np.float32).copy())

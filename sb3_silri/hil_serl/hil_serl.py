@@ -16,7 +16,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac import SAC
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
+from sb3_silri.common.interventions import InterventionMixin, counts_learner_time, validate_info_keys
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
 
 SelfHILSERL = TypeVar("SelfHILSERL", bound="HILSERL")
@@ -125,6 +125,11 @@ class HILSERL(InterventionMixin, SAC):
     :param intervention_buffer_size: Capacity of the intervention buffer D_I
     :param intervention_batch_size: Minibatch size drawn from D_I for each critic step
     :param demonstrations: Id of a local Minari dataset whose episodes fill D_I when the model is created
+    :param intervention_info_keys: The (flag, executed action) info keys of a person's takeover; None reads both
+        known conventions, ours / HIL-SERL's (``intervened``, ``intervene_action``) and LeRobot's / gym-hil's
+        (``is_intervention``, ``teleop_action``)
+    :param expect_interventions: Whether the env has a copilot that takes over: a warning is given once if no takeover
+        arrives within the first 1,000 env steps (keys unknown to the model are named whether or not this is set)
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
@@ -166,6 +171,8 @@ class HILSERL(InterventionMixin, SAC):
         intervention_buffer_size: int = 200_000,
         intervention_batch_size: int = 128,
         demonstrations: str | None = None,
+        intervention_info_keys: tuple[str, str] | None = None,
+        expect_interventions: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -213,6 +220,8 @@ class HILSERL(InterventionMixin, SAC):
         self.intervention_buffer_size = intervention_buffer_size
         self.intervention_batch_size = intervention_batch_size
         self.demonstrations = demonstrations
+        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
+        self.expect_interventions = expect_interventions
         self.n_online_interventions = 0
         self.n_demonstration_transitions = 0
         if _init_setup_model:

@@ -15,7 +15,7 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3 import TD3
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
+from sb3_silri.common.interventions import InterventionMixin, counts_learner_time, validate_info_keys
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
     CnnPolicy,
@@ -217,6 +217,11 @@ class SiLRI(InterventionMixin, TD3):
     :param rl_term: When False, the actor loss is ‖π − μβ‖² alone (the "w/o RL" ablation)
     :param demonstrations: Id of a local Minari dataset whose episodes fill D_I when the model is created
         (not again on ``load``: D_I has its own save/load)
+    :param intervention_info_keys: The (flag, executed action) info keys of a person's takeover; None reads both
+        known conventions, ours / HIL-SERL's (``intervened``, ``intervene_action``) and LeRobot's / gym-hil's
+        (``is_intervention``, ``teleop_action``)
+    :param expect_interventions: Whether the env has a copilot that takes over: a warning is given once if no takeover
+        arrives within the first 1,000 env steps (keys unknown to the model are named whether or not this is set)
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
@@ -274,6 +279,8 @@ class SiLRI(InterventionMixin, TD3):
         bc_term: bool = True,
         rl_term: bool = True,
         demonstrations: str | None = None,
+        intervention_info_keys: tuple[str, str] | None = None,
+        expect_interventions: bool = False,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -347,6 +354,8 @@ class SiLRI(InterventionMixin, TD3):
         self.constraint_distance = constraint_distance
         self.fixed_lambda = fixed_lambda
         self.demonstrations = demonstrations
+        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
+        self.expect_interventions = expect_interventions
         self.bc_term = bc_term
         self.rl_term = rl_term
         # β-schedule state, saved with the model.
