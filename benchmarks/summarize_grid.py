@@ -145,6 +145,43 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
     return [*lines, ""]
 
 
+def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") -> list[str]:
+    """Round 1 against round 2, per task and method (a new SiLRI variant against round 1's ``silri``)."""
+    lines = [
+        "### What changed: the earlier grid (old) against this one (new)",
+        "",
+        "Steps to 90 %: censored median over seeds (a seed that did not reach 90 % counts as slower than the budget).",
+        "",
+        "| task | method (new) | old method | seeds old / new | steps to 90 % old → new | final success old → new "
+        "| trials without disturbance old → new |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def median_steps(runs: list[dict]) -> str:
+        value = censored_median([time_to_target(run)[0] for run in runs])
+        return f"{value:,.0f}" if np.isfinite(value) else f"> {max(run['budget'] for run in runs):,}"
+
+    def median_of(runs: list[dict], value) -> str:
+        return f"{np.median([value(run) for run in runs]):.2f}"
+
+    for (task, method, run_profile), runs in sorted(groups.items()):
+        if run_profile != profile:
+            continue
+        old_method = "silri" if method in SILRI_VARIANTS else method
+        old_runs = old_groups.get((task, old_method, profile))
+        if not old_runs:
+            continue
+        lines.append(
+            f"| {task} | {method} | {old_method} | {len(old_runs)} / {len(runs)} | "
+            f"{median_steps(old_runs)} → {median_steps(runs)} | "
+            f"{median_of(old_runs, lambda r: final(r, 'autonomous_success'))} → "
+            f"{median_of(runs, lambda r: final(r, 'autonomous_success'))} | "
+            f"{median_of(old_runs, lambda r: r['robustness']['without_disturbance'])} → "
+            f"{median_of(runs, lambda r: r['robustness']['without_disturbance'])} |"
+        )
+    return lines
+
+
 def rq2_table(groups: dict) -> list[str]:
     lines = [
         "### RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
@@ -219,6 +256,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=pathlib.Path)
     parser.add_argument("--output", type=pathlib.Path, default=None, help="where summary.md and the PNGs go")
+    parser.add_argument("--compare", type=pathlib.Path, default=None, help="an earlier grid's folder: adds old → new")
     args = parser.parse_args()
     output = args.output or args.folder
     output.mkdir(parents=True, exist_ok=True)
@@ -227,6 +265,8 @@ def main() -> None:
         raise SystemExit(f"no run results (*.json) in {args.folder}: run benchmarks/run_grid.py first")
     groups = group(results)
     lines = [*headline(groups), *rq1_table(groups), "", *rq2_table(groups), "", *rq4_table(groups), ""]
+    if args.compare is not None:
+        lines += [*changes_table(groups, group(load(args.compare))), ""]
     figures = []
     for task in sorted({key[0] for key in groups}):
         methods = sorted({(m, p) for (t, m, p) in groups if t == task and p in ("unskilled", "none")})

@@ -57,6 +57,29 @@ def test_headline_ratio_counts_not_reached_as_slower_than_the_budget():
     assert summarize_grid.censored_median([100, None]) == float("inf")
 
 
+def test_compute_and_old_against_new_cells_by_hand():
+    def run(successes, critic, actor, pretrain=0, seconds=10.0):
+        result = {"episodes": episodes(successes), "budget": 300, "robustness": {"without_disturbance": 0.5}}
+        result["updates"] = dict(
+            critic_updates=critic, actor_updates=actor, pretrain_updates=pretrain, learner_seconds=seconds
+        )
+        return result
+
+    # 15 episodes of 10 steps: 150 env steps; 300 critic and 150 actor updates are 2.00 and 1.00 per env step
+    new = [run([0] * 5 + [1] * 10, 300, 150, 500, 12.0), run([0] * 5 + [1] * 10, 300, 150, 500, 14.0)]
+    assert summarize_grid.compute_cell(new) == "2.00 / 1.00 (+500) / 13 s"
+    assert summarize_grid.compute_cell([{"episodes": episodes([1])}]) == "not recorded"
+    old = {("FetchReach", "silri", "unskilled"): [run([0] * 15 + [1] * 10, 250, 250)]}
+    lines = summarize_grid.changes_table({("FetchReach", "silri_released", "unskilled"): new}, old)
+    assert "| FetchReach | silri_released | silri | 1 / 2 | 240 → 140 | 1.00 → 1.00 | 0.50 → 0.50 |" in lines
+    headline = "\n".join(
+        summarize_grid.headline(
+            {**old, ("FetchReach", "silri_released", "unskilled"): new, ("FetchReach", "hil_serl", "unskilled"): new}
+        )
+    )
+    assert "FetchReach: **1.71**" in headline and "FetchReach, silri_released: **1.00**" in headline
+
+
 @pytest.mark.slow
 def test_quick_grid_runs_resumes_and_summarises(tmp_path):
     output = tmp_path / "grid"

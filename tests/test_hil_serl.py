@@ -77,5 +77,9 @@ def test_critic_actor_ratio_counts_critic_steps():
 
 @pytest.mark.slow
 def test_hil_serl_learns_fetch_reach_with_the_unskilled_human():
-    """3,000 env steps, 2 critic steps each (about 2 minutes on 2 CPU cores)."""
-    assert train_with_unskilled_human(HILSERL, 3_000, seed=0) >= 0.9
+    """
+    3,000 env steps, 2 critic steps each (about 2 minutes on 2 CPU cores). The bar has a measured margin
+    (``benchmarks/learning_test_margins.py``, ``benchmarks/results/learning_test_margins.json``): this setting's
+    seeds 0-4 reached 0.97 / 0.93 / 1.00 / 0.83 / 0.93 of 30 copilot-free episodes; an untrained policy reaches 0.
+    """
+    assert train_with_unskilled_human(HILSERL, 3_000, seed=0) >= 0.7

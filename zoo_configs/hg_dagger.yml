@@ -25,6 +25,8 @@ default: &hg-dagger-state
   exploration_noise_std: 0.0
   max_grad_norm: 40.0
   policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
+  # A copilot takes over: a run whose env never reports a takeover says so after 1,000 steps.
+  expect_interventions: True
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

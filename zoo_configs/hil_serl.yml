@@ -29,6 +29,8 @@ default: &hil-serl-state
   ent_coef: auto_0.01
   target_entropy: auto
   policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
+  # A copilot takes over: a run whose env never reports a takeover says so after 1,000 steps.
+  expect_interventions: True
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

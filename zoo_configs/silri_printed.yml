@@ -38,6 +38,8 @@ default: &silri-printed-state
   exploration_noise_std: 0.05
   target_policy_noise: 0.05
   policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=False, activation_fn=nn.ReLU, lagrange_output_init='zero')"
+  # A copilot takes over: a run whose env never reports a takeover says so after 1,000 steps.
+  expect_interventions: True
   env_kwargs:
     copilot_profile: unskilled
     gating: sop
