@@ -197,7 +197,23 @@ def _pop_option(argv: list[str], flag: str, has_value: bool = True) -> str | Non
     return value
 
 
-def _checkpoint_arguments(argv: list[str]) -> list[str]:
+def config_callbacks(conf_file: str | None, env_id: str) -> list[Any]:
+    """
+    :param conf_file: The zoo YAML the run uses (None: none given)
+    :param env_id: Its entry
+    :return: The entry's callback list as rl_zoo3 reads it (a single callback becomes a list of one)
+    """
+    import yaml
+
+    if conf_file is None or not os.path.exists(conf_file) or not conf_file.endswith((".yml", ".yaml")):
+        return []
+    with open(conf_file) as file:
+        entry = (yaml.safe_load(file) or {}).get(env_id) or {}
+    callbacks = entry.get("callback") or []
+    return list(callbacks) if isinstance(callbacks, list) else [callbacks]
+
+
+def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | None = None) -> list[str]:
     """Turn ``--checkpoint-dir``, ``--checkpoint-freq`` and ``--resume`` into rl_zoo3's callback hyperparameter."""
     checkpoint_dir = _pop_option(argv, "--checkpoint-dir")
     frequency = _pop_option(argv, "--checkpoint-freq")
@@ -218,7 +234,9 @@ def _checkpoint_arguments(argv: list[str]) -> list[str]:
             "verbose": 1,
         }
     }
-    entry = f"callback:{[callback]!r}"
+    # rl_zoo3's -params replaces the config's callback list: keep the configured callbacks (the initial
+    # demonstrations, the HIL metrics) and add the checkpointing to them.
+    entry = f"callback:{[*(configured_callbacks or []), callback]!r}"
     for flag in ("-params", "--hyperparams"):
         if flag in argv:
             argv.insert(argv.index(flag) + 1, entry)
@@ -234,8 +252,6 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
     :return: The arguments completed with our defaults
     """
     argv = list(argv)
-    if command == "train":
-        argv = _checkpoint_arguments(argv)
     algo = _value_of(argv, "--algo")
     env_id = _value_of(argv, "--env") or ""
     if command == "train" and _value_of(argv, "--conf-file", "-conf") is None:
@@ -245,6 +261,8 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
             zoo_algo, config = REFERENCE_CONFIGS[algo]
             argv = [zoo_algo if token == algo else token.replace(f"={algo}", f"={zoo_algo}") for token in argv]
             argv += ["--conf-file", default_config(config)]
+    if command == "train":
+        argv = _checkpoint_arguments(argv, config_callbacks(_value_of(argv, "--conf-file", "-conf"), env_id))
     if command == "train" and env_id.startswith("silri/") and _value_of(argv, "--eval-env-kwargs") is None:
         argv += ["--eval-env-kwargs", "copilot_profile:None"]
     if command in ("enjoy", "record_video") and env_id.startswith("silri/") and _value_of(argv, "--env-kwargs") is None:

@@ -129,7 +129,23 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     assert online.size() == 1500
     # ... and D_I holds exactly the human steps of the completed episodes, plus those of the unfinished one.
     human_steps = sum(row["intervention_steps"] for row in history)
-    assert human_steps <= interventions.size() <= human_steps + 50
+    # --checkpoint-dir keeps the config's callbacks: the 20 initial demonstrations are in D_I too (issue 14).
+    demonstrations = state["counters"]["n_demonstration_transitions"]
+    assert demonstrations >= 20
+    assert human_steps + demonstrations <= interventions.size() <= human_steps + demonstrations + 50
+    assert state["counters"]["n_critic_updates"] == state["counters"]["n_actor_updates"] > 0
+
+
+def test_checkpoint_dir_adds_to_the_configured_callbacks():
+    from sb3_silri.zoo import prepare_arguments
+
+    argv = prepare_arguments("train", ["--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", "ckpt"])
+    entry = argv[argv.index("-params") + 1]
+    assert entry.startswith("callback:")
+    callbacks = eval(entry.split(":", 1)[1])
+    assert callbacks[0] == "sb3_silri.common.callbacks.HILMetricsCallback"
+    assert callbacks[1] == {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}}
+    assert "sb3_silri.common.callbacks.HILCheckpointCallback" in callbacks[2]
 
 
 @pytest.mark.parametrize("algo", ["silri", "hg_dagger"])

@@ -23,6 +23,11 @@ RESUMED_COUNTERS = (
     "_offline_done",
     "delivered_chunks",
     "_behavior_pretrain_pending",
+    "_actor_pretrained",
+    "n_critic_updates",
+    "n_actor_updates",
+    "n_pretrain_updates",
+    "learner_seconds",
 )
 CSV_FIELDS = (
     "episode",
