@@ -1,4 +1,9 @@
-# SiLRI: the paper's Table "Training Details" (λ lr 3e-6, κ = continuous action dims, c = 0.1, β pre-trained 500 steps then 50 steps per 50 interventions).
+# SiLRI, the package's default: the authors' released code where the paper is silent or differs (SILRI_PRESETS
+# ['released'], chosen over the printed setting by the round-2 FetchReach measurement, docs/results.md): ‖π − μβ‖ in
+# Eq. (10)/(11), c = 0.2, Linear → LayerNorm → SiLU in actor, critics, β and λ, λ's output layer orthogonal, β batch
+# 256, 500 actor BC steps before online learning, every gradient clipped at norm 40, 2 critic steps per actor step
+# with the targets after each; the paper's Table "Training Details" for the rest (λ lr 3e-6, κ = continuous action
+# dims, β pre-trained 500 steps then 50 steps per 50 interventions).
 # Every config of this package shares the paper's settings where the paper says the methods share them
 # ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
 # [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
@@ -21,13 +26,19 @@ default: &silri-state
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   tau: 0.005
   kappa: auto
-  constraint_relaxation: 0.1
+  constraint_relaxation: 0.2
+  constraint_distance: norm
+  critic_updates_per_step: 2
+  target_update: critic_step
+  actor_pretrain_steps: 500
+  max_grad_norm: 40.0
+  behavior_batch_size: 256
   behavior_pretrain_steps: 500
   behavior_update_interval: 50
   behavior_gradient_steps: 50
   exploration_noise_std: 0.05
   target_policy_noise: 0.05
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4)"
+  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal')"
   # A copilot takes over: a run whose env never reports a takeover says so after 1,000 steps.
   expect_interventions: True
   env_kwargs:
@@ -50,7 +61,7 @@ silri/FetchPickAndPlace-v0:
   <<: *silri-state
   n_timesteps: !!float 3e5
 
-silri/FetchReachImage-v0: &silri-image
+silri/FetchReachImage-v0: &silri-state-image
   <<: *silri-state
   n_timesteps: !!float 1e4
   buffer_size: 100000
@@ -62,11 +73,11 @@ silri/FetchReachImage-v0: &silri-image
     image_size: 84
 
 silri/FetchPushImage-v0:
-  <<: *silri-image
+  <<: *silri-state-image
   n_timesteps: !!float 2e5
 
 silri/FetchPickAndPlaceImage-v0:
-  <<: *silri-image
+  <<: *silri-state-image
   n_timesteps: !!float 3e5
 
 # Real arms (the actor-learner split: sb3-silri-distributed, or synchronous: sb3-silri-zoo train). 6-DoF pose
@@ -76,11 +87,11 @@ silri/FetchPickAndPlaceImage-v0:
 # (python -m silri_envs.record) and pass the dataset as `demonstrations: <dataset id>`. Success comes from the
 # person's success key (add `label_device: keyboard`: a two-button SpaceMouse has no button for it) or from
 # `reward_classifier: <path>`, whose verdicts the same keys correct.
-silri/Franka-v0: &silri-arm
+silri/Franka-v0: &silri-state-arm
   <<: *silri-state
   n_timesteps: !!float 2e4
   normalize: false
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, discrete_gripper=True)"
+  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, discrete_gripper=True, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal')"
   env_kwargs:
     hostname: 127.0.0.1
     copilot_device: spacemouse
@@ -89,7 +100,7 @@ silri/Franka-v0: &silri-arm
     - sb3_silri.common.callbacks.HILMetricsCallback
 
 silri/UR-v0:
-  <<: *silri-arm
+  <<: *silri-state-arm
   env_kwargs:
     hostname: 192.168.1.102
     control_mode: servo

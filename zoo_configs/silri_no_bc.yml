@@ -21,13 +21,19 @@ default: &silri-no-bc-state
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   tau: 0.005
   kappa: auto
-  constraint_relaxation: 0.1
+  constraint_relaxation: 0.2
+  constraint_distance: norm
+  critic_updates_per_step: 2
+  target_update: critic_step
+  actor_pretrain_steps: 500
+  max_grad_norm: 40.0
+  behavior_batch_size: 256
   behavior_pretrain_steps: 500
   behavior_update_interval: 50
   behavior_gradient_steps: 50
   exploration_noise_std: 0.05
   target_policy_noise: 0.05
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4)"
+  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal')"
   bc_term: False
   # A copilot takes over: a run whose env never reports a takeover says so after 1,000 steps.
   expect_interventions: True
@@ -51,7 +57,7 @@ silri/FetchPickAndPlace-v0:
   <<: *silri-no-bc-state
   n_timesteps: !!float 3e5
 
-silri/FetchReachImage-v0: &silri-no-bc-image
+silri/FetchReachImage-v0: &silri-no-bc-state-image
   <<: *silri-no-bc-state
   n_timesteps: !!float 1e4
   buffer_size: 100000
@@ -63,9 +69,10 @@ silri/FetchReachImage-v0: &silri-no-bc-image
     image_size: 84
 
 silri/FetchPushImage-v0:
-  <<: *silri-no-bc-image
+  <<: *silri-no-bc-state-image
   n_timesteps: !!float 2e5
 
 silri/FetchPickAndPlaceImage-v0:
-  <<: *silri-no-bc-image
+  <<: *silri-no-bc-state-image
   n_timesteps: !!float 3e5
+

@@ -167,7 +167,7 @@ class HILSERL(InterventionMixin, SAC):
         target_entropy: str | float = "auto",
         critic_actor_ratio: int = 2,
         actor_critic_reduction: str = "min",
-        max_grad_norm: float | None = None,
+        max_grad_norm: float | None = 40.0,
         intervention_buffer_size: int = 200_000,
         intervention_batch_size: int = 128,
         demonstrations: str | None = None,

@@ -5,25 +5,27 @@ from typing import Any
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, NatureCNN
 from stable_baselines3.sac.policies import Actor, SACPolicy
+from torch import nn
 
 from sb3_silri.common.policies import LayerNormContinuousCritic, LayerNormSACActor
 
 
 class HILSERLPolicy(SACPolicy):
     """
-    SAC policy with :class:`LayerNormContinuousCritic` critics (always: they are RLPD's and HIL-SERL's) and,
-    with ``layer_norm=True``, a LayerNorm actor as well, as the SiLRI authors build their SAC (pass
-    ``activation_fn=nn.SiLU`` too for their Linear → LayerNorm → SiLU). The default network size is SiLRI's,
-    [256, 256] ("identical network architectures").
+    SAC policy with :class:`LayerNormContinuousCritic` critics (always: they are RLPD's and HIL-SERL's) and, by
+    default, Linear → LayerNorm → SiLU in the actor too, as the SiLRI authors build their SAC and SiLRI's networks
+    (``layer_norm=False, activation_fn=nn.ReLU`` gives SB3's plain actor, the serl code's). The default network
+    size is SiLRI's, [256, 256] ("identical network architectures").
 
     :param args: The positional arguments of ``SACPolicy``
     :param layer_norm: Whether the actor's hidden layers are followed by a LayerNorm too
+    :param activation_fn: Activation function of actor and critics
     :param kwargs: Every other argument of ``SACPolicy``
     """
 
-    def __init__(self, *args: Any, layer_norm: bool = False, **kwargs: Any):
+    def __init__(self, *args: Any, layer_norm: bool = True, activation_fn: type[nn.Module] = nn.SiLU, **kwargs: Any):
         self.layer_norm = layer_norm
-        super().__init__(*args, **kwargs)
+        super().__init__(*args, activation_fn=activation_fn, **kwargs)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "layer_norm": self.layer_norm}

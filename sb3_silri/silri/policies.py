@@ -208,7 +208,7 @@ class SiLRIPolicy(TD3Policy):
         action_space: spaces.Box,
         lr_schedule: Schedule,
         net_arch: list[int] | dict[str, list[int]] | None = None,
-        activation_fn: type[nn.Module] = nn.ReLU,
+        activation_fn: type[nn.Module] = nn.SiLU,
         features_extractor_class: type[BaseFeaturesExtractor] = FlattenExtractor,
         features_extractor_kwargs: dict[str, Any] | None = None,
         normalize_images: bool = True,
@@ -221,8 +221,8 @@ class SiLRIPolicy(TD3Policy):
         behavior_learning_rate: float = 3e-4,
         lagrange_learning_rate: float = 3e-6,
         discrete_gripper: bool = False,
-        layer_norm: bool = False,
-        lagrange_output_init: str = "zero",
+        layer_norm: bool = True,
+        lagrange_output_init: str = "orthogonal",
     ):
         if share_features_extractor:
             raise ValueError(

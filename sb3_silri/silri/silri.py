@@ -170,6 +170,10 @@ class SiLRI(InterventionMixin, TD3):
     (small σβ), by a state-wise Lagrange multiplier λ(s), and left free to improve by RL where the human is
     not. Two buffers: D_R (every transition) and D_I (interventions and demonstrations).
 
+    The defaults are the paper's hyperparameters and, where the paper is silent or differs, the authors' released
+    code (``SILRI_PRESETS["released"]``), which reached 90 % on FetchReach in a third of the env steps of the
+    printed setting (``SILRI_PRESETS["printed"]``) in the measurement of ``docs/results.md``.
+
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy, or a SiLRIPolicy subclass)
     :param env: The environment to learn from (if registered in Gym, can be str)
     :param learning_rate: Learning rate of the actor and critics (a schedule is accepted)
@@ -265,16 +269,16 @@ class SiLRI(InterventionMixin, TD3):
         intervention_buffer_size: int = 200_000,
         intervention_batch_size: int = 128,
         kappa: float | str = "auto",
-        constraint_relaxation: float = 0.1,
+        constraint_relaxation: float = 0.2,
         behavior_pretrain_steps: int = 500,
         behavior_update_interval: int = 50,
         behavior_gradient_steps: int = 50,
-        critic_updates_per_step: int = 1,
-        target_update: str = "learner_step",
-        actor_pretrain_steps: int = 0,
-        max_grad_norm: float | None = None,
-        behavior_batch_size: int = 128,
-        constraint_distance: str = "squared",
+        critic_updates_per_step: int = 2,
+        target_update: str = "critic_step",
+        actor_pretrain_steps: int = 500,
+        max_grad_norm: float | None = 40.0,
+        behavior_batch_size: int = 256,
+        constraint_distance: str = "norm",
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
