@@ -70,7 +70,23 @@ def silri(seed: int) -> float:
     return best
 
 
-SETTINGS = {"hil_serl": hil_serl, "conrft": conrft, "hg_dagger": hg_dagger, "silri": silri}
+def end_to_end_push(seed: int) -> dict[str, float]:
+    """The setting of ``tests/test_end_to_end_push.py``: demonstrations alone, the last 100 episodes, the final trials."""
+    import numpy as np
+
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+    import hil_push
+
+    result = hil_push.run("FetchPush", budget=20_000, eval_every=5_000, eval_episodes=30, seed=seed)
+    late = float(np.mean([episode["autonomous_success"] for episode in result["episodes"][-100:]]))
+    return {
+        "demonstrations_alone": result["demonstrations_alone"],
+        "last_100_episodes": late,
+        "final_copilot_free": result["history"][-1]["copilot_free_success"],
+    }
+
+
+SETTINGS = {"hil_serl": hil_serl, "conrft": conrft, "hg_dagger": hg_dagger, "silri": silri, "end_to_end_push": end_to_end_push}
 
 
 def main() -> None:
@@ -85,7 +101,7 @@ def main() -> None:
             started = time.perf_counter()
             success = SETTINGS[name](seed)
             results.setdefault(name, {})[str(seed)] = success
-            print(f"{name} seed {seed}: {success:.3f} ({time.perf_counter() - started:.0f} s)", flush=True)
+            print(f"{name} seed {seed}: {success} ({time.perf_counter() - started:.0f} s)", flush=True)
             args.output.write_text(json.dumps(results, indent=1, sort_keys=True))
 
 

@@ -159,3 +159,16 @@ def test_a_demonstration_recorded_on_the_arm_ends_by_the_persons_success_key(fra
     assert 1 <= len(episode.actions) <= 10  # ended by the key, not by the 100-step limit
     assert episode.terminations[-1] and episode.rewards[-1] == 10.0 and np.all(episode.rewards[:-1] == -0.05)
     assert episode.observations["tcp_pose"][-1][0] > episode.observations["tcp_pose"][0][0]  # the arm moved +x
+
+
+def test_a_nan_or_scalar_command_never_reaches_the_arm(franky_sim):
+    env = FrankaEnv(franky_sim, workspace=WORKSPACE)
+    try:
+        obs, _ = env.reset(seed=0)
+        for bad in (np.array([np.nan, 0, 0, 0, 0, 0, -1.0]), np.float64(0.5)):
+            with pytest.raises(ValueError, match="refusing to send it"):
+                env.step(bad)
+        obs_after, *_ = env.step(np.zeros(7))  # the arm is still there, and it did not move on the bad commands
+        np.testing.assert_allclose(obs_after["tcp_pose"][:3], obs["tcp_pose"][:3], atol=0.01)
+    finally:
+        env.close()

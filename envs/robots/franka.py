@@ -9,6 +9,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from silri_envs.actions import checked_action
 from silri_envs.robots.cameras import Camera, open_camera
 from silri_envs.robots.geometry import compose_rotation, limit_rotation
 
@@ -163,6 +164,8 @@ class FrankaEnv(gym.Env):
         self._gripper_closed = close
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        # Nothing non-finite or mis-shaped is ever sent to the arm.
+        action = checked_action(action, self.action_space, "the agent (policy or copilot)")
         franky = self._franky
         position, orientation = self.clipped_target(action)
         info: dict[str, Any] = {"tcp_target": position, "reflex": False}

@@ -12,6 +12,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
+from silri_envs.actions import checked_action
 from silri_envs.robots.cameras import Camera, open_camera
 from silri_envs.robots.geometry import (
     compose_rotation,
@@ -156,6 +157,8 @@ class UREnv(gym.Env):
             self.control.speedStop()
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        # Nothing non-finite or mis-shaped is ever sent to the arm.
+        action = checked_action(action, self.action_space, "the agent (policy or copilot)")
         info: dict[str, Any] = {"reflex": False}
         if not self._safe():
             self.hold()

@@ -5,6 +5,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from silri_envs.actions import checked_action
 from silri_envs.copilots.base import Copilot
 
 #: Keys of the info contract (compatible with HIL-SERL's): whether the executed action was the human's,
@@ -40,13 +41,13 @@ class InterventionWrapper(gym.Wrapper):
         return obs, info
 
     def step(self, action: np.ndarray) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
-        human_action = self.copilot.act(self._last_obs, np.asarray(action))
+        assert isinstance(self.action_space, gym.spaces.Box)
+        action = checked_action(action, self.action_space, "the policy")
+        human_action = self.copilot.act(self._last_obs, action)
         intervened = human_action is not None
         if intervened:
-            assert isinstance(self.action_space, gym.spaces.Box)
-            action = np.clip(
-                np.asarray(human_action, dtype=self.action_space.dtype), self.action_space.low, self.action_space.high
-            )
+            human_action = checked_action(human_action, self.action_space, f"the copilot ({type(self.copilot).__name__})")
+            action = np.clip(human_action, self.action_space.low, self.action_space.high)
         obs, reward, terminated, truncated, info = self.env.step(action)
         self._last_obs = obs
         self._steps += 1

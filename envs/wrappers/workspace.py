@@ -6,6 +6,8 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from silri_envs.actions import checked_action
+
 
 def fetch_gripper_position(env: gym.Env) -> np.ndarray:
     """
@@ -52,7 +54,7 @@ class WorkspaceClip(gym.ActionWrapper):
             raise ValueError("rotation_limit needs an action with rotation increments in dims 3:6")
 
     def action(self, action: np.ndarray) -> np.ndarray:
-        action = np.array(action, dtype=np.float64)
+        action = checked_action(action, self.env.action_space, "the agent (policy or copilot)").astype(np.float64)  # type: ignore[arg-type]
         position = self.get_position(self.env)
         target = np.clip(position + self.translation_scale * action[:3], self.low, self.high)
         # From outside the box (after a reset or a push) the way back may be longer than one action allows.
