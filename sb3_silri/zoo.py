@@ -244,6 +244,23 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
     return [*argv, "-params", entry]
 
 
+def _copilot_free_evaluation(argv: list[str]) -> list[str]:
+    """
+    Evaluation episodes run without the simulated human: ``copilot_profile:None`` joins the user's
+    ``--eval-env-kwargs`` (rl_zoo3 would otherwise take theirs alone, and the human would drive "autonomous"
+    evaluation), unless they name ``copilot_profile`` themselves.
+    """
+    if "--eval-env-kwargs" not in argv:
+        return [*argv, "--eval-env-kwargs", "copilot_profile:None"]
+    start = argv.index("--eval-env-kwargs") + 1
+    end = start
+    while end < len(argv) and not argv[end].startswith("-"):
+        end += 1
+    if any(token.startswith("copilot_profile:") for token in argv[start:end]):
+        return argv
+    return [*argv[:end], "copilot_profile:None", *argv[end:]]
+
+
 def prepare_arguments(command: str, argv: list[str]) -> list[str]:
     """
     :param command: "train", "enjoy" or "record_video"
@@ -263,8 +280,8 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
             argv += ["--conf-file", default_config(config)]
     if command == "train":
         argv = _checkpoint_arguments(argv, config_callbacks(_value_of(argv, "--conf-file", "-conf"), env_id))
-    if command == "train" and env_id.startswith("silri/") and _value_of(argv, "--eval-env-kwargs") is None:
-        argv += ["--eval-env-kwargs", "copilot_profile:None"]
+    if command == "train" and env_id.startswith("silri/"):
+        argv = _copilot_free_evaluation(argv)
     if command in ("enjoy", "record_video") and env_id.startswith("silri/") and _value_of(argv, "--env-kwargs") is None:
         argv += ["--env-kwargs", "copilot_profile:None"]
     return argv

@@ -159,3 +159,17 @@ def test_optuna_search_runs_with_our_search_spaces(tmp_path, algo):
     assert "Number of finished trials:  2" in result.stdout
     assert "lagrange_learning_rate" in result.stdout or algo == "hg_dagger"
     assert list((tmp_path / "logs" / algo).glob("report_silri-FetchReach-v0_2-trials-150-random-none_*.csv"))
+
+
+def test_evaluation_stays_copilot_free_when_the_user_gives_eval_env_kwargs():
+    from sb3_silri.zoo import prepare_arguments
+
+    base = ["--algo", "silri", "--env", "silri/FetchReach-v0"]
+    argv = prepare_arguments("train", [*base, "--eval-env-kwargs", "disturbance:True", "--seed", "3"])
+    start = argv.index("--eval-env-kwargs")
+    assert argv[start + 1 : start + 3] == ["disturbance:True", "copilot_profile:None"] and argv[start + 3] == "--seed"
+    assert argv.count("--eval-env-kwargs") == 1
+    # A user who names the copilot for evaluation keeps it.
+    argv = prepare_arguments("train", [*base, "--eval-env-kwargs", "copilot_profile:'skilled'"])
+    assert "copilot_profile:None" not in argv
+    assert prepare_arguments("train", base)[-2:] == ["--eval-env-kwargs", "copilot_profile:None"]
