@@ -133,3 +133,18 @@ def test_bad_dict_demonstration_names_the_key():
     with pytest.raises(DemonstrationError, match=r"missing \['achieved_goal'\]"):
         model.add_demonstration(**{**episode, "observations": {k: v for k, v in obs.items() if k != "achieved_goal"}})
     assert model.intervention_buffer.size() == 2
+
+
+def test_an_empty_demonstration_list_is_refused_by_name():
+    model = SiLRI("MlpPolicy", "Pendulum-v1")
+    with pytest.raises(ValueError, match="no demonstration episodes were given"):
+        model.add_demonstrations([])
+
+
+@pytest.mark.parametrize("gamma", [1.5, -0.1])
+def test_a_discount_outside_0_1_is_refused(gamma):
+    from sb3_silri import HILSERL
+
+    for algorithm in (SiLRI, HILSERL):
+        with pytest.raises(ValueError, match="gamma must be a discount factor in \\[0, 1\\]"):
+            algorithm("MlpPolicy", "Pendulum-v1", gamma=gamma)

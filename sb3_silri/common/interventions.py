@@ -48,6 +48,12 @@ EXPECTED_TAKEOVER_WITHIN = 1_000
 TrainMethod = TypeVar("TrainMethod", bound=Callable[..., None])
 
 
+def validate_discount(gamma: float) -> None:
+    """:raises ValueError: Unless 0 <= γ <= 1 (a larger γ makes every return diverge)"""
+    if not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be a discount factor in [0, 1], got {gamma}")
+
+
 def validate_info_keys(keys: Sequence[str] | None) -> tuple[str, str] | None:
     """
     :param keys: A user-named (flag, executed action) pair of info keys, or None for the known conventions
@@ -286,6 +292,11 @@ class InterventionMixin:
                 )
             except ValueError as error:
                 raise type(error)(f"episode {index}: {error}") from error
+        if not validated:
+            raise ValueError(
+                "no demonstration episodes were given (an empty list or dataset): nothing would enter D_I; "
+                "record some first (python -m silri_envs.record) or leave the demonstrations out"
+            )
         n_added = sum(self._add_episode(episode) for episode in validated)
         if n_added > 0:
             self.n_demonstration_transitions += n_added
