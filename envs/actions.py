@@ -1,7 +1,21 @@
-"""The one check every action passes before it reaches a simulator or an arm: the right shape, every entry finite."""
+"""Conventions every action obeys, written once: the gripper's sign, and the check an action passes before it reaches a
+simulator or an arm (the right shape, every entry finite)."""
 
 import numpy as np
 from gymnasium import spaces
+
+#: The gripper command of every env, copilot, device and policy head here, Fetch's sign: +1 opens, -1 closes. What a
+#: person presses on a device ("open") is what the arm does, on Fetch, the Franka and the UR alike.
+GRIPPER_OPEN = 1.0
+GRIPPER_CLOSE = -1.0
+
+
+def gripper_closes(command: float) -> bool:
+    """
+    :param command: The gripper dimension of an action (normalised, [-1, 1])
+    :return: Whether it commands the gripper closed (below zero; zero and above keep it open)
+    """
+    return bool(command < 0.0)
 
 
 def checked_action(action: object, action_space: spaces.Box, source: str) -> np.ndarray:

@@ -93,7 +93,8 @@ def test_episode_stays_in_the_box_gripper_acts_and_reset_goes_home(franky_sim, c
 
         # A gripper command takes effect once the running one (from the random actions) has finished:
         # within 3 s (30 steps) here, well within one episode.
-        for command, reached in ((1.0, lambda width: width < 0.02), (-1.0, lambda width: width > 0.07)):
+        # The package's convention (silri_envs.actions): -1 closes, +1 opens.
+        for command, reached in ((-1.0, lambda width: width < 0.02), (1.0, lambda width: width > 0.07)):
             for _ in range(30):
                 obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, command]))
                 if reached(obs["gripper_width"][0]):
@@ -172,3 +173,44 @@ def test_a_nan_or_scalar_command_never_reaches_the_arm(franky_sim):
         np.testing.assert_allclose(obs_after["tcp_pose"][:3], obs["tcp_pose"][:3], atol=0.01)
     finally:
         env.close()
+
+
+def test_the_persons_open_opens_and_close_closes_the_real_gripper(franky_sim):
+    """End to end on franky-sim: key presses on the keyboard device → TeleopCopilot → InterventionWrapper → FrankaEnv."""
+    import os
+
+    os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    pygame = pytest.importorskip("pygame")
+    from silri_envs.copilots.teleop import KeyboardDevice, TeleopCopilot
+    from silri_envs.wrappers import InterventionWrapper
+
+    pygame.init()
+    device = KeyboardDevice()
+    pygame.event.clear()
+    env = InterventionWrapper(FrankaEnv(franky_sim, workspace=WORKSPACE), TeleopCopilot(device, action_dim=7))
+
+    def press(name: str) -> None:
+        pygame.event.post(pygame.event.Event(pygame.KEYDOWN, key=pygame.key.key_code(name), mod=0, unicode="", scancode=0))
+
+    def hold_until(reached, steps: int = 40) -> tuple[dict, dict]:
+        for _ in range(steps):
+            obs, _, _, _, info = env.step(np.zeros(7, dtype=np.float32))  # the policy's idle action, overridden
+            if reached(obs["gripper_width"][0]):
+                break
+        return obs, info
+
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs["gripper_width"][0] > 0.07  # reset opens it
+        press("space")  # engage (held)
+        press("g")  # the person toggles the gripper from its starting "open" to "close"
+        obs, info = hold_until(lambda width: width < 0.02)
+        assert info["intervened"] and info["intervene_action"][6] == -1.0
+        assert obs["gripper_width"][0] < 0.02, "the person's close did not close the gripper"
+        press("g")  # and back to "open"
+        obs, info = hold_until(lambda width: width > 0.07)
+        assert info["intervene_action"][6] == 1.0
+        assert obs["gripper_width"][0] > 0.07, "the person's open did not open the gripper"
+    finally:
+        env.close()
+        device.close()

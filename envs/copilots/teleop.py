@@ -27,7 +27,7 @@ class TeleopState:
     :param engaged: Whether the person holds control
     :param translation: x, y, z command in [-1, 1]
     :param rotation: roll, pitch, yaw command in [-1, 1]
-    :param gripper: +1 to open, -1 to close
+    :param gripper: +1 to open, -1 to close (:data:`silri_envs.actions.GRIPPER_OPEN`, the convention of every env)
     :param label: The person's last success (True) or failure (False) label not yet taken, or None
     """
 

@@ -9,7 +9,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from silri_envs.actions import checked_action
+from silri_envs.actions import checked_action, gripper_closes
 from silri_envs.robots.cameras import Camera, open_camera
 from silri_envs.robots.geometry import compose_rotation, limit_rotation
 
@@ -25,7 +25,8 @@ class FrankaEnv(gym.Env):
     """
     End-effector pose increments at a fixed control rate: ``action[:3]`` moves the TCP by up to
     ``translation_step`` metres per axis (base frame), ``action[3:6]`` rotates it by up to ``rotation_step``
-    radians (a rotation vector, base frame), ``action[6] > 0`` closes the gripper and ``≤ 0`` opens it.
+    radians (a rotation vector, base frame), ``action[6] < 0`` closes the gripper and ``≥ 0``
+    opens it (:data:`silri_envs.actions.GRIPPER_OPEN`: +1 opens, as on every env here).
     Every target is clipped to the workspace box (the paper's space constraint) and, when set, to
     ``rotation_limit`` radians from the home orientation. Motions are sent asynchronously and each step
     lasts one control period, so the arm moves smoothly while the policy computes the next action.
@@ -174,7 +175,7 @@ class FrankaEnv(gym.Env):
             self.robot.move(motion, asynchronous=True)
         except franky.ControlException as error:
             info.update(reflex=True, error=str(error))
-        self._command_gripper(bool(action[6] > 0))
+        self._command_gripper(gripper_closes(action[6]))
         self._wait_for_tick()
         if self._recover():
             info["reflex"] = True

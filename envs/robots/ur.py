@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from silri_envs.actions import checked_action
+from silri_envs.actions import checked_action, gripper_closes
 from silri_envs.robots.cameras import Camera, open_camera
 from silri_envs.robots.geometry import (
     compose_rotation,
@@ -33,7 +33,8 @@ class UREnv(gym.Env):
     """
     End-effector pose increments for a UR arm: ``action[:3]`` moves the TCP by up to ``translation_step``
     metres per axis (base frame), ``action[3:6]`` rotates it by up to ``rotation_step`` radians,
-    ``action[6] > 0`` closes the gripper (a tool digital output). Targets are clipped to the workspace box
+    ``action[6] < 0`` closes the gripper (a tool digital output) and ``≥ 0`` opens it (+1 opens, as everywhere).
+    Targets are clipped to the workspace box
     and, when set, to ``rotation_limit`` from the home orientation. ``control_mode="servo"`` streams
     ``servoL`` targets; ``"speed"`` streams ``speedL`` velocities that reach the target in one period.
 
@@ -172,7 +173,7 @@ class UREnv(gym.Env):
         else:
             velocity = np.concatenate([(target[:3] - self.tcp_pose()[:3]) / self.period, np.zeros(3)])
             self.control.speedL(velocity.tolist(), 0.5, self.period)
-        close = bool(action[6] > 0)
+        close = gripper_closes(action[6])
         if close != self._gripper_closed:
             self.io.setToolDigitalOut(self.gripper_output, close)
             self._gripper_closed = close

@@ -149,7 +149,7 @@ class LagrangeNetwork(_StateHead):
 
 class GripperNetwork(_StateHead):
     """
-    Discrete gripper head: logits over (open, close) for the last action dimension, trained only by
+    Discrete gripper head: logits over (close, open) for the last action dimension, trained only by
     behavior cloning on the intervention buffer; the executed command is the argmax, mapped to -1 / +1.
 
     :param kwargs: Arguments of the shared network body (spaces, net_arch, features extractor, ...)
@@ -162,7 +162,7 @@ class GripperNetwork(_StateHead):
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """
         :param obs: Observations
-        :return: Logits of shape (batch, 2): index 0 is -1 (open), index 1 is +1 (close)
+        :return: Logits of shape (batch, 2): index 0 is -1 (close), index 1 is +1 (open), the envs' convention
         """
         return self.logits(self._latent(obs))
 
