@@ -184,6 +184,11 @@ def _value_of(argv: list[str], *flags: str) -> str | None:
 
 
 def _pop_option(argv: list[str], flag: str, has_value: bool = True) -> str | None:
+    if has_value:
+        for index, token in enumerate(argv):
+            if token.startswith(flag + "="):  # --checkpoint-freq=200
+                del argv[index]
+                return token.split("=", 1)[1]
     if flag not in argv:
         return None
     index = argv.index(flag)
@@ -226,6 +231,15 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
         save_freq = int(frequency or 10_000)
     except ValueError:
         raise SystemExit(f"sb3-silri-zoo: --checkpoint-freq must be a number of env steps, got {frequency!r}") from None
+    # Found now, not at the first checkpoint after minutes of training.
+    try:
+        os.makedirs(checkpoint_dir, exist_ok=True)
+        probe = os.path.join(checkpoint_dir, ".sb3-silri-write-test")
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as error:
+        raise SystemExit(f"sb3-silri-zoo: --checkpoint-dir {checkpoint_dir} is not writable ({error.strerror})") from None
     callback = {
         "sb3_silri.common.callbacks.HILCheckpointCallback": {
             "checkpoint_dir": checkpoint_dir,
@@ -308,8 +322,19 @@ def main(argv: list[str] | None = None) -> None:
     :param argv: ``[command, *rl_zoo3 arguments]``; ``sys.argv[1:]`` when None
     """
     argv = sys.argv[1:] if argv is None else list(argv)
+    usage = (
+        f"usage: sb3-silri-zoo {{{','.join(COMMANDS)}}} [rl_zoo3 options]\n"
+        "  rl_zoo3's own options: sb3-silri-zoo train --help\n"
+        "  ours (train): --checkpoint-dir DIR  checkpoint model, buffers and schedule atomically into DIR\n"
+        "                --checkpoint-freq N  every N env steps (default 10000)\n"
+        "                --resume             continue from the latest checkpoint in DIR to the same budget\n"
+        "  ours (all):   --traceback          the whole trace of an error instead of its one line"
+    )
+    if argv and argv[0] in ("-h", "--help"):
+        print(usage)
+        raise SystemExit(0)
     if not argv or argv[0] not in COMMANDS:
-        print(f"usage: sb3-silri-zoo {{{','.join(COMMANDS)}}} [rl_zoo3 options]  (see: sb3-silri-zoo train --help)")
+        print(usage)
         raise SystemExit(2)
     command, rest = argv[0], argv[1:]
     show_traceback = _pop_option(rest, "--traceback", has_value=False) is not None

@@ -173,3 +173,20 @@ def test_evaluation_stays_copilot_free_when_the_user_gives_eval_env_kwargs():
     argv = prepare_arguments("train", [*base, "--eval-env-kwargs", "copilot_profile:'skilled'"])
     assert "copilot_profile:None" not in argv
     assert prepare_arguments("train", base)[-2:] == ["--eval-env-kwargs", "copilot_profile:None"]
+
+
+def test_help_checkpoint_freq_with_equals_and_an_unwritable_checkpoint_dir(tmp_path, capsys):
+    from sb3_silri.zoo import main, prepare_arguments
+
+    with pytest.raises(SystemExit) as exit_info:
+        main(["--help"])
+    assert exit_info.value.code == 0 and "--checkpoint-dir DIR" in capsys.readouterr().out
+    argv = prepare_arguments("train", ["--algo", "silri", "--env", "silri/FetchReach-v0",
+                                       "--checkpoint-dir", str(tmp_path / "ckpt"), "--checkpoint-freq=200"])  # fmt: skip
+    assert "'save_freq': 200" in argv[argv.index("-params") + 1]
+    blocked = tmp_path / "file"
+    blocked.write_text("not a folder")
+    with pytest.raises(SystemExit, match="is not writable"):
+        prepare_arguments(
+            "train", ["--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", str(blocked / "ckpt")]
+        )
