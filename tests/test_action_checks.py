@@ -3,6 +3,7 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch as th
 
 from conftest import ScheduledCopilot
 from silri_envs.actions import checked_action
@@ -42,3 +43,35 @@ def test_a_policy_nan_is_refused_by_the_intervention_wrapper_and_the_workspace_c
     clip.reset(seed=0)
     with pytest.raises(ValueError, match="not finite"):
         clip.step(np.array([np.nan, 0.0, 0.0, 0.0], dtype=np.float32))
+
+
+class NaNEvery(gym.Wrapper):
+    """Puts a NaN into the observation (or the reward) every ``period``-th step."""
+
+    def __init__(self, env: gym.Env, period: int, where: str):
+        super().__init__(env)
+        self.period, self.where, self.t = period, where, 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.t += 1
+        if self.t % self.period == 0:
+            if self.where == "reward":
+                reward = float("nan")
+            else:
+                obs = obs.copy()
+                obs[0] = np.nan
+        return obs, reward, terminated, truncated, info
+
+
+@pytest.mark.parametrize("where", ["observation", "reward"])
+def test_a_nan_from_the_env_stops_learning_before_it_poisons_the_weights(where):
+    from sb3_silri import HILSERL, SiLRI
+
+    for algorithm in (SiLRI, HILSERL):
+        model = algorithm("MlpPolicy", NaNEvery(gym.make("Pendulum-v1"), 10, where), learning_starts=5, seed=0)
+        with pytest.raises(ValueError, match=f"non-finite {'reward' if where == 'reward' else repr(where)}"):
+            model.learn(30)
+        assert model.replay_buffer.size() == 9  # the NaN step was not stored
+        weights = [p for p in model.policy.parameters()]
+        assert all(th.isfinite(p).all() for p in weights)

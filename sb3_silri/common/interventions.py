@@ -193,6 +193,7 @@ class InterventionMixin:
         dones: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
+        self._check_finite(new_obs, reward)
         human_actions = [takeover_action(info, self.intervention_info_keys) for info in infos]
         intervened = np.array([action is not None for action in human_actions])
         if not intervened.all():
@@ -205,6 +206,26 @@ class InterventionMixin:
             self.n_online_interventions += int(intervened.sum())
             replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
+
+    def _check_finite(self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray) -> None:
+        """
+        A NaN or inf in an observation or a reward would enter both buffers and, at the next update, every
+        weight: refuse it before it is stored, naming what and when.
+        """
+        num_timesteps = self.num_timesteps  # type: ignore[attr-defined]
+        if not np.all(np.isfinite(reward)):
+            raise ValueError(
+                f"the env returned a non-finite reward {np.asarray(reward).tolist()} at env step {num_timesteps}: "
+                f"nothing was stored; fix the reward (or the classifier) that produced it"
+            )
+        parts = new_obs.items() if isinstance(new_obs, dict) else [("observation", new_obs)]
+        for key, value in parts:
+            array = np.asarray(value)
+            if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
+                raise ValueError(
+                    f"the env returned a non-finite {key!r} at env step {num_timesteps}: nothing was stored; "
+                    f"fix the sensor or env that produced it"
+                )
 
     def _check_takeover_reports(self, infos: list[dict[str, Any]]) -> None:
         """Say once, loudly, when takeovers seem to be reported under unknown keys, or expected and never reported."""
