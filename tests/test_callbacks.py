@@ -79,3 +79,19 @@ def test_a_crash_mid_checkpoint_leaves_the_previous_one_as_latest(tmp_path):
     # D_I: the 4 checkpointed episodes' 2 human steps each, and the 2 of the episode begun after resuming.
     assert resumed.replay_buffer.size() == 45 and resumed.intervention_buffer.size() == 10
     assert resumed.n_online_interventions == 10
+
+
+def test_resume_without_the_normalisers_statistics_is_refused(tmp_path):
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    def make():
+        return VecNormalize(DummyVecEnv([lambda: gym.make("Pendulum-v1", max_episode_steps=10)]), norm_reward=False)
+
+    model = SiLRI("MlpPolicy", make(), learning_starts=5, seed=0)
+    model.learn(20, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=20))
+    (next((tmp_path / "ckpt").glob("step_*")) / "vecnormalize.pkl").unlink()
+    resumed = SiLRI("MlpPolicy", make(), learning_starts=5, seed=1)
+    with pytest.raises(FileNotFoundError, match=r"no vecnormalize\.pkl but this run normalises observations"):
+        resumed.learn(25, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True))

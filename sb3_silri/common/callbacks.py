@@ -239,7 +239,13 @@ class HILCheckpointCallback(HILMetricsCallback):
             model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.pkl"))
         vec_normalize = model.get_vec_normalize_env()
         statistics = os.path.join(folder, "vecnormalize.pkl")
-        if vec_normalize is not None and os.path.exists(statistics):
+        if vec_normalize is not None and not os.path.exists(statistics):
+            # Fresh statistics would feed the trained networks differently scaled observations, silently.
+            raise FileNotFoundError(
+                f"{folder} has no vecnormalize.pkl but this run normalises observations: resuming would continue on "
+                f"fresh statistics; restore the file, or resume from another checkpoint"
+            )
+        if vec_normalize is not None:
             with open(statistics, "rb") as file:
                 saved = pickle.load(file)
             vec_normalize.obs_rms, vec_normalize.ret_rms = saved.obs_rms, saved.ret_rms
