@@ -91,7 +91,8 @@ class SuccessClassifier(nn.Module):
         :param path: File written by :meth:`save`
         :return: The classifier
         """
-        data = th.load(path, weights_only=False)
+        # weights_only: a classifier file cannot run code when it is read (it holds tensors, strings and numbers only).
+        data = th.load(path, weights_only=True)
         classifier = cls(data["image_keys"], data["image_size"], data["threshold"])
         classifier.load_state_dict(data["state_dict"])
         return classifier

@@ -117,3 +117,54 @@ def test_loading_a_buffer_of_another_env_is_refused(trained, tmp_path):
     with pytest.raises(ValueError, match="was recorded with observation space"):
         other.load_intervention_buffer(path.with_name("interventions"))
     assert other.intervention_buffer.size() == 0
+
+
+def test_the_intervention_buffer_file_is_npz_without_pickle_and_only_its_filled_rows(trained):
+    model, path, _ = trained
+    with np.load(path.with_name("interventions.npz"), allow_pickle=False) as saved:  # no object arrays inside
+        assert len(saved["actions"]) == model.intervention_buffer.size() < model.intervention_buffer_size
+        np.testing.assert_array_equal(saved["actions"], model.intervention_buffer.actions[: len(saved["actions"])])
+
+
+def test_a_pickle_is_refused_unless_allowed_and_a_crafted_one_cannot_run_code(trained, tmp_path):
+    import pickle
+
+    _, path, env = trained
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (open, (str(marker), "w"))
+
+    (tmp_path / "evil.pkl").write_bytes(pickle.dumps(Payload()))
+    loaded = SiLRI.load(path, env=env)
+    with pytest.raises(ValueError, match="is a pickle, which can run code when it is read: pass allow_pickle=True"):
+        loaded.load_intervention_buffer(tmp_path / "evil.pkl")
+    assert not marker.exists() and loaded.intervention_buffer.size() == 0
+    (tmp_path / "evil.npz").write_bytes(pickle.dumps(Payload()))  # a pickle under the npz name
+    with pytest.raises(ValueError):
+        loaded.load_intervention_buffer(tmp_path / "evil.npz")
+    assert not marker.exists()
+
+
+def test_a_buffer_larger_than_the_models_d_i_is_refused_by_name(trained):
+    _, path, env = trained
+    small = SiLRI("MultiInputPolicy", env, intervention_buffer_size=3)
+    with pytest.raises(ValueError, match="build the model with intervention_buffer_size >= "):
+        small.load_intervention_buffer(path.with_name("interventions"))
+
+
+def test_a_wrapped_buffer_round_trips_oldest_first(tmp_path):
+    import gymnasium as gym
+
+    model = SiLRI("MlpPolicy", gym.make("Pendulum-v1"), intervention_buffer_size=5)
+    obs = np.zeros((9, 3), dtype=np.float32)
+    actions = np.linspace(-2, 2, 8, dtype=np.float32).reshape(8, 1)
+    model.add_demonstration(obs, actions, np.zeros(8, dtype=np.float32), np.zeros(8, dtype=bool))  # 8 rows into 5
+    model.save_intervention_buffer(tmp_path / "ring")
+    restored = SiLRI("MlpPolicy", gym.make("Pendulum-v1"), intervention_buffer_size=5)
+    restored.load_intervention_buffer(tmp_path / "ring.npz")
+    assert restored.intervention_buffer.full and restored.intervention_buffer.pos == 0
+    np.testing.assert_allclose(
+        restored.intervention_buffer.actions[:, 0, 0], actions[3:, 0] / 2.0, rtol=1e-5
+    )  # the last 5, in order

@@ -5,6 +5,7 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -124,7 +125,8 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     from stable_baselines3.common.save_util import load_from_pkl
 
     online = load_from_pkl(tmp_path / "ckpt" / final["checkpoint"] / "replay_buffer.pkl")
-    interventions = load_from_pkl(tmp_path / "ckpt" / final["checkpoint"] / "intervention_buffer.pkl")
+    with np.load(tmp_path / "ckpt" / final["checkpoint"] / "intervention_buffer.npz", allow_pickle=False) as saved:
+        interventions_size = len(saved["actions"])
     # Every env step of the run is in D_R (1500 = nothing lost or stored twice across the kill) ...
     assert online.size() == 1500
     # ... and D_I holds exactly the human steps of the completed episodes, plus those of the unfinished one.
@@ -132,7 +134,7 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     # --checkpoint-dir keeps the config's callbacks: the 20 initial demonstrations are in D_I too (issue 14).
     demonstrations = state["counters"]["n_demonstration_transitions"]
     assert demonstrations >= 20
-    assert human_steps + demonstrations <= interventions.size() <= human_steps + demonstrations + 50
+    assert human_steps + demonstrations <= interventions_size <= human_steps + demonstrations + 50
     assert state["counters"]["n_critic_updates"] == state["counters"]["n_actor_updates"] > 0
 
 

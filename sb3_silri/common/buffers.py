@@ -115,3 +115,103 @@ def concatenate_samples(first: Samples, second: Samples, gamma: float) -> Sample
         rewards=th.cat([first.rewards, second.rewards]),
         discounts=discounts,
     )
+
+
+#: Names the format of a saved intervention buffer (numpy arrays and JSON, no pickle).
+BUFFER_FORMAT = "sb3-silri intervention buffer, npz v1"
+
+
+def _chronological(array: np.ndarray, pos: int, full: bool) -> np.ndarray:
+    """:return: The filled rows of a ring buffer's array, oldest first"""
+    return np.roll(array, -pos, axis=0) if full else array[:pos]
+
+
+def _space_signature(observation_space: spaces.Space, action_space: spaces.Box) -> dict[str, Any]:
+    """What a buffer's rows depend on: each observation key's shape and dtype, the action's shape and bounds."""
+    boxes = observation_space.spaces if isinstance(observation_space, spaces.Dict) else {"": observation_space}
+    return {
+        "observations": {key: [list(space.shape), str(space.dtype)] for key, space in boxes.items()},
+        "action_shape": list(action_space.shape),
+        "action_low": np.asarray(action_space.low, dtype=float).tolist(),
+        "action_high": np.asarray(action_space.high, dtype=float).tolist(),
+    }
+
+
+def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
+    """
+    Write a one-column replay buffer (D_I) as numpy arrays and a JSON header, without pickle: reading it back cannot
+    run code. Only the filled rows are written, oldest first.
+
+    :param buffer: The buffer (``ReplayBuffer`` or ``DictReplayBuffer`` with ``n_envs=1``)
+    :param path: The ``.npz`` file
+    """
+    import json
+
+    pos, full = buffer.pos, buffer.full
+    arrays: dict[str, np.ndarray] = {}
+    for prefix, values in (("obs", buffer.observations), ("next_obs", buffer.next_observations)):
+        parts = values.items() if isinstance(values, dict) else [("", values)]
+        for key, array in parts:
+            arrays[f"{prefix}/{key}"] = _chronological(array, pos, full)
+    for name in ("actions", "rewards", "dones", "timeouts"):
+        arrays[name] = _chronological(getattr(buffer, name), pos, full)
+    header = {
+        "format": BUFFER_FORMAT,
+        "size": buffer.size(),
+        **_space_signature(buffer.observation_space, buffer.action_space),
+    }
+    arrays["header"] = np.array(json.dumps(header))
+    with open(path, "wb") as file:
+        np.savez(file, **arrays)
+
+
+def load_buffer_npz(
+    path: str, observation_space: spaces.Space, action_space: spaces.Box, capacity: int, device: th.device | str
+) -> ReplayBuffer:
+    """
+    Read a buffer written by :func:`save_buffer_npz` into a new buffer of ``capacity`` rows, after checking that it
+    was recorded in the same spaces.
+
+    :param path: The ``.npz`` file
+    :param observation_space: The model's observation space
+    :param action_space: The model's action space
+    :param capacity: The new buffer's capacity
+    :param device: Device of the sampled tensors
+    :return: The buffer
+    :raises ValueError: If the file is not such a buffer, its spaces differ, or it holds more rows than ``capacity``
+    """
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        if "header" not in data.files:
+            raise ValueError(f"{path} is not an intervention buffer written by save_intervention_buffer (no header)")
+        header = json.loads(str(data["header"]))
+        if header.get("format") != BUFFER_FORMAT:
+            raise ValueError(f"{path} is in format {header.get('format')!r}, expected {BUFFER_FORMAT!r}")
+        expected = _space_signature(observation_space, action_space)
+        recorded = {key: header[key] for key in expected}
+        if recorded != expected:
+            raise ValueError(
+                f"the intervention buffer in {path} was recorded with observation space {recorded['observations']} "
+                f"and action shape {recorded['action_shape']} in [{recorded['action_low']}, {recorded['action_high']}], "
+                f"but the model has {expected['observations']} and {expected['action_shape']} in "
+                f"[{expected['action_low']}, {expected['action_high']}]: load it into a model built for the same env"
+            )
+        size = int(header["size"])
+        if size > capacity:
+            raise ValueError(
+                f"{path} holds {size} transitions but the model's intervention buffer takes {capacity}: "
+                f"build the model with intervention_buffer_size >= {size}"
+            )
+        buffer = make_intervention_buffer(capacity, observation_space, action_space, device)
+        for prefix, target in (("obs", buffer.observations), ("next_obs", buffer.next_observations)):
+            if isinstance(target, dict):
+                for key in target:
+                    target[key][:size] = data[f"{prefix}/{key}"]
+            else:
+                target[:size] = data[f"{prefix}/"]
+        for name in ("actions", "rewards", "dones", "timeouts"):
+            getattr(buffer, name)[:size] = data[name]
+    buffer.pos = size % capacity
+    buffer.full = size == capacity
+    return buffer

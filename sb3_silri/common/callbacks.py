@@ -200,7 +200,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         model.save(os.path.join(partial, "model.zip"))
         model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "save_intervention_buffer"):
-            model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.pkl"))
+            model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.npz"))
         vec_normalize = model.get_vec_normalize_env()
         if vec_normalize is not None:
             # Without its running statistics a resumed run would see differently scaled observations.
@@ -236,7 +236,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         model.set_parameters(os.path.join(folder, "model.zip"), exact_match=True, device=model.device)
         model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "load_intervention_buffer"):
-            model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.pkl"))
+            model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.npz"))
         vec_normalize = model.get_vec_normalize_env()
         statistics = os.path.join(folder, "vecnormalize.pkl")
         if vec_normalize is not None and not os.path.exists(statistics):

@@ -6,7 +6,6 @@ D_I with demonstrations, and draws the symmetric D_R + D_I learner batch.
 """
 
 import functools
-import io
 import pathlib
 import time
 import warnings
@@ -17,13 +16,15 @@ import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.save_util import load_from_pkl, save_to_pkl
+from stable_baselines3.common.save_util import load_from_pkl
 
 from sb3_silri.common.buffers import (
     InterventionSplitter,
     Samples,
     concatenate_samples,
+    load_buffer_npz,
     make_intervention_buffer,
+    save_buffer_npz,
     select_env_row,
 )
 from sb3_silri.common.datasets import minari_episodes
@@ -46,6 +47,11 @@ _TAKEOVER_HINTS = ("interven", "teleop", "takeover", "override", "human")
 EXPECTED_TAKEOVER_WITHIN = 1_000
 
 TrainMethod = TypeVar("TrainMethod", bound=Callable[..., None])
+
+
+def _npz_path(path: str | pathlib.Path) -> str:
+    """:return: ``path`` with a ``.npz`` suffix"""
+    return str(path) if str(path).endswith(".npz") else f"{path}.npz"
 
 
 def validate_discount(gamma: float) -> None:
@@ -352,31 +358,48 @@ class InterventionMixin:
             minari_episodes(dataset, self.observation_space, self.action_space)  # type: ignore[attr-defined]
         )
 
-    def save_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+    def save_intervention_buffer(self, path: str | pathlib.Path) -> None:
         """
-        Save the intervention buffer D_I (kept out of the model zip, like SB3 keeps the replay buffer out).
+        Save the intervention buffer D_I (kept out of the model zip, like SB3 keeps the replay buffer out) as numpy
+        arrays and a JSON header: reading it back cannot run code, unlike a pickle. Only the filled rows are written.
 
-        :param path: Path to the file where D_I is saved (a ``.pkl`` suffix is added when missing)
+        :param path: Path of the file (a ``.npz`` suffix is added when missing)
         """
-        save_to_pkl(path, self.intervention_buffer, self.verbose)  # type: ignore[attr-defined]
+        save_buffer_npz(self.intervention_buffer, _npz_path(path))
 
-    def load_intervention_buffer(self, path: str | pathlib.Path | io.BufferedIOBase) -> None:
+    def load_intervention_buffer(self, path: str | pathlib.Path, allow_pickle: bool = False) -> None:
         """
-        Load an intervention buffer saved by :meth:`save_intervention_buffer`.
+        Load an intervention buffer saved by :meth:`save_intervention_buffer`, refusing one recorded in other spaces.
 
-        :param path: Path to the pickled buffer
+        :param path: Path of the ``.npz`` file (the suffix may be left out)
+        :param allow_pickle: Also read a ``.pkl`` buffer of this package's earlier versions. A pickle can run any
+            code when it is read: only for files you made yourself
         """
-        buffer = load_from_pkl(path, self.verbose)  # type: ignore[attr-defined]
-        if not isinstance(buffer, ReplayBuffer):
-            raise TypeError(f"{path} holds a {type(buffer).__name__}, not an intervention buffer")
         observation_space, action_space = self.observation_space, self.action_space  # type: ignore[attr-defined]
-        if buffer.observation_space != observation_space or buffer.action_space != action_space:
-            raise ValueError(
-                f"the intervention buffer in {path} was recorded with observation space {buffer.observation_space} "
-                f"and action space {buffer.action_space}, but the model has {observation_space} and "
-                f"{action_space}: load it into a model built for the same env"
+        if str(path).endswith(".pkl"):
+            if not allow_pickle:
+                raise ValueError(
+                    f"{path} is a pickle, which can run code when it is read: pass allow_pickle=True if you made it "
+                    f"yourself, then save_intervention_buffer() writes it as .npz"
+                )
+            buffer = load_from_pkl(path, self.verbose)  # type: ignore[attr-defined]
+            if not isinstance(buffer, ReplayBuffer):
+                raise TypeError(f"{path} holds a {type(buffer).__name__}, not an intervention buffer")
+            if buffer.observation_space != observation_space or buffer.action_space != action_space:
+                raise ValueError(
+                    f"the intervention buffer in {path} was recorded with observation space {buffer.observation_space} "
+                    f"and action space {buffer.action_space}, but the model has {observation_space} and "
+                    f"{action_space}: load it into a model built for the same env"
+                )
+            buffer.device = self.device  # type: ignore[attr-defined]
+        else:
+            buffer = load_buffer_npz(
+                _npz_path(path),
+                observation_space,
+                action_space,
+                self.intervention_buffer_size,
+                self.device,  # type: ignore[attr-defined]
             )
-        buffer.device = self.device  # type: ignore[attr-defined]
         self.intervention_buffer = buffer
         self._on_intervention_buffer_loaded()
 
