@@ -71,9 +71,13 @@ def test_behavior_step_moves_only_beta(fitted_model):
     assert _moved_by(fitted_model, lambda: fitted_model.train_behavior(3)) == {"behavior"}
 
 
-def test_critic_step_moves_only_the_critic(fitted_model):
+def test_critic_step_moves_only_the_critic_and_as_released_the_targets(fitted_model):
     data = fitted_model._sample_learner_batch(32)
+    # The released schedule (the default) Polyak-averages both targets after every critic step.
+    assert _moved_by(fitted_model, lambda: fitted_model._critic_step(data)) == {"critic", "actor_target", "critic_target"}
+    fitted_model.target_update = "learner_step"  # Algorithm 1's order: targets only at the end of the learner step
     assert _moved_by(fitted_model, lambda: fitted_model._critic_step(data)) == {"critic"}
+    fitted_model.target_update = "critic_step"
 
 
 def test_full_learner_step_moves_targets_but_not_beta(fitted_model):
@@ -89,7 +93,12 @@ def test_fixed_lambda_never_trains_the_lagrange_network(fitted_model):
 
 
 def test_lambda_is_nonnegative_rises_where_violated_and_falls_where_satisfied():
-    model = SiLRI("MlpPolicy", gym.make("Pendulum-v1"), policy_kwargs=dict(lagrange_learning_rate=1e-3), seed=0)
+    model = SiLRI(
+        "MlpPolicy",
+        gym.make("Pendulum-v1"),
+        policy_kwargs=dict(lagrange_learning_rate=1e-3, lagrange_output_init="zero"),  # every state starts at ln 2
+        seed=0,
+    )
     violated_states = th.tensor([[-0.9, 0.0, 0.0]]).repeat(64, 1) + 0.05 * th.randn(64, 3)
     satisfied_states = th.tensor([[0.9, 0.0, 0.0]]).repeat(64, 1) + 0.05 * th.randn(64, 3)
     states = th.cat([violated_states, satisfied_states])

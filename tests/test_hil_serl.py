@@ -49,7 +49,10 @@ def test_critics_have_layer_norm_and_target_entropy_is_half_the_action_dims():
     model = HILSERL("MlpPolicy", "Pendulum-v1", seed=0)
     for q_network in model.critic.q_networks:
         layers = [type(module) for module in q_network]
-        assert layers == [nn.Linear, nn.LayerNorm, nn.ReLU, nn.Linear, nn.LayerNorm, nn.ReLU, nn.Linear]
+        assert layers == [nn.Linear, nn.LayerNorm, nn.SiLU, nn.Linear, nn.LayerNorm, nn.SiLU, nn.Linear]
+    plain = HILSERL("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(layer_norm=False, activation_fn=nn.ReLU))
+    for q_network in plain.critic.q_networks:  # RLPD's LayerNorm critics whatever the actor's style
+        assert [type(module) for module in q_network][:3] == [nn.Linear, nn.LayerNorm, nn.ReLU]
     assert model.target_entropy == -0.5
     assert math.isclose(model._temperature().item(), 0.01, rel_tol=1e-6)
 

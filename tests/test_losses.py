@@ -72,7 +72,8 @@ def _set_output(layer: th.nn.Linear, bias: float | list[float]) -> None:
         layer.bias.copy_(th.as_tensor(bias, dtype=th.float32))
 
 
-def test_learner_step_logs_hand_computed_losses():
+@pytest.mark.parametrize(("distance_kind", "relaxation"), [("squared", 0.1), ("norm", 0.2)])
+def test_learner_step_logs_hand_computed_losses(distance_kind, relaxation):
     """One learner step on a one-transition D_R and a one-transition D_I, with networks fixed to constants."""
     env = gym.make("Pendulum-v1")
     model = SiLRI(
@@ -82,6 +83,10 @@ def test_learner_step_logs_hand_computed_losses():
         batch_size=1,
         intervention_batch_size=1,
         behavior_pretrain_steps=0,
+        critic_updates_per_step=1,
+        constraint_distance=distance_kind,
+        constraint_relaxation=relaxation,
+        policy_kwargs=dict(lagrange_output_init="zero"),  # λ = softplus(0) in every state
         seed=0,
     )
     model.set_logger(configure(None, []))
@@ -106,10 +111,11 @@ def test_learner_step_logs_hand_computed_losses():
     expected_critic = sum(np.mean([(target - q) ** 2 for target in targets]) for q in (1.0, 2.0))
     assert logged["train/critic_loss"] == pytest.approx(expected_critic, rel=1e-6)
 
-    lam, distance = math.log(2.0), 1.0  # softplus(0); (0.5 - (-0.5))²
+    lam, distance = math.log(2.0), 1.0  # softplus(0); (0.5 - (-0.5))² and |0.5 - (-0.5)| are both 1
     assert logged["train/actor_loss"] == pytest.approx((-1.0 + lam * distance) / (lam + 1.0), rel=1e-5)
     assert logged["train/lambda_mean"] == pytest.approx(lam, rel=1e-6)
-    # κ = 1 continuous action dim: slack = 1 - 0.2 - 0.1
-    assert logged["train/constraint_slack"] == pytest.approx(0.7, rel=1e-5)
-    assert logged["train/lagrange_loss"] == pytest.approx(-lam * 0.7, rel=1e-5)
+    # κ = 1 continuous action dim: slack = 1 - 0.2 - c
+    slack = 1.0 - 0.2 - relaxation
+    assert logged["train/constraint_slack"] == pytest.approx(slack, rel=1e-5)
+    assert logged["train/lagrange_loss"] == pytest.approx(-lam * slack, rel=1e-5)
     assert logged["train/q_mean"] == pytest.approx(1.0, rel=1e-6)

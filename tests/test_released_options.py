@@ -111,7 +111,9 @@ def test_layer_norm_and_silu_reach_every_network_of_silri():
     # The output layers stay plain: the actor ends Linear → Tanh, each Q-network in a Linear
     assert isinstance(policy.actor.mu[-2], nn.Linear) and isinstance(policy.actor.mu[-1], nn.Tanh)
     assert isinstance(policy.critic.q_networks[0][-1], nn.Linear)
-    plain = SiLRI("MultiInputPolicy", gym.make("silri/FetchReach-v0", copilot_profile=None))
+    plain = SiLRI(
+        "MultiInputPolicy", gym.make("silri/FetchReach-v0", copilot_profile=None), policy_kwargs=dict(layer_norm=False)
+    )
     assert not any(has_layer_norm(net) for net in (plain.actor, plain.critic, plain.behavior, plain.lagrange))
 
 
@@ -126,18 +128,18 @@ def test_layer_norm_policies_survive_save_and_load(tmp_path):
 
 
 def test_hil_serl_layer_norm_actor_on_request_critics_always():
-    plain = HILSERL("MlpPolicy", "Pendulum-v1")
+    plain = HILSERL("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(layer_norm=False, activation_fn=nn.ReLU))
     assert has_layer_norm(plain.critic) and not has_layer_norm(plain.actor)
-    released = HILSERL("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(layer_norm=True, activation_fn=nn.SiLU))
+    released = HILSERL("MlpPolicy", "Pendulum-v1")  # the default: the SiLRI authors' SAC
     assert has_layer_norm(released.actor) and has_layer_norm(released.critic)
     assert any(isinstance(layer, nn.SiLU) for layer in released.actor.latent_pi)
 
 
 def test_lagrange_output_init_zero_is_state_free_orthogonal_is_state_dependent():
     obs = th.as_tensor(np.random.default_rng(0).normal(size=(16, 3)), dtype=th.float32)
-    zero = SiLRI("MlpPolicy", "Pendulum-v1", seed=0).lagrange(obs)
+    zero = SiLRI("MlpPolicy", "Pendulum-v1", seed=0, policy_kwargs=dict(lagrange_output_init="zero")).lagrange(obs)
     assert th.allclose(zero, th.full_like(zero, float(np.log(2.0))))
-    orthogonal = SiLRI("MlpPolicy", "Pendulum-v1", seed=0, policy_kwargs=dict(lagrange_output_init="orthogonal")).lagrange(obs)
+    orthogonal = SiLRI("MlpPolicy", "Pendulum-v1", seed=0).lagrange(obs)  # the default, as released
     assert orthogonal.std().item() > 0.01 and (orthogonal > 0).all()
     with pytest.raises(ValueError, match="lagrange_output_init must be one of"):
         SiLRI("MlpPolicy", "Pendulum-v1", policy_kwargs=dict(lagrange_output_init="xavier"))
@@ -180,7 +182,8 @@ def test_update_counts_per_env_step_are_exact(algorithm):
     model.add_demonstrations([pendulum_demonstration()])
     model.learn(30)
     assert (model.n_critic_updates, model.n_actor_updates) == (60, 30)
-    assert model.n_pretrain_updates == (7 if algorithm is ConRFT else 0)
+    # SiLRI's default 500 actor BC steps; ConRFT's offline stage instead; HIL-SERL has none
+    assert model.n_pretrain_updates == {SiLRI: 500, HILSERL: 0, ConRFT: 7}[algorithm]
     assert model.learner_seconds > 0
 
 

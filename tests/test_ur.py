@@ -101,15 +101,17 @@ def test_servo_and_speed_commands_gripper_and_reset():
     env, rtde = make_env("servo")
     obs, _ = env.reset()
     assert ("moveJ", list(UR_HOME_JOINTS)) in rtde.calls and rtde.outputs[0] is False
-    env.step(np.array([1, 0, 0, 0, 0, 0, 1.0]))
+    env.step(np.array([1, 0, 0, 0, 0, 0, -1.0]))  # -1 closes (silri_envs.actions: +1 opens, as on every env)
     kind, pose = rtde.calls[-2]  # servoL, then the gripper output
     assert kind == "servoL" and pose[0] == pytest.approx(0.02) and rtde.outputs[0] is True
-    obs, *_ = env.step(np.array([0, 0, -1, 0, 0, 0, 1.0]))
+    obs, *_ = env.step(np.array([0, 0, -1, 0, 0, 0, -1.0]))
     assert obs["gripper_closed"][0] == 1.0 and obs["tcp_pose"][2] == pytest.approx(0.28)
+    obs, *_ = env.step(np.array([0, 0, 0, 0, 0, 0, 1.0]))  # +1 opens
+    assert rtde.outputs[0] is False and obs["gripper_closed"][0] == 0.0
 
     env, rtde = make_env("speed")
     env.reset()
-    env.step(np.array([0, 1, 0, 0, 0, 0, -1.0]))
+    env.step(np.array([0, 1, 0, 0, 0, 0, 1.0]))  # the gripper stays open: no output call after speedL
     kind, velocity = rtde.calls[-1]
     # speedL: the velocity that covers the step (2 cm) in one period (1 ms)
     assert kind == "speedL" and velocity[1] == pytest.approx(0.02 * 1000) and rtde.pose[1] == pytest.approx(-0.38)
