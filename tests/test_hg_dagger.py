@@ -40,8 +40,11 @@ def test_only_the_actor_learns_and_only_from_d_i():
 
 @pytest.mark.slow
 def test_hg_dagger_learns_fetch_reach_from_20_demonstrations():
-    """Budget: 3,000 env steps and 3,000 behavior-cloning steps (about a minute on 2 CPU cores)."""
+    """
+    Budget: 3,000 env steps and 3,000 behavior-cloning steps (about 15 s on 2 CPU cores). Seeds 0-4 of this
+    setting all reached 1.00 (``benchmarks/results/learning_test_margins.json``): the bar 0.8 leaves a margin.
+    """
     model = HGDAgger("MultiInputPolicy", make_fetch_reach(), learning_starts=0, seed=1)
     model.add_demonstrations(record_episodes(make_fetch_reach(), FetchReachExpert(gain=0.15), 20, seed=1))
     model.learn(3_000)
-    assert success_rate(model, make_fetch_reach(), 30, seed=1_000) >= 0.9
+    assert success_rate(model, make_fetch_reach(), 30, seed=1_000) >= 0.8

@@ -82,7 +82,9 @@ def test_critic_actor_ratio_counts_critic_steps():
 def test_hil_serl_learns_fetch_reach_with_the_unskilled_human():
     """
     3,000 env steps, 2 critic steps each (about 2 minutes on 2 CPU cores). The bar has a measured margin
-    (``benchmarks/learning_test_margins.py``, ``benchmarks/results/learning_test_margins.json``): this setting's
-    seeds 0-4 reached 0.97 / 0.93 / 1.00 / 0.83 / 0.93 of 30 copilot-free episodes; an untrained policy reaches 0.
+    (``benchmarks/learning_test_margins.py``, ``benchmarks/results/learning_test_margins.json``): with the
+    defaults (LayerNorm + SiLU actor, min over critics, clip 40) this setting's seeds 0-4 reached 0.87 / 0.87 /
+    0.97 / 0.90 / 0.97 of 30 copilot-free episodes (with the earlier plain actor 0.97 / 0.93 / 1.00 / 0.83 / 0.93);
+    an untrained policy reaches 0.
     """
     assert train_with_unskilled_human(HILSERL, 3_000, seed=0) >= 0.7
