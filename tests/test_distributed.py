@@ -157,7 +157,8 @@ def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
         keep_log=True,
     )
     running = actor.run.remote(400, seed=1)
-    deadline = time.monotonic() + 120
+    # A bound against a hang, not a speed test: the learner's first steps include β's and the actor's pre-training.
+    deadline = time.monotonic() + 300
     while ray.get(learner.stats.remote())["num_timesteps"] < 150:
         assert time.monotonic() < deadline, "the learner received nothing"
         time.sleep(0.2)

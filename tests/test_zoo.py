@@ -135,7 +135,7 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     demonstrations = state["counters"]["n_demonstration_transitions"]
     assert demonstrations >= 20
     assert human_steps + demonstrations <= interventions_size <= human_steps + demonstrations + 50
-    assert state["counters"]["n_critic_updates"] == state["counters"]["n_actor_updates"] > 0
+    assert state["counters"]["n_critic_updates"] == 2 * state["counters"]["n_actor_updates"] > 0  # 2 critic steps each
 
 
 def test_checkpoint_dir_adds_to_the_configured_callbacks():
