@@ -17,6 +17,17 @@ from silri_envs.copilots.base import Copilot
 from silri_envs.recording import record_episodes
 
 
+def _refuse_existing_dataset(dataset_id: str) -> None:
+    """:raises FileExistsError: If a local Minari dataset of that id exists (Minari would refuse it at the end)"""
+    import minari
+
+    if dataset_id in minari.list_local_datasets():
+        raise FileExistsError(
+            f"a local Minari dataset {dataset_id!r} exists already: choose another --dataset-id (or bump its "
+            f"version, e.g. -v1), or delete it with minari.delete_dataset({dataset_id!r})"
+        )
+
+
 def record_demonstrations(
     env: gym.Env,
     n_episodes: int = 20,
@@ -38,6 +49,8 @@ def record_demonstrations(
     :return: The Minari dataset, or the list of episodes without ``dataset_id``
     """
     assert isinstance(env.action_space, gym.spaces.Box)
+    if dataset_id is not None:
+        _refuse_existing_dataset(dataset_id)  # now, not after a whole recording session
     idle = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
     episodes = record_episodes(env, lambda obs: idle, n_episodes, successful_only=True, seed=seed)
     if dataset_id is None:

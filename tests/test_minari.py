@@ -40,6 +40,18 @@ def test_command_line_recorder(minari_root, capsys):
     assert "recorded 2 episodes" in capsys.readouterr().out
 
 
+def test_recording_to_an_existing_dataset_id_is_refused_before_recording(minari_root, monkeypatch):
+    import silri_envs.record
+
+    env = gym.make("silri/FetchReach-v0", copilot=SimulatedCopilot("FetchReach", "skilled", "always", seed=0))
+    record_demonstrations(env, n_episodes=1, dataset_id="silri/reach-twice-v0", seed=0)
+    recorded = []
+    monkeypatch.setattr(silri_envs.record, "record_episodes", lambda *args, **kwargs: recorded.append(1) or [])
+    with pytest.raises(FileExistsError, match="'silri/reach-twice-v0' exists already: choose another --dataset-id"):
+        record_demonstrations(env, n_episodes=1, dataset_id="silri/reach-twice-v0", seed=0)
+    assert not recorded  # refused before a single episode was recorded
+
+
 def test_a_dataset_of_another_env_is_refused_naming_the_mismatch(minari_root):
     env = gym.make("silri/FetchReach-v0", copilot=SimulatedCopilot("FetchReach", "skilled", "always", seed=0))
     record_demonstrations(env, n_episodes=2, dataset_id="silri/reach-test-v0", seed=0)
