@@ -1,11 +1,13 @@
 """End to end on FetchPush: 20 unskilled demonstrations, SiLRI, SOP-gated unskilled interventions.
 
-Budget: 20,000 env steps (about eight minutes on 2 CPU cores), the shipped ``zoo_configs/silri.yml`` entry,
-seed 0: the run of ``benchmarks/hil_push.py`` (``benchmarks/results/hil_push.json``: the policy fitted to
-the demonstrations alone succeeds in 0.03 of 30 fixed copilot-free episodes, after 5k/10k/15k/20k steps of
-human-in-the-loop training in 0.03/0.10/0.13/0.17; the last 100 training episodes without any human step
-succeed in 0.22). Passes when the last 100 training episodes succeed without the human at least 0.10
-above the demonstrations-alone policy, and the final copilot-free success is above it too.
+Budget: 20,000 env steps (about twelve minutes on 2 CPU cores), the shipped ``zoo_configs/silri.yml`` entry,
+seed 0: the run of ``benchmarks/hil_push.py``. With the released-code defaults
+(``benchmarks/results/learning_test_margins.json``) the policy fitted to the demonstrations alone succeeds in
+0.03 of 30 fixed copilot-free episodes, after 5k/10k/15k/20k steps of human-in-the-loop training in
+0.10/0.13/0.13/0.20, and the last 100 training episodes without any human step succeed in 0.36 (the earlier
+printed-style defaults: 0.03/0.10/0.13/0.17 and 0.22, ``benchmarks/results/hil_push.json``). Passes when the last
+100 training episodes succeed without the human at least 0.10 above the demonstrations-alone policy (measured
+margin 0.23 over that), and the final copilot-free success is above it too.
 """
 
 import pathlib
