@@ -59,8 +59,9 @@ def test_offline_stage_runs_once_on_demonstrations_then_online_td():
 @pytest.mark.slow
 def test_conrft_learns_fetch_reach_with_the_unskilled_human():
     """
-    1,000 offline steps, then 5,000 env steps (about 3 minutes on 2 CPU cores). Measured with this seed:
-    0.23, 0.30, 0.50, 0.63, 0.67 autonomous success after 1k ... 5k env steps. ConRFT learns, but more
-    slowly than SiLRI and HIL-SERL here (docs/results.md), so the bar is lower than theirs.
+    1,000 offline steps, then 5,000 env steps (about 3 minutes on 2 CPU cores). With the defaults it shares with
+    SiLRI (LayerNorm + SiLU networks, 2 critic steps per actor step, clip 40) this setting's seeds 0-2 reached
+    0.83 / 0.93 / 0.87 (``benchmarks/results/learning_test_margins.json``; the earlier plain networks: 0.67 with
+    seed 0), so the bar 0.5 leaves a wide margin; an untrained policy reaches 0.
     """
     assert train_with_unskilled_human(ConRFT, 5_000, seed=0, offline_steps=1_000) >= 0.5
