@@ -171,7 +171,7 @@ class SiLRI(InterventionMixin, TD3):
     not. Two buffers: D_R (every transition) and D_I (interventions and demonstrations).
 
     The defaults are the paper's hyperparameters and, where the paper is silent or differs, the authors' released
-    code (``SILRI_PRESETS["released"]``), which reached 90 % on FetchReach in a third of the env steps of the
+    code (``SILRI_PRESETS["released"]``), which reached 90 % on FetchReach in half the env steps of the
     printed setting (``SILRI_PRESETS["printed"]``) in the measurement of ``docs/results.md``.
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy, or a SiLRIPolicy subclass)
