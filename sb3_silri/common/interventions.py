@@ -54,6 +54,12 @@ def _npz_path(path: str | pathlib.Path) -> str:
     return str(path) if str(path).endswith(".npz") else f"{path}.npz"
 
 
+def validate_max_grad_norm(max_grad_norm: float | None) -> None:
+    """:raises ValueError: Unless the gradient-norm bound is None (no clipping) or positive"""
+    if max_grad_norm is not None and not max_grad_norm > 0:
+        raise ValueError(f"max_grad_norm must be a positive number or None (no clipping), got {max_grad_norm!r}")
+
+
 def validate_discount(gamma: float) -> None:
     """:raises ValueError: Unless 0 <= γ <= 1 (a larger γ makes every return diverge)"""
     if not 0.0 <= gamma <= 1.0:

@@ -16,7 +16,13 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac import SAC
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import InterventionMixin, counts_learner_time, validate_discount, validate_info_keys
+from sb3_silri.common.interventions import (
+    InterventionMixin,
+    counts_learner_time,
+    validate_discount,
+    validate_info_keys,
+    validate_max_grad_norm,
+)
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
 
 SelfHILSERL = TypeVar("SelfHILSERL", bound="HILSERL")
@@ -186,8 +192,7 @@ class HILSERL(InterventionMixin, SAC):
                 raise ValueError(f"{name} must be >= 1, got {value}")
         if actor_critic_reduction not in CRITIC_REDUCTIONS:
             raise ValueError(f"actor_critic_reduction must be one of {CRITIC_REDUCTIONS}, got {actor_critic_reduction!r}")
-        if max_grad_norm is not None and not max_grad_norm > 0:
-            raise ValueError(f"max_grad_norm must be a positive number or None (no clipping), got {max_grad_norm!r}")
+        validate_max_grad_norm(max_grad_norm)
         validate_discount(gamma)
         super().__init__(
             policy,

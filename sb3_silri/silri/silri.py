@@ -15,7 +15,13 @@ from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3 import TD3
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import InterventionMixin, counts_learner_time, validate_discount, validate_info_keys
+from sb3_silri.common.interventions import (
+    InterventionMixin,
+    counts_learner_time,
+    validate_discount,
+    validate_info_keys,
+    validate_max_grad_norm,
+)
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
     CnnPolicy,
@@ -313,8 +319,7 @@ class SiLRI(InterventionMixin, TD3):
             raise ValueError(f"constraint_distance must be one of {CONSTRAINT_DISTANCES}, got {constraint_distance!r}")
         if actor_pretrain_steps < 0:
             raise ValueError(f"actor_pretrain_steps must be >= 0, got {actor_pretrain_steps}")
-        if max_grad_norm is not None and not max_grad_norm > 0:
-            raise ValueError(f"max_grad_norm must be a positive number or None (no clipping), got {max_grad_norm!r}")
+        validate_max_grad_norm(max_grad_norm)
         validate_discount(gamma)
         super().__init__(
             policy,
