@@ -62,8 +62,16 @@ def test_behavior_nll_eq12():
 
 def test_gripper_cross_entropy():
     logits = t([[0.0, math.log(3.0)], [0.0, math.log(3.0)]])
-    # close (+0.7) has probability 3/4, open (-1) has 1/4
-    assert gripper_bc_loss(logits, t([0.7, -1.0])).item() == pytest.approx(-(math.log(0.75) + math.log(0.25)) / 2, abs=1e-6)
+    # open (index 1) has probability 3/4, close (index 0) 1/4
+    loss = gripper_bc_loss(logits, th.tensor([1, 0]))
+    assert loss.item() == pytest.approx(-(math.log(0.75) + math.log(0.25)) / 2, abs=1e-6)
+
+
+def test_gripper_cross_entropy_over_three_commands():
+    # close / stay / open with probabilities 1/6, 2/6, 3/6: targets stay and open
+    logits = t([[0.0, math.log(2.0), math.log(3.0)]] * 2)
+    loss = gripper_bc_loss(logits, th.tensor([1, 2]))
+    assert loss.item() == pytest.approx(-(math.log(2 / 6) + math.log(3 / 6)) / 2, abs=1e-6)
 
 
 def _set_output(layer: th.nn.Linear, bias: float | list[float]) -> None:

@@ -1,6 +1,7 @@
 """Policies for SiLRI: TD3's actor and twin critics plus the behavior network β, the Lagrange network λ(s)
 and an optional discrete gripper head, each with its own features extractor and optimizer."""
 
+import itertools
 import math
 from typing import Any
 
@@ -147,31 +148,64 @@ class LagrangeNetwork(_StateHead):
         return F.softplus(self.output(self._latent(obs)))
 
 
+def validate_gripper_commands(commands: tuple[float, ...] | list[float]) -> tuple[float, ...]:
+    """
+    :param commands: Discrete gripper commands in the normalised action space
+    :return: The commands as a tuple of floats
+    :raises ValueError: Unless there are at least two, strictly increasing, inside [-1, 1]
+    """
+    values = tuple(float(command) for command in commands)
+    if len(values) < 2 or any(b <= a for a, b in itertools.pairwise(values)) or values[0] < -1 or values[-1] > 1:
+        raise ValueError(
+            f"gripper_commands must be at least two increasing values in [-1, 1] (normalised action units), got "
+            f"{commands!r}: use (-1, 1) for close / open or (-1, 0, 1) for close / stay / open"
+        )
+    return values
+
+
 class GripperNetwork(_StateHead):
     """
-    Discrete gripper head: logits over (close, open) for the last action dimension, trained only by
-    behavior cloning on the intervention buffer; the executed command is the argmax, mapped to -1 / +1.
+    Discrete gripper head: logits over a fixed set of gripper commands for the last action dimension, trained only
+    by behavior cloning on the intervention buffer; the executed command is the argmax.
 
+    The commands are values of the normalised action space. With SB3's scaling a gripper range [low, high]
+    maps to [-1, 1], so the two commands (-1, +1) are close / open on a [-1, 1] gripper (the Fetch tasks, this
+    package's convention: +1 opens), and (-1, 0, +1) are gym-hil's 0 / 1 / 2 on its [0, 2] gripper.
+
+    :param commands: The normalised gripper commands, increasing, in [-1, 1]
     :param kwargs: Arguments of the shared network body (spaces, net_arch, features extractor, ...)
     """
 
-    def __init__(self, **kwargs: Any):
+    def __init__(self, commands: tuple[float, ...], **kwargs: Any):
         super().__init__(**kwargs)
-        self.logits = nn.Linear(self.latent_dim, 2)
+        self.commands = tuple(float(command) for command in commands)
+        self.logits = nn.Linear(self.latent_dim, len(self.commands))
+        # A buffer, not a parameter: it follows .to(device) and is saved, but no optimizer sees it.
+        self.register_buffer("command_values", th.tensor(self.commands, dtype=th.float32))
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        return {**super()._get_constructor_parameters(), "commands": self.commands}
 
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """
         :param obs: Observations
-        :return: Logits of shape (batch, 2): index 0 is -1 (close), index 1 is +1 (open), the envs' convention
+        :return: Logits of shape (batch, n_commands): index i is the command ``commands[i]``
         """
         return self.logits(self._latent(obs))
 
     def command(self, obs: PyTorchObs) -> th.Tensor:
         """
         :param obs: Observations
-        :return: The argmax gripper command in the normalised action space, -1 or +1, shape (batch, 1)
+        :return: The argmax gripper command in the normalised action space, shape (batch, 1)
         """
-        return self(obs).argmax(dim=1, keepdim=True).float() * 2.0 - 1.0
+        return self.command_values[self(obs).argmax(dim=1)].unsqueeze(1)
+
+    def command_index(self, gripper_actions: th.Tensor) -> th.Tensor:
+        """
+        :param gripper_actions: Normalised gripper actions (a person's, possibly between commands), shape (batch,)
+        :return: The index of the nearest command (the class a cross-entropy target needs), shape (batch,)
+        """
+        return (gripper_actions.unsqueeze(1) - self.command_values).abs().argmin(dim=1)
 
 
 class SiLRIPolicy(TD3Policy):
@@ -195,7 +229,10 @@ class SiLRIPolicy(TD3Policy):
     :param lagrange_net_arch: Hidden layer sizes of λ
     :param behavior_learning_rate: Learning rate of β and of the gripper head (fixed, paper: 3e-4)
     :param lagrange_learning_rate: Learning rate of λ, slow on purpose (paper: 0.01 × the critic's, 3e-6)
-    :param discrete_gripper: Whether the last action dimension is a binary gripper command from its own head
+    :param discrete_gripper: Whether the last action dimension is a discrete gripper command from its own head
+    :param gripper_commands: The discrete gripper's commands in the normalised action space, increasing, in [-1, 1]:
+        (-1, 1) for close / open on a [-1, 1] gripper, (-1, 0, 1) for close / stay / open on gym-hil's [0, 2]
+        gripper (0 / 1 / 2 after SB3's unscaling)
     :param layer_norm: Whether every hidden layer of every network (actor, critics, β, λ, gripper head) is followed
         by a LayerNorm, as in the authors' released code (with ``activation_fn=nn.SiLU``: their Linear → LayerNorm
         → SiLU); the paper is silent. False: plain MLPs
@@ -221,6 +258,7 @@ class SiLRIPolicy(TD3Policy):
         behavior_learning_rate: float = 3e-4,
         lagrange_learning_rate: float = 3e-6,
         discrete_gripper: bool = False,
+        gripper_commands: tuple[float, ...] = (-1.0, 1.0),
         layer_norm: bool = True,
         lagrange_output_init: str = "orthogonal",
     ):
@@ -242,6 +280,7 @@ class SiLRIPolicy(TD3Policy):
         self.lagrange_output_init = lagrange_output_init
         if discrete_gripper and action_space.shape[0] < 2:
             raise ValueError("discrete_gripper=True needs at least one continuous action dimension besides the gripper")
+        self.gripper_commands = validate_gripper_commands(gripper_commands)
         super().__init__(
             observation_space,
             action_space,
@@ -296,7 +335,9 @@ class SiLRIPolicy(TD3Policy):
         )
         self.gripper: GripperNetwork | None = None
         if self.discrete_gripper:
-            self.gripper = GripperNetwork(**self._head_kwargs(self.behavior_net_arch)).to(self.device)
+            self.gripper = GripperNetwork(commands=self.gripper_commands, **self._head_kwargs(self.behavior_net_arch)).to(
+                self.device
+            )
             self.gripper.optimizer = self.optimizer_class(
                 self.gripper.parameters(), lr=self.behavior_learning_rate, **self.optimizer_kwargs
             )
@@ -310,6 +351,7 @@ class SiLRIPolicy(TD3Policy):
                 behavior_learning_rate=self.behavior_learning_rate,
                 lagrange_learning_rate=self.lagrange_learning_rate,
                 discrete_gripper=self.discrete_gripper,
+                gripper_commands=self.gripper_commands,
                 layer_norm=self.layer_norm,
                 lagrange_output_init=self.lagrange_output_init,
             )
@@ -322,7 +364,7 @@ class SiLRIPolicy(TD3Policy):
 
         :param actions: Normalised actions from the actor, shape (batch, action_dim)
         :param obs: The observations they were computed from
-        :return: Actions whose last dimension is -1 or +1 when the gripper is discrete
+        :return: Actions whose last dimension is one of the gripper commands when the gripper is discrete
         """
         if self.gripper is None:
             return actions

@@ -157,16 +157,17 @@ def behavior_nll_loss(mean: th.Tensor, std: th.Tensor, actions: th.Tensor) -> th
     return -th.distributions.Normal(mean, std).log_prob(actions).sum(dim=1).mean()
 
 
-def gripper_bc_loss(logits: th.Tensor, gripper_actions: th.Tensor) -> th.Tensor:
+def gripper_bc_loss(logits: th.Tensor, command_index: th.Tensor) -> th.Tensor:
     """
     Cross-entropy of the discrete gripper head against the human's gripper commands (spec §1: trained only by
-    behavior cloning on D_I). A command above zero counts as class 1 (+1), anything else as class 0 (-1).
+    behavior cloning on D_I).
 
-    :param logits: Gripper logits, shape (batch, 2)
-    :param gripper_actions: The last (normalised) action dimension of the human actions, shape (batch,)
+    :param logits: Gripper logits, shape (batch, n_commands)
+    :param command_index: Index of the human's command among the head's commands
+        (``GripperNetwork.command_index`` of the last normalised action dimension), shape (batch,)
     :return: The scalar loss
     """
-    return F.cross_entropy(logits, (gripper_actions > 0).long())
+    return F.cross_entropy(logits, command_index)
 
 
 class SiLRI(InterventionMixin, TD3):
@@ -449,7 +450,7 @@ class SiLRI(InterventionMixin, TD3):
         :return: The loss
         """
         assert self.gripper is not None
-        loss = gripper_bc_loss(self.gripper(data.observations), data.actions[:, -1])
+        loss = gripper_bc_loss(self.gripper(data.observations), self.gripper.command_index(data.actions[:, -1]))
         self._optimize(loss, self.gripper.optimizer)
         return loss.item()
 
