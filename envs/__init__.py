@@ -3,6 +3,7 @@
 import gymnasium as gym
 import gymnasium_robotics
 
+from silri_envs.gym_hil_tasks import register_gym_hil_tasks
 from silri_envs.robots.tasks import register_arm_tasks
 from silri_envs.tasks import make_task, register_tasks
 
@@ -11,5 +12,7 @@ from silri_envs.tasks import make_task, register_tasks
 gym.register_envs(gymnasium_robotics)
 register_tasks()
 register_arm_tasks()
+# gym-hil's Panda tasks (silri/PandaPickCube-v0, and gym-hil's own gym_hil/ ids) when the gym-hil extra is installed.
+register_gym_hil_tasks()
 
 __all__ = ["make_task", "register_tasks"]

@@ -6,6 +6,7 @@ import gymnasium as gym
 from stable_baselines3.common.callbacks import BaseCallback
 
 from silri_envs.copilots.simulated import SimulatedCopilot
+from silri_envs.gym_hil_tasks import GYM_HIL_TASKS, make_gym_hil_task
 from silri_envs.record import record_demonstrations
 
 
@@ -38,12 +39,21 @@ class InitialDemonstrations(BaseCallback):
             return
         spec = self.training_env.get_attr("spec")[0]
         kwargs = dict(spec.kwargs) if spec is not None else {}
-        task = kwargs.get("task")
+        env_id = getattr(spec, "id", None)
+        gym_hil_task = {env: task for task, env in GYM_HIL_TASKS.items()}.get(env_id)
+        task = kwargs.get("task") or gym_hil_task
         if task is None:
-            raise ValueError(f"InitialDemonstrations needs a silri_envs task, got env id {getattr(spec, 'id', None)!r}")
+            raise ValueError(
+                f"InitialDemonstrations needs a silri_envs task or a gym-hil task of silri_envs.gym_hil_tasks, got env id "
+                f"{env_id!r}: record demonstrations yourself and pass them with `demonstrations: <dataset id>`"
+            )
         profile = self.profile or kwargs.get("copilot_profile") or "unskilled"
-        kwargs.update(copilot=SimulatedCopilot(task, profile, "always", seed=self.seed), copilot_profile=profile)
-        demo_env = gym.make(spec.id, **{k: v for k, v in kwargs.items() if k != "task"})
+        copilot = SimulatedCopilot(task, profile, "always", seed=self.seed)
+        if gym_hil_task is not None:
+            demo_env = make_gym_hil_task(gym_hil_task, copilot=copilot)
+        else:
+            kwargs.update(copilot=copilot, copilot_profile=profile)
+            demo_env = gym.make(env_id, **{k: v for k, v in kwargs.items() if k != "task"})
         episodes = record_demonstrations(demo_env, n_episodes=self.n_episodes, seed=self.seed)
         demo_env.close()
         n_added = model.add_demonstrations(episodes)

@@ -1,4 +1,5 @@
-"""Scripted experts for the gymnasium-robotics Fetch tasks: the noiseless core of the simulated humans."""
+"""Scripted experts for the gymnasium-robotics Fetch tasks and gym-hil's PandaPickCube: the noiseless core of the
+simulated humans."""
 
 from typing import Any
 
@@ -8,11 +9,34 @@ import numpy as np
 FETCH_ACTION_SCALE = 0.05
 
 
-def _towards(current: np.ndarray, target: np.ndarray, gain: float) -> np.ndarray:
-    return np.clip(gain * (target - current) / FETCH_ACTION_SCALE, -1.0, 1.0)
+def _towards(current: np.ndarray, target: np.ndarray, gain: float, step: float = FETCH_ACTION_SCALE) -> np.ndarray:
+    return np.clip(gain * (target - current) / step, -1.0, 1.0)
 
 
-class FetchReachExpert:
+class ScriptedExpert:
+    """
+    What a simulated human needs to know of an expert beyond its actions: the action bounds (env units), the
+    gripper's open and close commands, and where the gripper is. Defaults are the Fetch tasks': motion and
+    gripper in [-1, 1], +1 opens (this package's convention).
+    """
+
+    phases: tuple[str, ...] = ()
+    gain: float
+    action_low = np.array([-1.0, -1.0, -1.0, -1.0], dtype=np.float32)
+    action_high = np.array([1.0, 1.0, 1.0, 1.0], dtype=np.float32)
+    gripper_open = 1.0
+    gripper_close = -1.0
+
+    @staticmethod
+    def gripper_position(obs: dict[str, Any]) -> np.ndarray:
+        """
+        :param obs: Observation
+        :return: The gripper's position (m), where "the same place" of the SOP gate is measured
+        """
+        return obs["observation"][:3]
+
+
+class FetchReachExpert(ScriptedExpert):
     """
     Moves the gripper straight to the goal; one phase ("reach") until within ``precision_radius``, then
     "align" (the precision phase, where a human hesitates).
@@ -51,7 +75,7 @@ def _unit(vector: np.ndarray) -> np.ndarray:
     return vector / norm if norm > 1e-8 else np.zeros_like(vector)
 
 
-class FetchPushExpert:
+class FetchPushExpert(ScriptedExpert):
     """
     Pushes the block to the goal with closed fingers: approach a point behind the block above the table,
     descend, then push along the block-to-goal line, re-approaching whenever the block has slid sideways.
@@ -125,7 +149,7 @@ class FetchPushExpert:
         return action
 
 
-class FetchPickAndPlaceExpert:
+class FetchPickAndPlaceExpert(ScriptedExpert):
     """
     Picks the block and carries it to the goal (which may be in the air). Phases: "approach" (above the
     block, fingers open), "descend" and "grasp" (precision), "transport" (coarse), "place" (precision,
@@ -180,4 +204,84 @@ class FetchPickAndPlaceExpert:
         return action
 
 
-EXPERTS = {"FetchReach": FetchReachExpert, "FetchPush": FetchPushExpert, "FetchPickAndPlace": FetchPickAndPlaceExpert}
+#: gym-hil's end-effector wrapper moves the mocap target by action * 0.025 m per step.
+GYM_HIL_ACTION_SCALE = 0.025
+
+
+class PandaPickCubeExpert(ScriptedExpert):
+    """
+    Lifts the cube of gym-hil's PandaPickCube (``gym_hil/PandaPickCube-v0``, state observations): above the cube
+    with the fingers open, down to it, close while holding still, then up. Phases: "approach" and "lift" (coarse),
+    "descend" and "grasp" (precision).
+
+    The gripper is gym-hil's, in its units [0, 2]: in gym-hil 0.1.14 the command 2 closes the Robotiq 2F-85
+    (measured: fingers 5.2 cm apart after five steps) and 0 opens it (13.5 cm), 1 holds; gym-hil's own gamepad
+    wrapper labels 2 "open". The observation's ``agent_pos`` is joint positions (7), joint velocities (7), the
+    gripper command (0-255) and the pinch point (3); ``environment_state`` is the cube's centre.
+
+    :param gain: Proportional gain of the position control
+    :param hover: Height above the cube's centre for the approach (m)
+    :param lift_height: How far above the cube's start the lift aims (m; gym-hil's success is 10 cm)
+    """
+
+    phases = ("approach", "descend", "grasp", "lift")
+    action_low = np.array([-1.0, -1.0, -1.0, 0.0], dtype=np.float32)
+    action_high = np.array([1.0, 1.0, 1.0, 2.0], dtype=np.float32)
+    gripper_open = 0.0
+    gripper_close = 2.0
+    #: Height of the cube's centre resting on the table (m): above it, a held cube has been lifted.
+    cube_rest_height = 0.02
+
+    def __init__(self, gain: float = 1.0, hover: float = 0.05, lift_height: float = 0.15):
+        self.gain = gain
+        self.hover = hover
+        self.lift_height = lift_height
+
+    @staticmethod
+    def gripper_position(obs: dict[str, Any]) -> np.ndarray:
+        return obs["agent_pos"][15:18]
+
+    def _parts(self, obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, bool]:
+        return self.gripper_position(obs), obs["environment_state"], float(obs["agent_pos"][14]) > 127.5
+
+    def phase(self, obs: dict[str, Any]) -> str:
+        pinch, cube, closing = self._parts(obs)
+        offset = cube - pinch
+        # The command is the only memory of a grasp in the observation: closed around the cube means holding it.
+        if closing and np.linalg.norm(offset[:2]) < 0.02 and -0.005 < -offset[2] < 0.03:
+            return "lift" if cube[2] > self.cube_rest_height + 0.01 else "grasp"
+        if np.linalg.norm(offset) < 0.01:
+            return "grasp"
+        if np.linalg.norm(offset[:2]) > 0.01 or -offset[2] > self.hover + 0.02:
+            return "approach"
+        return "descend"
+
+    def __call__(self, obs: dict[str, Any]) -> np.ndarray:
+        """
+        :param obs: gym-hil state observation
+        :return: The expert's action (dx, dy, dz, gripper) in gym-hil's units
+        """
+        pinch, cube, _ = self._parts(obs)
+        phase = self.phase(obs)
+        gripper = self.gripper_close if phase in ("grasp", "lift") else self.gripper_open
+        if phase == "approach":
+            target = cube + np.array([0.0, 0.0, self.hover])
+        elif phase == "descend":
+            target = cube
+        elif phase == "grasp":
+            # Rise slowly while the fingers close (about five steps): the cube follows once they hold it.
+            target = pinch + np.array([0.0, 0.0, 0.004])
+        else:
+            target = cube + np.array([0.0, 0.0, self.lift_height])
+        action = np.zeros(4, dtype=np.float32)
+        action[:3] = _towards(pinch, target, self.gain, GYM_HIL_ACTION_SCALE)
+        action[3] = gripper
+        return action
+
+
+EXPERTS: dict[str, type[ScriptedExpert]] = {
+    "FetchReach": FetchReachExpert,
+    "FetchPush": FetchPushExpert,
+    "FetchPickAndPlace": FetchPickAndPlaceExpert,
+    "PandaPickCube": PandaPickCubeExpert,
+}

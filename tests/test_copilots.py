@@ -5,10 +5,15 @@ import numpy as np
 import pytest
 
 from silri_envs.copilots.simulated import PRECISION_PHASES, DistanceGate, SimulatedCopilot, SOPGate, SuboptimalHuman
-from silri_envs.experts import EXPERTS
+from silri_envs.experts import EXPERTS, ScriptedExpert
 
 
-@pytest.mark.parametrize("task", sorted(EXPERTS))
+def _registered(task: str):
+    env_id = f"silri/{task}-v0"
+    return pytest.param(task, marks=pytest.mark.skipif(env_id not in gym.registry, reason=f"{env_id} needs the gym-hil extra"))
+
+
+@pytest.mark.parametrize("task", [_registered(task) for task in sorted(EXPERTS)])
 def test_noiseless_expert_succeeds_in_at_least_95_percent(task):
     env = gym.make(f"silri/{task}-v0", copilot_profile="noiseless", gating="always")
     successes = []
@@ -60,6 +65,9 @@ def test_unknown_names_are_refused():
 
 class _Human:
     """A stand-in for the person inside the gate tests: fixed phase, fixed expert motion along +x."""
+
+    #: Where the gripper is, as a Fetch expert reads it from the observation.
+    expert = ScriptedExpert()
 
     def __init__(self, phase: str = "approach"):
         self._phase = phase

@@ -96,3 +96,29 @@ silri/UR-v0:
     control_mode: servo
     copilot_device: spacemouse
     max_episode_steps: 100
+
+# gym-hil's PandaPickCube (LeRobot's simulation; pip install "sb3-silri[gym-hil]"), state observations, 100 steps at
+# 10 Hz; HIL-SERL learns gym-hil's [0, 2] gripper as one more SAC dimension, as on the Fetch tasks.
+# gym_hil/PandaPickCube-v0 is gym-hil's own id: this package's simulated human (PandaPickCubeExpert, unskilled,
+# Intervention SOP) takes over through env_wrapper, gym-hil's 1 s pause at every reset is off. A person on
+# gym-hil's gamepad or keyboard instead: use gym_hil/PandaPickCubeGamepad-v0 / -Keyboard-v0 and drop env_wrapper;
+# its takeovers arrive as is_intervention / teleop_action. silri/PandaPickCube-v0 is the same task built by
+# silri_envs (copilot_profile in env_kwargs, copilot-free evaluation as for the Fetch tasks).
+gym_hil/PandaPickCube-v0:
+  <<: *hil-serl-state
+  n_timesteps: !!float 2e4
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
+  env_kwargs:
+    reset_delay_seconds: 0.0
+  env_wrapper:
+    - silri_envs.gym_hil_tasks.wrap_gym_hil:
+        copilot_profile: unskilled
+        gating: sop
+
+silri/PandaPickCube-v0:
+  <<: *hil-serl-state
+  n_timesteps: !!float 2e4
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU)"
+  env_kwargs:
+    copilot_profile: unskilled
+    gating: sop

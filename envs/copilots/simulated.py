@@ -71,7 +71,7 @@ class SuboptimalHuman:
     """
     A scripted expert acted out by a person of a given profile.
 
-    :param task: "FetchReach", "FetchPush" or "FetchPickAndPlace"
+    :param task: A task with a scripted expert: "FetchReach", "FetchPush", "FetchPickAndPlace" or "PandaPickCube"
     :param profile: A :class:`HumanProfile` or the name of one in ``PROFILES``
     :param seed: Seed of the person's randomness
     """
@@ -113,17 +113,19 @@ class SuboptimalHuman:
     def __call__(self, obs: dict[str, Any]) -> np.ndarray:
         """
         :param obs: Observation
-        :return: What this person does (env units, inside [-1, 1])
+        :return: What this person does (env units, inside the expert's action bounds)
         """
-        action = self.expert(obs).astype(np.float64)
+        expert = self.expert
+        action = expert(obs).astype(np.float64)
         noise = self.profile.precise if self.phase(obs) in PRECISION_PHASES else self.profile.coarse
         if self.rng.random() < noise.hesitation:
             action[:3] = 0.0
         else:
             action[:3] += noise.std * self.rng.standard_normal(3) + noise.bias * self._bias_direction
         if noise.gripper_error > 0 and self.rng.random() < noise.gripper_error:
-            action[3] = -action[3] if action[3] != 0 else 1.0
-        return np.clip(action, -1.0, 1.0).astype(np.float32)
+            # The wrong button: close instead of open, open for anything else (close, or no command at all).
+            action[3] = expert.gripper_close if action[3] == expert.gripper_open else expert.gripper_open
+        return np.clip(action, expert.action_low, expert.action_high).astype(np.float32)
 
 
 class Gate:
@@ -194,7 +196,7 @@ class SOPGate(Gate):
     :param deviation_cosine: Cosine between policy and expert motion below which a step deviates
     :param repeats_before_early: Severe deviations at one place before intervening there early (paper: 2)
     :param cell_size: Grid size of "the same place" (m)
-    :param position_of: Maps an observation to the gripper position
+    :param position_of: Maps an observation to the gripper position; None asks the human's expert
     """
 
     def __init__(
@@ -205,7 +207,7 @@ class SOPGate(Gate):
         deviation_cosine: float = 0.0,
         repeats_before_early: int = 2,
         cell_size: float = 0.05,
-        position_of: Callable[[dict[str, Any]], np.ndarray] = lambda obs: obs["observation"][:3],
+        position_of: Callable[[dict[str, Any]], np.ndarray] | None = None,
     ):
         self.initial_full_episodes = initial_full_episodes
         self.failures_before_demo = failures_before_demo
@@ -223,8 +225,9 @@ class SOPGate(Gate):
         self._first_deviating_place: tuple[Any, ...] | None = None
         self._guiding_phase: str | None = None
 
-    def _place(self, obs: dict[str, Any], phase: str) -> tuple[Any, ...]:
-        cell = np.floor(np.asarray(self.position_of(obs)) / self.cell_size).astype(int)
+    def _place(self, obs: dict[str, Any], phase: str, human: SuboptimalHuman) -> tuple[Any, ...]:
+        position = self.position_of(obs) if self.position_of is not None else human.expert.gripper_position(obs)
+        cell = np.floor(np.asarray(position) / self.cell_size).astype(int)
         return (phase, *cell.tolist())
 
     def reset(self) -> None:
@@ -242,7 +245,7 @@ class SOPGate(Gate):
         if self.mode == "let_explore":
             return False
         phase = human.phase(obs)
-        place = self._place(obs, phase)
+        place = self._place(obs, phase, human)
         if self._guiding_phase is not None:
             if phase == self._guiding_phase:
                 return True
@@ -283,7 +286,7 @@ class SimulatedCopilot(Copilot):
     """
     A simulated person at the controls: a :class:`SuboptimalHuman` and a gate deciding when it takes over.
 
-    :param task: "FetchReach", "FetchPush" or "FetchPickAndPlace"
+    :param task: A task with a scripted expert (see :class:`SuboptimalHuman`)
     :param profile: "skilled", "unskilled", "noiseless" or a :class:`HumanProfile`
     :param gating: "sop", "always", "distance", or a :class:`Gate`
     :param seed: Seed of the person's randomness
