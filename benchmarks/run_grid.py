@@ -40,6 +40,9 @@ METHODS = (
     "tqc_small",
 )
 NO_HUMAN = frozenset({"tqc", "tqc_small"})
+#: silri_envs' Fetch tasks (the object disturbance exists only for them); "PandaPickCube" is gym-hil's (needs the
+#: gym-hil extra).
+FETCH_TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
 
 
 @dataclass(frozen=True)
@@ -111,10 +114,11 @@ def read_episodes(folder: pathlib.Path) -> list[dict]:
         return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
 
 
-def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, float], dict[str, float]]:
+def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, float | None], dict[str, float]]:
     """
-    :return: Success of the trained policy over ``trials`` copilot-free episodes, with and without the disturbance;
-        and the compute the run received (critic and actor updates, pre-training updates, learner seconds)
+    :return: Success of the trained policy over ``trials`` copilot-free episodes, with and without the disturbance
+        (None where the task has none); and the compute the run received (critic and actor updates, pre-training
+        updates, learner seconds)
     """
     import gymnasium as gym
     import torch as th
@@ -142,9 +146,13 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
             vec_normalize = pickle.load(file)
         vec_normalize.training = False
         normalize_obs = vec_normalize.normalize_obs
-    results = {}
+    results: dict[str, float | None] = {"with_disturbance": None}
+    # The object disturbance exists for the Fetch tasks; gym-hil's tasks get the undisturbed trials only.
     for label, disturbance in (("without_disturbance", False), ("with_disturbance", True)):
-        env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, disturbance=disturbance, copilot_seed=run.seed)
+        if disturbance and run.task not in FETCH_TASKS:
+            continue
+        kwargs = {"disturbance": True} if disturbance else {}
+        env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, copilot_seed=run.seed, **kwargs)
         results[label] = success_rate(model, env, trials, seed=100_000, normalize_obs=normalize_obs)
     return results, counts
 

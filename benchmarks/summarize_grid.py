@@ -192,7 +192,7 @@ def rq2_table(groups: dict) -> list[str]:
     for (task, method, profile), runs in sorted(groups.items()):
         lines.append(
             f"| {task} | {method} | {profile} | {spread([r['robustness']['without_disturbance'] for r in runs])} | "
-            f"{spread([r['robustness']['with_disturbance'] for r in runs])} |"
+            f"{spread([value for r in runs if (value := r['robustness']['with_disturbance']) is not None])} |"
         )
     return lines
 
