@@ -95,3 +95,40 @@ def test_resume_without_the_normalisers_statistics_is_refused(tmp_path):
     resumed = SiLRI("MlpPolicy", make(), learning_starts=5, seed=1)
     with pytest.raises(FileNotFoundError, match=r"no vecnormalize\.pkl but this run normalises observations"):
         resumed.learn(25, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True))
+
+
+def _filled_rows(buffer) -> dict[str, np.ndarray]:
+    order = np.roll(np.arange(buffer.buffer_size), -buffer.pos) if buffer.full else np.arange(buffer.pos)
+    fields = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+    return {name: getattr(buffer, name)[order] for name in fields}
+
+
+@pytest.mark.parametrize("buffer_size", [1_000_000, 30])
+def test_checkpoint_holds_the_filled_rows_of_d_r_and_restores_them_exactly(tmp_path, buffer_size):
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=10), ScheduledCopilot({0, 1}, np.ones(1)))
+    model = SiLRI("MlpPolicy", env, buffer_size=buffer_size, learning_starts=5, seed=0)
+    callback = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=45)
+    model.learn(45, callback=callback)
+    (folder,) = (tmp_path / "ckpt").glob("step_*")
+    assert not (folder / "replay_buffer.pkl").exists()
+    # 45 Pendulum transitions, not a million rows of capacity (SB3's pickle: about 40 MB here, 346 MB for Fetch).
+    assert (folder / "replay_buffer.npz").stat().st_size < 20_000
+    resumed = SiLRI("MlpPolicy", env, buffer_size=buffer_size, learning_starts=5, seed=1)
+    restore = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True)
+    restore.init_callback(resumed)
+    restore._restore_latest()
+    saved, restored = _filled_rows(model.replay_buffer), _filled_rows(resumed.replay_buffer)
+    assert resumed.replay_buffer.size() == model.replay_buffer.size() == min(45, buffer_size)
+    for name in saved:
+        np.testing.assert_array_equal(saved[name], restored[name], err_msg=name)
+
+
+def test_only_the_last_keep_checkpoints_stay(tmp_path):
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    env = gym.make("Pendulum-v1", max_episode_steps=10)
+    model = SiLRI("MlpPolicy", env, learning_starts=1000, seed=0)
+    model.learn(50, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=10, keep=2))
+    assert sorted(path.name for path in (tmp_path / "ckpt").glob("step_*")) == ["step_000000040", "step_000000050"]

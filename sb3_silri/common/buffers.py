@@ -137,14 +137,30 @@ def _space_signature(observation_space: spaces.Space, action_space: spaces.Box) 
     }
 
 
+def writes_as_npz(buffer: ReplayBuffer) -> bool:
+    """
+    :param buffer: A replay buffer
+    :return: Whether :func:`save_buffer_npz` can write it: SB3's plain or dict buffer with its next observations
+        stored (a HER buffer keeps episode bookkeeping these arrays do not hold)
+    """
+    return type(buffer) in (ReplayBuffer, DictReplayBuffer) and not buffer.optimize_memory_usage
+
+
 def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
     """
-    Write a one-column replay buffer (D_I) as numpy arrays and a JSON header, without pickle: reading it back cannot
-    run code. Only the filled rows are written, oldest first.
+    Write a replay buffer (D_I, or D_R in a checkpoint) as numpy arrays and a JSON header, without pickle: reading it
+    back cannot run code. Only the filled rows are written, oldest first, so the file grows with the data, not with
+    the buffer's capacity.
 
-    :param buffer: The buffer (``ReplayBuffer`` or ``DictReplayBuffer`` with ``n_envs=1``)
+    :param buffer: A ``ReplayBuffer`` or ``DictReplayBuffer`` that stores next observations
+        (``optimize_memory_usage=False``; see :func:`writes_as_npz`)
     :param path: The ``.npz`` file
     """
+    if not writes_as_npz(buffer):
+        raise TypeError(
+            f"{type(buffer).__name__} (optimize_memory_usage={getattr(buffer, 'optimize_memory_usage', None)}) cannot be "
+            f"written as .npz: save it with the algorithm's save_replay_buffer"
+        )
     import json
 
     pos, full = buffer.pos, buffer.full
@@ -158,6 +174,7 @@ def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
     header = {
         "format": BUFFER_FORMAT,
         "size": buffer.size(),
+        "n_envs": buffer.n_envs,
         **_space_signature(buffer.observation_space, buffer.action_space),
     }
     arrays["header"] = np.array(json.dumps(header))
@@ -165,12 +182,67 @@ def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
         np.savez(file, **arrays)
 
 
+def read_buffer_npz(
+    path: str, buffer: ReplayBuffer, name: str = "intervention buffer", capacity_argument: str = "intervention_buffer_size"
+) -> None:
+    """
+    Fill ``buffer`` (emptied first) from a file written by :func:`save_buffer_npz`, after checking that it was
+    recorded in the same spaces, with as many env columns, and fits.
+
+    :param path: The ``.npz`` file
+    :param buffer: The buffer to fill (its capacity and device stay)
+    :param name: What the buffer is, for the error messages
+    :param capacity_argument: The constructor argument that sets the buffer's capacity, for the error messages
+    :raises ValueError: If the file is not such a buffer, its spaces or env columns differ, or it holds more rows
+        than the buffer takes
+    """
+    import json
+
+    with np.load(path, allow_pickle=False) as data:
+        if "header" not in data.files:
+            raise ValueError(f"{path} is not a buffer written by this package (no header)")
+        header = json.loads(str(data["header"]))
+        if header.get("format") != BUFFER_FORMAT:
+            raise ValueError(f"{path} is in format {header.get('format')!r}, expected {BUFFER_FORMAT!r}")
+        expected = _space_signature(buffer.observation_space, buffer.action_space)
+        recorded = {key: header[key] for key in expected}
+        if recorded != expected:
+            raise ValueError(
+                f"the {name} in {path} was recorded with observation space {recorded['observations']} "
+                f"and action shape {recorded['action_shape']} in [{recorded['action_low']}, {recorded['action_high']}], "
+                f"but the model has {expected['observations']} and {expected['action_shape']} in "
+                f"[{expected['action_low']}, {expected['action_high']}]: load it into a model built for the same env"
+            )
+        # Files written before the header recorded it are D_I's, which always has one env column.
+        n_envs = int(header.get("n_envs", 1))
+        if n_envs != buffer.n_envs:
+            raise ValueError(
+                f"the {name} in {path} has {n_envs} env columns, the model's has {buffer.n_envs}: use {n_envs} envs"
+            )
+        size = int(header["size"])
+        if size > buffer.buffer_size:
+            raise ValueError(
+                f"{path} holds {size} transitions but the model's {name} takes {buffer.buffer_size}: "
+                f"build the model with {capacity_argument} >= {size}"
+            )
+        buffer.reset()
+        for prefix, target in (("obs", buffer.observations), ("next_obs", buffer.next_observations)):
+            if isinstance(target, dict):
+                for key in target:
+                    target[key][:size] = data[f"{prefix}/{key}"]
+            else:
+                target[:size] = data[f"{prefix}/"]
+        for field in ("actions", "rewards", "dones", "timeouts"):
+            getattr(buffer, field)[:size] = data[field]
+    buffer.pos = size % buffer.buffer_size
+    buffer.full = size == buffer.buffer_size
+
+
 def load_buffer_npz(
     path: str, observation_space: spaces.Space, action_space: spaces.Box, capacity: int, device: th.device | str
 ) -> ReplayBuffer:
     """
-    Read a buffer written by :func:`save_buffer_npz` into a new buffer of ``capacity`` rows, after checking that it
-    was recorded in the same spaces.
+    Read an intervention buffer written by :func:`save_buffer_npz` into a new buffer of ``capacity`` rows.
 
     :param path: The ``.npz`` file
     :param observation_space: The model's observation space
@@ -178,40 +250,8 @@ def load_buffer_npz(
     :param capacity: The new buffer's capacity
     :param device: Device of the sampled tensors
     :return: The buffer
-    :raises ValueError: If the file is not such a buffer, its spaces differ, or it holds more rows than ``capacity``
+    :raises ValueError: As :func:`read_buffer_npz`
     """
-    import json
-
-    with np.load(path, allow_pickle=False) as data:
-        if "header" not in data.files:
-            raise ValueError(f"{path} is not an intervention buffer written by save_intervention_buffer (no header)")
-        header = json.loads(str(data["header"]))
-        if header.get("format") != BUFFER_FORMAT:
-            raise ValueError(f"{path} is in format {header.get('format')!r}, expected {BUFFER_FORMAT!r}")
-        expected = _space_signature(observation_space, action_space)
-        recorded = {key: header[key] for key in expected}
-        if recorded != expected:
-            raise ValueError(
-                f"the intervention buffer in {path} was recorded with observation space {recorded['observations']} "
-                f"and action shape {recorded['action_shape']} in [{recorded['action_low']}, {recorded['action_high']}], "
-                f"but the model has {expected['observations']} and {expected['action_shape']} in "
-                f"[{expected['action_low']}, {expected['action_high']}]: load it into a model built for the same env"
-            )
-        size = int(header["size"])
-        if size > capacity:
-            raise ValueError(
-                f"{path} holds {size} transitions but the model's intervention buffer takes {capacity}: "
-                f"build the model with intervention_buffer_size >= {size}"
-            )
-        buffer = make_intervention_buffer(capacity, observation_space, action_space, device)
-        for prefix, target in (("obs", buffer.observations), ("next_obs", buffer.next_observations)):
-            if isinstance(target, dict):
-                for key in target:
-                    target[key][:size] = data[f"{prefix}/{key}"]
-            else:
-                target[:size] = data[f"{prefix}/"]
-        for name in ("actions", "rewards", "dones", "timeouts"):
-            getattr(buffer, name)[:size] = data[name]
-    buffer.pos = size % capacity
-    buffer.full = size == capacity
+    buffer = make_intervention_buffer(capacity, observation_space, action_space, device)
+    read_buffer_npz(path, buffer)
     return buffer

@@ -9,6 +9,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
+from sb3_silri.common.buffers import read_buffer_npz, save_buffer_npz, writes_as_npz
+
 #: Key of the per-episode statistics that ``silri_envs.wrappers.InterventionWrapper`` puts in the final info.
 EPISODE_STATS = "hil_episode"
 #: What a resumed run takes over besides networks, optimizers and buffers: SB3's step counters and SiLRI's
@@ -126,7 +128,8 @@ class HILCheckpointCallback(HILMetricsCallback):
     """
     :class:`HILMetricsCallback` that also checkpoints, every ``save_freq`` env steps, everything a run needs
     to continue: the model (networks, optimizers, β-schedule counters), the online and intervention
-    buffers, VecNormalize's running statistics when the env has them,
+    buffers (their filled rows as ``.npz``, so a checkpoint grows with the data rather than with the buffers'
+    capacity), VecNormalize's running statistics when the env has them,
     the step and episode counters and the per-episode history. Each checkpoint is written into a
     fresh folder that is renamed into place when complete, and ``latest.json`` is replaced atomically after
     that, so a crash mid-write leaves the previous checkpoint as the latest.
@@ -198,7 +201,11 @@ class HILCheckpointCallback(HILMetricsCallback):
         shutil.rmtree(partial, ignore_errors=True)
         os.makedirs(partial)
         model.save(os.path.join(partial, "model.zip"))
-        model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
+        if writes_as_npz(model.replay_buffer):
+            # The filled rows only, without pickle: SB3's pickle holds the whole capacity (346 MB for a state task).
+            save_buffer_npz(model.replay_buffer, os.path.join(partial, "replay_buffer.npz"))
+        else:
+            model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "save_intervention_buffer"):
             model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.npz"))
         vec_normalize = model.get_vec_normalize_env()
@@ -234,7 +241,11 @@ class HILCheckpointCallback(HILMetricsCallback):
             return
         model = self.model
         model.set_parameters(os.path.join(folder, "model.zip"), exact_match=True, device=model.device)
-        model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
+        if os.path.exists(os.path.join(folder, "replay_buffer.npz")):
+            read_buffer_npz(os.path.join(folder, "replay_buffer.npz"), model.replay_buffer, "replay buffer", "buffer_size")
+        else:
+            # An earlier checkpoint, or a buffer class without an .npz form: SB3's pickle, which this run wrote itself.
+            model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
         if hasattr(model, "load_intervention_buffer"):
             model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.npz"))
         vec_normalize = model.get_vec_normalize_env()
