@@ -34,7 +34,7 @@ def make_task(
     copilot_seed: int | None = None,
     reward_classifier: Any = None,
     reward_classifier_kwargs: dict[str, Any] | None = None,
-    max_episode_steps: int | None = None,
+    time_limit: int | None = None,
     render_mode: str | None = None,
     object_range: float | None = None,
     target_range: float | None = None,
@@ -58,7 +58,9 @@ def make_task(
     :param copilot_seed: Seed of the simulated human
     :param reward_classifier: A ``SuccessClassifier`` for ``reward_mode="classifier"``
     :param reward_classifier_kwargs: Keyword arguments of ``ClassifierReward`` (label buffer, corrections)
-    :param max_episode_steps: Time limit; the gymnasium-robotics default (50) when None
+    :param time_limit: Time limit in steps, applied inside the copilot's wrapper so that it sees every episode end;
+        the gymnasium-robotics default (50) when None. Not ``max_episode_steps``: ``gym.make`` takes that argument
+        itself and puts its TimeLimit outside every wrapper here
     :param render_mode: Passed to the Fetch env
     :param object_range: Half-width (m) of the square the block starts in, at least 0.1; None keeps Fetch's
         0.15. The paper's real tasks reset the scene to nearly the same state, far narrower than Fetch's
@@ -74,8 +76,8 @@ def make_task(
     if reward_mode == "classifier" and (observation_mode != "image" or reward_classifier is None):
         raise ValueError("reward_mode='classifier' needs observation_mode='image' and a reward_classifier")
     kwargs: dict[str, Any] = {"render_mode": render_mode}
-    if max_episode_steps is not None:
-        kwargs["max_episode_steps"] = max_episode_steps
+    if time_limit is not None:
+        kwargs["max_episode_steps"] = time_limit
     if object_range is not None and object_range < 0.1:
         # Fetch redraws the block's start until it is 10 cm from the gripper: a narrower square never ends.
         raise ValueError(

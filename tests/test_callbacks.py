@@ -132,3 +132,26 @@ def test_only_the_last_keep_checkpoints_stay(tmp_path):
     model = SiLRI("MlpPolicy", env, learning_starts=1000, seed=0)
     model.learn(50, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=10, keep=2))
     assert sorted(path.name for path in (tmp_path / "ckpt").glob("step_*")) == ["step_000000040", "step_000000050"]
+
+
+def test_the_simulated_humans_sop_memory_is_checkpointed_and_restored(tmp_path):
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    def make():
+        return gym.make("silri/FetchReach-v0", copilot_profile="unskilled", gating="sop", time_limit=10)
+
+    env = make()
+    model = SiLRI("MultiInputPolicy", env, learning_starts=1000, seed=0)
+    model.learn(60, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=60))
+    human = env.get_wrapper_attr("copilot")
+    assert human.gate.episodes >= 5  # FetchReach episodes of at most 10 steps; the human may end some early
+    fresh_env = make()
+    resumed = SiLRI("MultiInputPolicy", fresh_env, learning_starts=1000, seed=1)
+    restore = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True)
+    restore.init_callback(resumed)
+    restore._restore_latest()
+    restored = fresh_env.get_wrapper_attr("copilot")
+    assert restored.gate.state_dict() == human.gate.state_dict()
+    # Past the initial full-demonstration episodes (SOP rule 1), and the same random stream from here on.
+    assert restored.gate.episodes == human.gate.episodes
+    assert restored.human.rng.random() == human.human.rng.random()

@@ -20,7 +20,7 @@ def _env(**kwargs) -> gym.Env:
         gating="always",
         image_size=SIZE,
         cameras=CAMERAS,
-        max_episode_steps=12,
+        time_limit=12,
         **kwargs,
     )
 

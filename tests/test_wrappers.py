@@ -126,3 +126,25 @@ def test_disturbance_moves_the_block_once():
     assert disturbed == [i == 5 for i in range(10)]
     assert jumps[5] == pytest.approx(0.08, abs=0.01)
     assert np.all(np.delete(jumps, 5) < 0.005)
+
+
+def test_time_limit_is_inside_the_copilots_wrapper_and_an_outside_one_is_named():
+    import warnings
+
+    inside = gym.make("silri/FetchReach-v0", copilot_profile="unskilled", gating="always", time_limit=5)
+    inside.reset(seed=0)
+    for _ in range(5):
+        _, _, terminated, truncated, info = inside.step(np.zeros(4, np.float32))
+    assert (truncated or terminated) and info["hil_episode"]["steps"] == 5
+    # gym.make's own max_episode_steps wraps everything: the copilot's wrapper never sees the truncation.
+    outside = gym.make("silri/FetchReach-v0", copilot_profile="unskilled", gating="sop", max_episode_steps=5)
+    outside.reset(seed=0)
+    for _ in range(5):
+        _, _, _, truncated, info = outside.step(np.zeros(4, np.float32))
+    assert truncated and "hil_episode" not in info
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        outside.reset(seed=1)
+    assert any("time_limit=N" in str(warning.message) for warning in caught)
+    # The human still counts that episode (SOP rule 1 counts episodes).
+    assert outside.get_wrapper_attr("copilot").gate.episodes == 1

@@ -85,7 +85,7 @@ silri/Franka-v0: &hil-serl-arm
   env_kwargs:
     hostname: 127.0.0.1
     copilot_device: spacemouse
-    max_episode_steps: 100
+    time_limit: 100
   callback:
     - sb3_silri.common.callbacks.HILMetricsCallback
 
@@ -95,7 +95,7 @@ silri/UR-v0:
     hostname: 192.168.1.102
     control_mode: servo
     copilot_device: spacemouse
-    max_episode_steps: 100
+    time_limit: 100
 
 # gym-hil's PandaPickCube (LeRobot's simulation; pip install "sb3-silri[gym-hil]"), state observations, 100 steps at
 # 10 Hz; HIL-SERL learns gym-hil's [0, 2] gripper as one more SAC dimension, as on the Fetch tasks.

@@ -94,7 +94,7 @@ silri/Franka-v0: &silri-released-state-arm
   env_kwargs:
     hostname: 127.0.0.1
     copilot_device: spacemouse
-    max_episode_steps: 100
+    time_limit: 100
   callback:
     - sb3_silri.common.callbacks.HILMetricsCallback
 
@@ -104,4 +104,4 @@ silri/UR-v0:
     hostname: 192.168.1.102
     control_mode: servo
     copilot_device: spacemouse
-    max_episode_steps: 100
+    time_limit: 100

@@ -37,3 +37,17 @@ class Copilot(abc.ABC):
         :param intervention_steps: How many steps the copilot executed
         :param steps: Length of the episode
         """
+
+    def state_dict(self) -> dict[str, Any]:
+        """
+        :return: What the copilot has learned about the run so far, JSON-serialisable, for a checkpoint (a person
+            remembers; a device has nothing to remember: empty)
+        """
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:  # noqa: B027 (optional hook)
+        """
+        Restore what :meth:`state_dict` returned, when a run resumes from a checkpoint.
+
+        :param state: The saved state
+        """

@@ -140,6 +140,13 @@ class Gate:
     def episode_end(self, success: bool) -> None:
         """End of an episode."""
 
+    def state_dict(self) -> dict[str, Any]:
+        """:return: The gate's memory of past episodes, JSON-serialisable (none for a memoryless gate)"""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """:param state: What :meth:`state_dict` returned"""
+
 
 class AlwaysGate(Gate):
     """Takes over on every step: demonstration recording."""
@@ -278,6 +285,22 @@ class SOPGate(Gate):
         was_demo = self.mode == "full"
         self.consecutive_failures = 0 if success or was_demo else self.consecutive_failures + 1
 
+    def state_dict(self) -> dict[str, Any]:
+        # The rules' memory across episodes: how many episodes (rule 1), failures in a row (rule 4), and where severe
+        # deviations were seen (rule 3). Within-episode state restarts with the next episode anyway.
+        return {
+            "episodes": self.episodes,
+            "consecutive_failures": self.consecutive_failures,
+            "deviation_places": [[list(place), count] for place, count in self.deviation_places.items()],
+            "early_places": [list(place) for place in sorted(self.early_places, key=str)],
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.episodes = int(state["episodes"])
+        self.consecutive_failures = int(state["consecutive_failures"])
+        self.deviation_places = Counter({tuple(place): int(count) for place, count in state["deviation_places"]})
+        self.early_places = {tuple(place) for place in state["early_places"]}
+
 
 GATES: dict[str, Callable[..., Gate]] = {"sop": SOPGate, "always": AlwaysGate, "distance": DistanceGate}
 
@@ -321,3 +344,10 @@ class SimulatedCopilot(Copilot):
 
     def episode_end(self, success: bool, intervention_steps: int, steps: int) -> None:
         self.gate.episode_end(success)
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"gate": self.gate.state_dict(), "rng": self.human.rng.bit_generator.state}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.gate.load_state_dict(state["gate"])
+        self.human.rng.bit_generator.state = state["rng"]

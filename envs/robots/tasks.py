@@ -15,7 +15,7 @@ def make_arm_task(
     copilot_kwargs: dict[str, Any] | None = None,
     label_device: str | None = None,
     reward_classifier: str | None = None,
-    max_episode_steps: int = 100,
+    time_limit: int = 100,
     **robot_kwargs: Any,
 ) -> gym.Env:
     """
@@ -28,7 +28,8 @@ def make_arm_task(
         whose verdicts the person corrects with the device's label keys (retrained after each episode with
         corrections); None: the person's success key ends a successful episode and the reward is the
         paper's sparse one on it (no device: reward 0, for tests)
-    :param max_episode_steps: Time limit (paper: 90-200 steps at 10 Hz)
+    :param time_limit: Time limit in steps (paper: 90-200 at 10 Hz), inside the copilot's wrapper; not
+        ``max_episode_steps``, which ``gym.make`` takes itself and applies outside every wrapper here
     :param robot_kwargs: Keyword arguments of the robot env (hostname, workspace, cameras, control_hz, ...)
     :return: The composed env
     """
@@ -42,7 +43,7 @@ def make_arm_task(
         env = UREnv(**robot_kwargs)
     else:
         raise ValueError(f"unknown robot {robot!r}; known robots: {list(ROBOTS)}")
-    env = gym.wrappers.TimeLimit(env, max_episode_steps)
+    env = gym.wrappers.TimeLimit(env, time_limit)
     from silri_envs.copilots.teleop import make_teleop_copilot, make_teleop_device
 
     copilot = None

@@ -1,5 +1,6 @@
 """Injects a copilot's takeovers into the action stream and reports them through the info contract."""
 
+import warnings
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
@@ -33,8 +34,21 @@ class InterventionWrapper(gym.Wrapper):
         self._last_obs: Any = None
         self._intervention_steps = 0
         self._steps = 0
+        self._warned_outside_end = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
+        if self._steps > 0 and not self._warned_outside_end:
+            # The last episode ended without this wrapper seeing terminated or truncated: a TimeLimit outside it.
+            self._warned_outside_end = True
+            warnings.warn(
+                f"an episode was reset after {self._steps} steps without ending inside InterventionWrapper (a TimeLimit "
+                f"outside it, e.g. gym.make(id, max_episode_steps=N)): its hil_episode statistics are missing and the "
+                f"copilot did not see it end. Put the time limit inside: time_limit=N for silri_envs' tasks",
+                UserWarning,
+                stacklevel=2,
+            )
+        if self._steps > 0:
+            self.copilot.episode_end(False, self._intervention_steps, self._steps)
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs, self._intervention_steps, self._steps = obs, 0, 0
         self.copilot.reset(obs, info, seed=seed)
@@ -66,4 +80,13 @@ class InterventionWrapper(gym.Wrapper):
                 "autonomous_success": success and self._intervention_steps == 0,
             }
             self.copilot.episode_end(success, self._intervention_steps, self._steps)
+            self._steps = 0
         return obs, reward, terminated, truncated, info
+
+    def copilot_state(self) -> dict[str, Any]:
+        """:return: The copilot's :meth:`~silri_envs.copilots.base.Copilot.state_dict`, for a checkpoint"""
+        return self.copilot.state_dict()
+
+    def load_copilot_state(self, state: dict[str, Any]) -> None:
+        """:param state: What :meth:`copilot_state` returned, when a run resumes"""
+        self.copilot.load_state_dict(state)

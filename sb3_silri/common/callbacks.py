@@ -213,7 +213,14 @@ class HILCheckpointCallback(HILMetricsCallback):
             # Without its running statistics a resumed run would see differently scaled observations.
             vec_normalize.save(os.path.join(partial, "vecnormalize.pkl"))
         counters = {name: getattr(model, name) for name in RESUMED_COUNTERS if hasattr(model, name)}
-        state = {"num_timesteps": model.num_timesteps, "counters": counters, "history": self.history}
+        state = {
+            "num_timesteps": model.num_timesteps,
+            "counters": counters,
+            "history": self.history,
+            # The simulated human's SOP memory (episodes, failures in a row, deviation places) and randomness: without
+            # it a resumed run's human would start over with full demonstrations.
+            "copilots": self._copilot_states(),
+        }
         with open(os.path.join(partial, "state.json"), "w") as file:
             json.dump(state, file)
         shutil.rmtree(final, ignore_errors=True)
@@ -266,8 +273,23 @@ class HILCheckpointCallback(HILMetricsCallback):
         for name, value in state["counters"].items():
             setattr(model, name, value)
         self.history = state["history"]
+        copilots = state.get("copilots")
+        if copilots is not None and self._copilot_states() is not None:
+            if len(copilots) != self.training_env.num_envs:
+                raise ValueError(
+                    f"{folder} holds the copilot state of {len(copilots)} envs, this run has {self.training_env.num_envs}: "
+                    f"resume with {len(copilots)} envs"
+                )
+            for index, copilot in enumerate(copilots):
+                self.training_env.env_method("load_copilot_state", copilot, indices=[index])
         if self.verbose:
             print(f"resumed from {folder} at {model.num_timesteps} env steps")
+
+    def _copilot_states(self) -> list[dict[str, Any]] | None:
+        """:return: Each training env's copilot state, or None when the envs have no intervention wrapper"""
+        if not self.training_env.has_attr("copilot_state"):
+            return None
+        return self.training_env.env_method("copilot_state")
 
     def _rewrite_csv(self) -> None:
         assert self.csv_path is not None
