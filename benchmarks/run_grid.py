@@ -107,10 +107,11 @@ def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> li
 
 
 def read_episodes(folder: pathlib.Path) -> list[dict]:
-    paths = sorted(folder.glob("tb/**/hil_metrics.csv"))
-    if not paths:
-        raise FileNotFoundError(f"no hil_metrics.csv under {folder / 'tb'}")
-    with open(paths[-1], newline="") as file:
+    from sb3_silri.plots import find_runs
+
+    # One run per folder; a resumed run's CSV supersedes the one it continued (find_runs drops the latter).
+    (path,) = find_runs([folder / "tb"])
+    with open(path, newline="") as file:
         return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
 
 

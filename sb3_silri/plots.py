@@ -55,7 +55,7 @@ def sliding_mean(values: np.ndarray, window: int = 10) -> np.ndarray:
 def find_runs(folders: list[pathlib.Path]) -> list[pathlib.Path]:
     """
     :param folders: Run folders, or folders above them
-    :return: Every ``hil_metrics.csv`` below them
+    :return: Every ``hil_metrics.csv`` below them, except those a resumed run superseded (see :func:`superseded`)
     """
     found = []
     for folder in folders:
@@ -64,7 +64,33 @@ def find_runs(folders: list[pathlib.Path]) -> list[pathlib.Path]:
         raise FileNotFoundError(
             f"no {CSV_NAME} under {', '.join(map(str, folders))}: train with the HIL metrics callback first"
         )
-    return found
+    dropped = superseded(found)
+    return [path for path in found if path not in dropped]
+
+
+def superseded(paths: list[pathlib.Path]) -> set[pathlib.Path]:
+    """
+    A run resumed from a checkpoint (``--resume`` into the same TensorBoard folder) writes a new CSV that starts with
+    the checkpointed episodes of the run it continues, row for row, wall-clock included, which no independent run
+    does. Of each such lineage only the CSV that reaches the most env steps is a run; the others are its past.
+
+    :param paths: ``hil_metrics.csv`` files
+    :return: Those superseded by a resumed run
+    """
+    first_rows: dict[pathlib.Path, tuple[dict[str, str], float]] = {}
+    for path in paths:
+        with open(path) as file:
+            rows = list(csv.DictReader(file))
+        if rows:
+            first_rows[path] = (rows[0], float(rows[-1]["env_steps"]))
+    lineages: dict[tuple, list[pathlib.Path]] = defaultdict(list)
+    for path, (first, _) in first_rows.items():
+        lineages[(path.parent.parent, tuple(sorted(first.items())))].append(path)
+    dropped = set()
+    for members in lineages.values():
+        furthest = max(members, key=lambda path: first_rows[path][1])
+        dropped.update(path for path in members if path != furthest)
+    return dropped
 
 
 def plot_run(run: dict[str, np.ndarray], title: str, output: pathlib.Path, window: int = 10) -> pathlib.Path:

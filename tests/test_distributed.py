@@ -177,3 +177,20 @@ def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
     assert same_rows(buffers["intervention"]["observations"]["observation"], sent[report["intervened"]])
     ray.kill(actor)
     ray.kill(restarted)
+
+
+def test_a_wrong_cluster_address_fails_fast_with_the_fix():
+    import socket
+    import time
+
+    from sb3_silri.distributed.launch import main
+
+    with socket.socket() as probe:  # a free loopback port nobody listens on
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    started = time.monotonic()
+    with pytest.raises(SystemExit, match=rf"no Ray head answers at 127\.0\.0\.1:{port} .*ray start --head --port {port}"):
+        main(["--env", "silri/FetchReach-v0", "--checkpoint-dir", "unused", "--address", f"127.0.0.1:{port}"])
+    assert time.monotonic() - started < 5
+    with pytest.raises(SystemExit, match="is not host:port"):
+        main(["--env", "silri/FetchReach-v0", "--checkpoint-dir", "unused", "--address", "my-server"])

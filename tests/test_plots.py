@@ -28,3 +28,21 @@ def test_per_run_and_comparison_figures(tmp_path, capsys):
     assert method_name(tmp_path / "runs" / "silri_2" / "hil_metrics.csv") == "silri"
     with pytest.raises(FileNotFoundError, match=r"no hil_metrics\.csv under"):
         main([str(tmp_path / "plots")])
+
+
+def test_a_resumed_run_supersedes_the_csv_it_continued_and_independent_runs_stay(tmp_path):
+    import csv
+
+    from sb3_silri.plots import find_runs
+
+    header = ["episode", "env_steps", "wall_clock_s", "autonomous_success"]
+
+    def write(folder: str, rows: list[list[float]]) -> None:
+        (tmp_path / "tb" / folder).mkdir(parents=True)
+        with open(tmp_path / "tb" / folder / "hil_metrics.csv", "w", newline="") as file:
+            csv.writer(file).writerows([header, *rows])
+
+    write("SiLRI_1", [[1, 50, 1.25, 0], [2, 100, 2.5, 0], [3, 150, 3.75, 1]])  # killed after episode 3
+    write("SiLRI_2", [[1, 50, 1.25, 0], [2, 100, 2.5, 0], [3, 160, 9.0, 1], [4, 210, 10.0, 1]])  # resumed at episode 2
+    write("SiLRI_3", [[1, 48, 1.1, 0], [2, 98, 2.2, 1]])  # another seed
+    assert sorted(path.parent.name for path in find_runs([tmp_path / "tb"])) == ["SiLRI_2", "SiLRI_3"]

@@ -122,13 +122,12 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     assert history[: len(checkpointed_history)] == checkpointed_history
     assert [row["episode"] for row in history] == list(range(1, len(history) + 1))
 
-    from stable_baselines3.common.save_util import load_from_pkl
-
-    online = load_from_pkl(tmp_path / "ckpt" / final["checkpoint"] / "replay_buffer.pkl")
+    with np.load(tmp_path / "ckpt" / final["checkpoint"] / "replay_buffer.npz", allow_pickle=False) as saved:
+        online_size = len(saved["actions"])
     with np.load(tmp_path / "ckpt" / final["checkpoint"] / "intervention_buffer.npz", allow_pickle=False) as saved:
         interventions_size = len(saved["actions"])
     # Every env step of the run is in D_R (1500 = nothing lost or stored twice across the kill) ...
-    assert online.size() == 1500
+    assert online_size == 1500
     # ... and D_I holds exactly the human steps of the completed episodes, plus those of the unfinished one.
     human_steps = sum(row["intervention_steps"] for row in history)
     # --checkpoint-dir keeps the config's callbacks: the 20 initial demonstrations are in D_I too (issue 14).
@@ -136,6 +135,13 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     assert demonstrations >= 20
     assert human_steps + demonstrations <= interventions_size <= human_steps + demonstrations + 50
     assert state["counters"]["n_critic_updates"] == 2 * state["counters"]["n_actor_updates"] > 0  # 2 critic steps each
+
+    # The killed run's CSV and the resumed one's sit side by side in tb/: the plots see one run, to the full budget.
+    from sb3_silri.plots import find_runs, read_run
+
+    assert len(list((tmp_path / "tb").rglob("hil_metrics.csv"))) == 2
+    (run,) = find_runs([tmp_path / "tb"])
+    assert read_run(run)["env_steps"][-1] > 1400
 
 
 def test_checkpoint_dir_adds_to_the_configured_callbacks():

@@ -34,6 +34,31 @@ def parse_value(text: str) -> Any:
         return text
 
 
+def check_reachable(address: str, timeout_s: float) -> None:
+    """
+    Fail fast on a cluster address nobody answers at: ``ray.init`` keeps retrying a wrong ``host:port``.
+
+    :param address: ``--address`` as given: ``auto`` and ``ray://`` client addresses are left to Ray
+    :param timeout_s: How long a TCP connection to the head's port may take
+    :raises SystemExit: Naming the address and the fix, when nothing accepts the connection in time
+    """
+    import socket
+
+    if address == "auto" or "://" in address:
+        return
+    host, _, port = address.rpartition(":")
+    if not host or not port.isdigit():
+        raise SystemExit(f"--address {address!r} is not host:port (the head's GCS port, 6379 by default) or auto")
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout_s):
+            pass
+    except OSError as error:
+        raise SystemExit(
+            f"no Ray head answers at {address} within {timeout_s:g} s ({error.strerror or error}): start it there with "
+            f"`ray start --head --port {port}`, or fix --address"
+        ) from None
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--algo", default="silri")
@@ -46,12 +71,15 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--resume", action="store_true", help="start the learner from its latest checkpoint")
     parser.add_argument("--steps", type=int, default=None, help="env steps to run (default: the config's n_timesteps)")
     parser.add_argument("--address", default=None, help="Ray cluster address; none starts a private local instance")
+    parser.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to reach --address before giving up")
     parser.add_argument("--learner-name", default="learner")
     parser.add_argument("--learner-gpus", type=float, default=0)
     parser.add_argument("--actor-id", default="actor-0")
     parser.add_argument("--control-hz", type=float, default=10.0)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
+    if args.address is not None:
+        check_reachable(args.address, args.connect_timeout)
 
     import gymnasium as gym
     import ray
