@@ -41,6 +41,8 @@ ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
 #: (rl_zoo3's algorithm, our config). "tqc" is rl-zoo's published TQC + HER; "tqc_small" the same algorithm at the
 #: HIL methods' size (networks, batch, one update per env step), which these CPUs can run at the grid's budget.
 REFERENCE_CONFIGS = {"tqc": ("tqc", "tqc_her"), "tqc_small": ("tqc", "tqc_her_small")}
+#: The per-episode metrics callback of the configs, which ``--checkpoint-dir``'s callback replaces (it subclasses it).
+METRICS_CALLBACK = "sb3_silri.common.callbacks.HILMetricsCallback"
 COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy", "record_video": "rl_zoo3.record_video"}
 
 
@@ -213,7 +215,13 @@ def config_callbacks(conf_file: str | None, env_id: str) -> list[Any]:
     if conf_file is None or not os.path.exists(conf_file) or not conf_file.endswith((".yml", ".yaml")):
         return []
     with open(conf_file) as file:
-        entry = (yaml.safe_load(file) or {}).get(env_id) or {}
+        config = yaml.safe_load(file) or {}
+    entry = config.get(env_id) or {}
+    if env_id in config and "n_timesteps" not in entry:
+        # rl_zoo3 needs the key even when -n gives the budget, and would stop with a bare KeyError.
+        raise SystemExit(
+            f"sb3-silri-zoo: {conf_file}'s entry {env_id} has no n_timesteps: add e.g. `n_timesteps: !!float 2e4`"
+        )
     callbacks = entry.get("callback") or []
     return list(callbacks) if isinstance(callbacks, list) else [callbacks]
 
@@ -240,17 +248,19 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
         os.remove(probe)
     except OSError as error:
         raise SystemExit(f"sb3-silri-zoo: --checkpoint-dir {checkpoint_dir} is not writable ({error.strerror})") from None
-    callback = {
-        "sb3_silri.common.callbacks.HILCheckpointCallback": {
-            "checkpoint_dir": checkpoint_dir,
-            "save_freq": save_freq,
-            "resume": resume,
-            "verbose": 1,
-        }
-    }
+    checkpoint_kwargs: dict[str, Any] = {"checkpoint_dir": checkpoint_dir, "save_freq": save_freq, "resume": resume}
     # rl_zoo3's -params replaces the config's callback list: keep the configured callbacks (the initial
-    # demonstrations, the HIL metrics) and add the checkpointing to them.
-    entry = f"callback:{[*(configured_callbacks or []), callback]!r}"
+    # demonstrations, ...) and add the checkpointing. The checkpoint callback is itself the HIL metrics callback:
+    # it takes the configured one's place and arguments, or two would write every episode into the same CSV.
+    kept = []
+    for configured in configured_callbacks or []:
+        name = configured if isinstance(configured, str) else next(iter(configured), None)
+        if name == METRICS_CALLBACK:
+            checkpoint_kwargs.update({} if isinstance(configured, str) else configured[name] or {})
+        else:
+            kept.append(configured)
+    callback = {"sb3_silri.common.callbacks.HILCheckpointCallback": {**checkpoint_kwargs, "verbose": 1}}
+    entry = f"callback:{[*kept, callback]!r}"
     for flag in ("-params", "--hyperparams"):
         if flag in argv:
             argv.insert(argv.index(flag) + 1, entry)
@@ -334,7 +344,7 @@ def main(argv: list[str] | None = None) -> None:
         print(usage)
         raise SystemExit(0)
     if not argv or argv[0] not in COMMANDS:
-        print(usage)
+        print(usage, file=sys.stderr)
         raise SystemExit(2)
     command, rest = argv[0], argv[1:]
     show_traceback = _pop_option(rest, "--traceback", has_value=False) is not None

@@ -139,7 +139,11 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     # The killed run's CSV and the resumed one's sit side by side in tb/: the plots see one run, to the full budget.
     from sb3_silri.plots import find_runs, read_run
 
-    assert len(list((tmp_path / "tb").rglob("hil_metrics.csv"))) == 2
+    csvs = list((tmp_path / "tb").rglob("hil_metrics.csv"))
+    assert len(csvs) == 2
+    for path in csvs:  # one writer per run: every episode once
+        episodes = read_run(path)["episode"]
+        assert list(episodes) == list(range(1, len(episodes) + 1)), path
     (run,) = find_runs([tmp_path / "tb"])
     assert read_run(run)["env_steps"][-1] > 1400
 
@@ -151,9 +155,9 @@ def test_checkpoint_dir_adds_to_the_configured_callbacks():
     entry = argv[argv.index("-params") + 1]
     assert entry.startswith("callback:")
     callbacks = eval(entry.split(":", 1)[1])
-    assert callbacks[0] == "sb3_silri.common.callbacks.HILMetricsCallback"
-    assert callbacks[1] == {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}}
-    assert "sb3_silri.common.callbacks.HILCheckpointCallback" in callbacks[2]
+    assert callbacks[0] == {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}}
+    # The checkpoint callback writes the HIL metrics itself: the configured metrics callback would write them twice.
+    assert len(callbacks) == 2 and "sb3_silri.common.callbacks.HILCheckpointCallback" in callbacks[1]
 
 
 @pytest.mark.parametrize("algo", ["silri", "hg_dagger"])

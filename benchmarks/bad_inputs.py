@@ -1,0 +1,328 @@
+"""What a user sees for each bad input or fault: every case is run for real and its message recorded.
+
+    python benchmarks/bad_inputs.py                       # writes docs/bad_inputs.md
+    python benchmarks/bad_inputs.py --only cli            # one area
+
+Each case builds the bad input against the real code (API, YAML, files, wrappers, robots' action checks, the
+actor-learner launcher, the CLI in a subprocess) and records the exception type and its first line, or the warning.
+A case is "handled" when it raises (or warns, where training may go on) with a one-line message; "silent" when
+nothing was said; "traceback" when the CLI printed a stack trace. The table is the output, not a claim.
+"""
+
+# One case per line reads as the table it produces: long lines on purpose.
+# ruff: noqa: E501
+
+import argparse
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+import silri_envs  # noqa: F401  (registers the silri/ ids)
+from sb3_silri import HILSERL, SiLRI
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class Case:
+    area: str
+    what: str
+    run: Callable[[], object]
+    expect_warning: bool = False
+
+
+def _pendulum() -> gym.Env:
+    return gym.make("Pendulum-v1", max_episode_steps=20)
+
+
+def _model(**kwargs) -> SiLRI:
+    return SiLRI("MlpPolicy", _pendulum(), learning_starts=10, seed=0, **kwargs)
+
+
+class _Reporter(gym.Wrapper):
+    """Reports a takeover with the given info on every step (the env side of the info contract)."""
+
+    def __init__(self, env: gym.Env, extra: dict | Callable[[np.ndarray], dict]):
+        super().__init__(env)
+        self.extra = extra
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        extra = self.extra(action) if callable(self.extra) else self.extra
+        return obs, reward, terminated, truncated, {**info, **extra}
+
+
+class _Poison(gym.Wrapper):
+    """Every 10th observation (or the reward) holds a NaN, as a broken sensor would deliver."""
+
+    def __init__(self, env: gym.Env, target: str):
+        super().__init__(env)
+        self.target, self.count = target, 0
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self.count += 1
+        if self.count % 10 == 0:
+            if self.target == "obs":
+                obs = np.full_like(obs, np.nan)
+            else:
+                reward = float("nan")
+        return obs, reward, terminated, truncated, info
+
+
+def _episode(obs_dim: int = 3, act_dim: int = 1, steps: int = 5, **override) -> dict:
+    episode = dict(
+        observations=np.zeros((steps + 1, obs_dim), np.float32),
+        actions=np.zeros((steps, act_dim), np.float32),
+        rewards=np.zeros(steps, np.float32),
+        terminations=np.zeros(steps, bool),
+    )
+    episode.update(override)
+    return episode
+
+
+def _copilot_env(action: object) -> gym.Env:
+    from silri_envs.copilots.base import Copilot
+    from silri_envs.wrappers import InterventionWrapper
+
+    class Fixed(Copilot):
+        def act(self, observation, policy_action):
+            return action
+
+    return InterventionWrapper(gym.make("silri/FetchReach-v0", copilot_profile=None), Fixed())
+
+
+def _step_copilot(action: object) -> None:
+    env = _copilot_env(action)
+    env.reset(seed=0)
+    env.step(np.zeros(4, np.float32))
+
+
+def _zoo(*arguments: str, cwd: str | None = None) -> str:
+    completed = subprocess.run(
+        [sys.executable, "-m", "sb3_silri.zoo", *arguments], capture_output=True, text=True, cwd=cwd or tempfile.mkdtemp(),
+        timeout=600, env={**os.environ, "MUJOCO_GL": "egl"},
+    )  # fmt: skip
+    return _cli_result(completed)
+
+
+def _cli_result(completed: subprocess.CompletedProcess) -> str:
+    lines = [line for line in (completed.stderr + completed.stdout).splitlines() if line.strip()]
+    if "Traceback (most recent call last)" in completed.stderr:
+        raise _Traceback(lines[-1] if lines else "")
+    if completed.returncode == 0:
+        return "exit 0"
+    # The last line on stderr is what the user reads last (usage text ends with its last option).
+    message = next((line for line in reversed(completed.stderr.splitlines()) if line.strip()), "")
+    raise _CliError(f"exit {completed.returncode}: {message.strip()}")
+
+
+class _Traceback(Exception):
+    pass
+
+
+class _CliError(Exception):
+    pass
+
+
+def _distributed(*arguments: str) -> str:
+    completed = subprocess.run(
+        [sys.executable, "-m", "sb3_silri.distributed.launch", *arguments], capture_output=True, text=True, timeout=120,
+        cwd=tempfile.mkdtemp(), env={**os.environ, "MUJOCO_GL": "egl"},
+    )  # fmt: skip
+    return _cli_result(completed)
+
+
+def _write(path: pathlib.Path, text: str) -> str:
+    path.write_text(text)
+    return str(path)
+
+
+def _saved_buffer(env_id: str) -> str:
+    model = SiLRI("MultiInputPolicy" if env_id.startswith("silri/") else "MlpPolicy", gym.make(env_id), seed=0)
+    path = pathlib.Path(tempfile.mkdtemp()) / "d_i.npz"
+    model.save_intervention_buffer(path)
+    return str(path)
+
+
+def _pickle_file() -> str:
+    import pickle
+
+    path = pathlib.Path(tempfile.mkdtemp()) / "d_i.pkl"
+    path.write_bytes(pickle.dumps({"not": "a buffer"}))
+    return str(path)
+
+
+def _checkpoint_without_normaliser() -> None:
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    folder = tempfile.mkdtemp()
+
+    def make():
+        return VecNormalize(DummyVecEnv([_pendulum]), norm_reward=False)
+
+    SiLRI("MlpPolicy", make(), learning_starts=5, seed=0).learn(20, callback=HILCheckpointCallback(folder, save_freq=20))
+    next(pathlib.Path(folder).glob("step_*")).joinpath("vecnormalize.pkl").unlink()
+    SiLRI("MlpPolicy", make(), learning_starts=5, seed=1).learn(
+        25, callback=HILCheckpointCallback(folder, save_freq=1000, resume=True)
+    )
+
+
+def _outside_time_limit() -> None:
+    env = gym.make("silri/FetchReach-v0", copilot_profile="unskilled", gating="sop", max_episode_steps=3)
+    env.reset(seed=0)
+    for _ in range(3):
+        env.step(np.zeros(4, np.float32))
+    env.reset(seed=1)
+
+
+def _franka_action(action: object) -> None:
+    from silri_envs.actions import checked_action
+
+    checked_action(action, gym.spaces.Box(-1.0, 1.0, (7,), np.float32), "the policy (FrankaEnv.step)")
+
+
+def cases(yaml_dir: pathlib.Path) -> list[Case]:
+    from silri_envs.tasks import make_task
+
+    entry = "silri/FetchReach-v0:\n  policy: MultiInputPolicy\n  n_timesteps: 10\n"
+    bad_yaml = _write(yaml_dir / "bad.yml", entry + "  kappa: lots\n")
+    typo_yaml = _write(yaml_dir / "typo.yml", entry + "  constraint_relaxaton: 0.2\n")
+    no_budget_yaml = _write(yaml_dir / "no_budget.yml", "silri/FetchReach-v0:\n  policy: MultiInputPolicy\n")
+    return [
+        # ---------------------------------------------------------------- API: constructor arguments
+        Case("API", "`kappa='lots'`", lambda: _model(kappa="lots")),
+        Case("API", "`kappa=-1`", lambda: _model(kappa=-1.0)),
+        Case("API", "`constraint_distance='cubic'`", lambda: _model(constraint_distance="cubic")),
+        Case("API", "`target_update='sometimes'`", lambda: _model(target_update="sometimes")),
+        Case("API", "`max_grad_norm=-1`", lambda: _model(max_grad_norm=-1.0)),
+        Case("API", "`gamma=1.5`", lambda: _model(gamma=1.5)),
+        Case("API", "`policy_kwargs=dict(lagrange_output_init='ones')`", lambda: _model(policy_kwargs=dict(lagrange_output_init="ones"))),
+        Case("API", "`gripper_commands=(1,)`", lambda: SiLRI("MultiInputPolicy", gym.make("FetchReach-v4"), policy_kwargs=dict(discrete_gripper=True, gripper_commands=(1.0,)))),
+        Case("API", "`discrete_gripper=True` on a 1-D action", lambda: _model(policy_kwargs=dict(discrete_gripper=True))),
+        Case("API", "`share_features_extractor=True`", lambda: _model(policy_kwargs=dict(share_features_extractor=True))),
+        Case("API", "HIL-SERL `max_grad_norm=0`", lambda: HILSERL("MlpPolicy", _pendulum(), max_grad_norm=0.0)),
+        # ---------------------------------------------------------------- API: demonstrations and buffers
+        Case("API", "`add_demonstrations([])`", lambda: _model().add_demonstrations([])),
+        Case("API", "demonstration with 2-D actions for a 1-D env", lambda: _model().add_demonstrations([_episode(act_dim=2)])),
+        Case("API", "demonstration with a NaN observation", lambda: _model().add_demonstrations([_episode(observations=np.full((6, 3), np.nan, np.float32))])),
+        Case("API", "demonstration actions outside the action space", lambda: _model().add_demonstrations([_episode(actions=np.full((5, 1), 9.0, np.float32))])),
+        Case("API", "demonstration with T observations instead of T + 1", lambda: _model().add_demonstrations([_episode(observations=np.zeros((5, 3), np.float32))])),
+        Case("files", "`load_intervention_buffer('d_i.pkl')`", lambda: _model().load_intervention_buffer(_pickle_file())),
+        Case("files", "`load_intervention_buffer` of another env's D_I", lambda: _model().load_intervention_buffer(_saved_buffer("silri/FetchReach-v0"))),
+        Case("files", "`load_intervention_buffer` of a file that is not one", lambda: _model().load_intervention_buffer(_write(yaml_dir / "x.npz", "junk"))),
+        Case("files", "`--resume` with `vecnormalize.pkl` missing", _checkpoint_without_normaliser),
+        Case("files", "`HILCheckpointCallback(save_freq=0)`", lambda: __import__("sb3_silri.common.callbacks", fromlist=["x"]).HILCheckpointCallback("x", save_freq=0)),
+        # ---------------------------------------------------------------- the info contract during learn()
+        Case("API", "takeover flag without the executed action", lambda: SiLRI("MlpPolicy", _Reporter(_pendulum(), {"intervened": True}), seed=0).learn(5)),
+        Case("API", "takeover action of the wrong shape", lambda: SiLRI("MlpPolicy", _Reporter(_pendulum(), {"is_intervention": True, "teleop_action": [0.1, 0.2]}), seed=0).learn(5)),
+        Case("API", "takeover action NaN", lambda: SiLRI("MlpPolicy", _Reporter(_pendulum(), {"is_intervention": True, "teleop_action": [np.nan]}), seed=0).learn(5)),
+        Case("API", "takeover under unknown keys", lambda: SiLRI("MlpPolicy", _Reporter(_pendulum(), lambda a: {"human_override": True, "override_action": a}), seed=0).learn(5), True),
+        Case("API", "no takeover in 1,000 steps with `expect_interventions=True`", lambda: SiLRI("MlpPolicy", _pendulum(), learning_starts=2000, expect_interventions=True, seed=0).learn(1000), True),
+        Case("API", "a NaN in every 10th observation", lambda: SiLRI("MlpPolicy", _Poison(_pendulum(), "obs"), learning_starts=5, seed=0).learn(30)),
+        Case("API", "a NaN reward", lambda: SiLRI("MlpPolicy", _Poison(_pendulum(), "reward"), learning_starts=5, seed=0).learn(30)),
+        # ---------------------------------------------------------------- wrappers and tasks
+        Case("wrappers", "`make_task('FetchSlide')`", lambda: make_task("FetchSlide")),
+        Case("wrappers", "`observation_mode='depth'`", lambda: make_task("FetchReach", observation_mode="depth")),
+        Case("wrappers", "`reward_mode='dense'`", lambda: make_task("FetchReach", reward_mode="dense")),
+        Case("wrappers", "`reward_mode='classifier'` without a classifier", lambda: make_task("FetchReach", reward_mode="classifier")),
+        Case("wrappers", "`object_range=0.05`", lambda: make_task("FetchPush", object_range=0.05)),
+        Case("wrappers", "`copilot_profile='expert'`", lambda: make_task("FetchReach", copilot_profile="expert")),
+        Case("wrappers", "`gating='sometimes'`", lambda: make_task("FetchReach", gating="sometimes")),
+        Case("wrappers", "workspace box with low above high", lambda: make_task("FetchReach", workspace=((1.5, 0.4, 0.4), (1.0, 1.1, 0.9)))),
+        Case("wrappers", "the copilot returns NaN", lambda: _step_copilot(np.full(4, np.nan))),
+        Case("wrappers", "the copilot returns a scalar", lambda: _step_copilot(0.5)),
+        Case("wrappers", "the policy sends a 3-D action to a 4-D env", lambda: _copilot_env(None).step(np.zeros(3)) if _copilot_env(None).reset(seed=0) else None),
+        Case("wrappers", "`gym.make(id, max_episode_steps=3)` (time limit outside the copilot's wrapper)", _outside_time_limit, True),
+        Case("wrappers", "`GymHilSuccess` on a non-gym-hil env", lambda: __import__("silri_envs.gym_hil_tasks", fromlist=["x"]).GymHilSuccess(_pendulum())),
+        Case("robots", "NaN action to the Franka (the check every arm backend runs)", lambda: _franka_action([np.nan] * 7)),
+        Case("robots", "6-D action to the 7-D Franka", lambda: _franka_action([0.0] * 6)),
+        # ---------------------------------------------------------------- YAML and CLI
+        Case("YAML", "`kappa: lots` in a zoo config", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "-conf", bad_yaml)),
+        Case("YAML", "misspelt key `constraint_relaxaton`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "-conf", typo_yaml)),
+        Case("YAML", "an entry without `n_timesteps`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "-conf", no_budget_yaml)),
+        Case("CLI", "`sb3-silri-zoo` with no command", lambda: _zoo()),
+        Case("CLI", "`--env silri/FetchRech-v0` (typo)", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchRech-v0", "-n", "10")),
+        Case("CLI", "`--checkpoint-dir` that cannot be written", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "--checkpoint-dir", "/proc/nope")),
+        Case("CLI", "`--checkpoint-freq 0`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "--checkpoint-dir", "ck", "--checkpoint-freq", "0")),
+        Case("CLI", "`--resume` without `--checkpoint-dir`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "--resume")),
+        Case("split", "`sb3-silri-distributed --address` nobody answers at", lambda: _distributed("--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--address", "127.0.0.1:9")),
+        Case("split", "`--address my-server` (no port)", lambda: _distributed("--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--address", "my-server")),
+        Case("split", "`--algo silri_typo`", lambda: _distributed("--algo", "silri_typo", "--env", "silri/FetchReach-v0", "--checkpoint-dir", "c")),
+    ]  # fmt: skip
+
+
+def outcome(case: Case) -> tuple[str, str, float]:
+    """:return: (verdict, what the user sees, seconds)"""
+    started = time.perf_counter()
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            case.run()
+        except _Traceback as error:
+            return "traceback", str(error), time.perf_counter() - started
+        except _CliError as error:
+            return "handled", str(error), time.perf_counter() - started
+        except (Exception, SystemExit) as error:
+            message = str(error).strip().splitlines()[0] if str(error).strip() else ""
+            verdict = "handled" if message and "\n" not in str(error).strip() else "handled (multi-line)"
+            if not message:
+                verdict = "no message"
+            return verdict, f"{type(error).__name__}: {message}", time.perf_counter() - started
+    # Gymnasium's own notes (precision casts, ...) start with its "WARN:" tag; ours do not.
+    ours = [w for w in caught if issubclass(w.category, UserWarning) and "WARN:" not in str(w.message)]
+    if ours:
+        return (
+            ("handled" if case.expect_warning else "warning"),
+            f"UserWarning: {str(ours[0].message).splitlines()[0]}",
+            time.perf_counter() - started,
+        )
+    return "silent", "", time.perf_counter() - started
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--only", default=None, help="run one area: API, files, wrappers, robots, YAML, CLI, split")
+    parser.add_argument("--output", type=pathlib.Path, default=ROOT / "docs" / "bad_inputs.md")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as folder:
+        selected = [
+            case for case in cases(pathlib.Path(folder)) if args.only is None or case.area.lower() == args.only.lower()
+        ]
+        rows = []
+        for index, case in enumerate(selected, 1):
+            verdict, message, seconds = outcome(case)
+            print(f"{index:2d} [{verdict}] {case.area}: {case.what} -> {message[:160]} ({seconds:.1f} s)", flush=True)
+            rows.append((case, verdict, message))
+    counts = {verdict: sum(1 for _, v, _ in rows if v == verdict) for verdict in sorted({v for _, v, _ in rows})}
+    lines = [
+        "# Bad inputs and faults: what a user sees",
+        "",
+        "Generated by `python benchmarks/bad_inputs.py` (every case run for real against this commit's code; the CLI",
+        "cases in subprocesses). A message is the exception's (or warning's) first line, as the user reads it; the",
+        "CLI prints that one line (`--traceback` shows the trace). " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".",
+        "",
+        "| # | area | input or fault | outcome | message |",
+        "|---|---|---|---|---|",
+    ]
+    for index, (case, verdict, message) in enumerate(rows, 1):
+        lines.append(f"| {index} | {case.area} | {case.what} | {verdict} | {message.replace('|', '/')} |")
+    if args.only is None:
+        args.output.write_text("\n".join(lines) + "\n")
+        print(f"wrote {args.output}: {counts}")
+
+
+if __name__ == "__main__":
+    main()
