@@ -36,6 +36,7 @@ METHODS = (
     "silri_no_bc",
     "silri_no_rl",
     "silri_constant_lambda",
+    "silri_standardized",
     "tqc",
     "tqc_small",
 )

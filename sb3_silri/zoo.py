@@ -33,6 +33,7 @@ ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
     "silri_no_bc": SiLRI,
     "silri_no_rl": SiLRI,
     "silri_constant_lambda": SiLRI,
+    "silri_standardized": SiLRI,
     "hg_dagger": HGDAgger,
     "hil_serl": HILSERL,
     "conrft": ConRFT,

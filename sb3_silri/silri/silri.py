@@ -36,22 +36,30 @@ SelfSiLRI = TypeVar("SelfSiLRI", bound="SiLRI")
 
 #: The distance between π(s) and μβ(s) in the constraint: "squared" ‖π − μβ‖², as the paper prints Eq. (3), (10) and
 #: (11), or "norm" ‖π − μβ‖, as the authors' released code computes it in the actor and the λ loss.
-CONSTRAINT_DISTANCES = ("squared", "norm")
+CONSTRAINT_DISTANCES = ("squared", "norm", "standardized")
 #: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
 #: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
 TARGET_UPDATES = ("learner_step", "critic_step")
 
 
-def constraint_distance(actions: th.Tensor, behavior_mean: th.Tensor, kind: str = "squared") -> th.Tensor:
+def constraint_distance(
+    actions: th.Tensor, behavior_mean: th.Tensor, kind: str = "squared", behavior_std: th.Tensor | None = None
+) -> th.Tensor:
     """
-    The distance of the constraint of Eq. (3), ``‖π(s) − μβ(s)‖²`` (``kind="squared"``, the paper's) or
-    ``‖π(s) − μβ(s)‖`` (``kind="norm"``, the authors' released code).
+    The distance of the constraint of Eq. (3): ``‖π(s) − μβ(s)‖²`` (``kind="squared"``, the paper's),
+    ``‖π(s) − μβ(s)‖`` (``kind="norm"``, the authors' released code), or ``Σ_i ((π_i(s) − μβ_i(s)) / σβ_i(s))²``
+    (``kind="standardized"``, this package's scale-free variant, issue 15: the distance in β's own units).
 
     :param actions: π(s) over the continuous action dimensions, shape (batch, n)
     :param behavior_mean: μβ(s), shape (batch, n)
     :param kind: One of :data:`CONSTRAINT_DISTANCES`
+    :param behavior_std: σβ(s), shape (batch, n); needed by ``"standardized"`` only
     :return: The distance per state, shape (batch, 1)
     """
+    if kind == "standardized":
+        if behavior_std is None:
+            raise ValueError("the standardized constraint distance needs β's standard deviation (behavior_std)")
+        return (((actions - behavior_mean) / behavior_std) ** 2).sum(dim=1, keepdim=True)
     squared = ((actions - behavior_mean) ** 2).sum(dim=1, keepdim=True)
     if kind == "squared":
         return squared
@@ -59,6 +67,42 @@ def constraint_distance(actions: th.Tensor, behavior_mean: th.Tensor, kind: str 
         # sqrt's gradient is infinite at 0; where π = μβ exactly, the subgradient 0 is the norm's own.
         return th.where(squared > 0, squared.clamp_min(1e-12).sqrt(), th.zeros_like(squared))
     raise ValueError(f"constraint distance must be one of {CONSTRAINT_DISTANCES}, got {kind!r}")
+
+
+def chi2_quantile(dof: int, quantile: float) -> float:
+    """
+    :param dof: Degrees of freedom k (the continuous action dimensions)
+    :param quantile: q in (0, 1)
+    :return: The q-quantile of the χ² distribution with k degrees of freedom (bisection on its CDF, the regularised
+        lower incomplete gamma function P(k/2, x/2); exact to 1e-10)
+    """
+    low, high = 0.0, max(1.0, 10.0 * dof + 100.0)
+    half = th.tensor(dof / 2.0, dtype=th.float64)
+    for _ in range(200):
+        middle = (low + high) / 2.0
+        if th.special.gammainc(half, th.tensor(middle / 2.0, dtype=th.float64)).item() < quantile:
+            low = middle
+        else:
+            high = middle
+    return (low + high) / 2.0
+
+
+def standardized_lagrange_loss(lagrange: th.Tensor, standardized_distance: th.Tensor, bound: float) -> th.Tensor:
+    """
+    Eq. (11) with the scale-free constraint (issue 15): ``mean_s[−λ(s)·(Σ_i ((π_i − μβ_i)/σβ_i)² − χ²_k(q))]``.
+
+    If π(s) were a draw from β(·|s), the standardized distance would be χ²-distributed with k degrees of freedom,
+    so the constraint holds exactly where π(s) lies inside β's q-region: a consistent human (small σβ) means a
+    tight constraint, an inconsistent one a loose constraint, in every dimension separately, with no κ and no c
+    to tune against the action scale. The paper's tolerance κ·σ̄β + c compares a standard deviation with a
+    (squared) distance instead, and binds only about one action unit away from μβ.
+
+    :param lagrange: λ(s), shape (batch, 1)
+    :param standardized_distance: ``constraint_distance(..., kind="standardized")``, shape (batch, 1)
+    :param bound: χ²_k(q), see :func:`chi2_quantile`
+    :return: The scalar loss
+    """
+    return (-lagrange * (standardized_distance - bound).detach()).mean()
 
 
 def td_loss(
@@ -96,6 +140,7 @@ def actor_loss(
     lagrange: th.Tensor,
     rl_term: bool = True,
     distance_kind: str = "squared",
+    behavior_std: th.Tensor | None = None,
 ) -> th.Tensor:
     """
     Actor loss, Eq. (10) (``eqn:actor_loss``):
@@ -111,10 +156,12 @@ def actor_loss(
     :param lagrange: λ(s) ≥ 0, shape (batch, 1)
     :param rl_term: Whether the Q term takes part
     :param distance_kind: One of :data:`CONSTRAINT_DISTANCES`
+    :param behavior_std: σβ(s), shape (batch, n), for ``distance_kind="standardized"``
     :return: The scalar loss
     """
     lagrange = lagrange.detach()
-    distance = constraint_distance(actions, behavior_mean.detach(), distance_kind)
+    std = None if behavior_std is None else behavior_std.detach()
+    distance = constraint_distance(actions, behavior_mean.detach(), distance_kind, std)
     if not rl_term:
         return distance.mean()
     return ((-q_values + lagrange * distance) / (lagrange + 1.0)).mean()
@@ -221,7 +268,10 @@ class SiLRI(InterventionMixin, TD3):
     :param behavior_batch_size: Minibatch size of D_I for each β (and gripper-head and actor pre-training) step
         (the paper does not say, the released code uses 256)
     :param constraint_distance: The distance in Eq. (10) and (11), one of :data:`CONSTRAINT_DISTANCES`:
-        ``"squared"`` ‖π − μβ‖² as the paper prints it, ``"norm"`` ‖π − μβ‖ as the released code computes it
+        ``"squared"`` ‖π − μβ‖² as the paper prints it, ``"norm"`` ‖π − μβ‖ as the released code computes it, or
+        ``"standardized"`` Σ((π − μβ)/σβ)² against the χ² bound of ``constraint_quantile`` instead of κ·σ̄β + c
+        (this package's scale-free variant, :func:`standardized_lagrange_loss`; κ and c are then unused)
+    :param constraint_quantile: q of the standardized constraint: it holds where π(s) lies inside β's q-region
     :param fixed_lambda: When set, λ(s) is this constant and the Lagrange network is not trained
         (the paper's "constant λ" ablation)
     :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
@@ -286,6 +336,7 @@ class SiLRI(InterventionMixin, TD3):
         max_grad_norm: float | None = 40.0,
         behavior_batch_size: int = 256,
         constraint_distance: str = "norm",
+        constraint_quantile: float = 0.9,
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
@@ -320,6 +371,8 @@ class SiLRI(InterventionMixin, TD3):
             raise ValueError(f"constraint_distance must be one of {CONSTRAINT_DISTANCES}, got {constraint_distance!r}")
         if actor_pretrain_steps < 0:
             raise ValueError(f"actor_pretrain_steps must be >= 0, got {actor_pretrain_steps}")
+        if not 0.0 < constraint_quantile < 1.0:
+            raise ValueError(f"constraint_quantile must be a probability strictly between 0 and 1, got {constraint_quantile}")
         validate_max_grad_norm(max_grad_norm)
         validate_discount(gamma)
         super().__init__(
@@ -363,6 +416,7 @@ class SiLRI(InterventionMixin, TD3):
         self.max_grad_norm = max_grad_norm
         self.behavior_batch_size = behavior_batch_size
         self.constraint_distance = constraint_distance
+        self.constraint_quantile = constraint_quantile
         self.fixed_lambda = fixed_lambda
         self.demonstrations = demonstrations
         self.intervention_info_keys = validate_info_keys(intervention_info_keys)
@@ -536,13 +590,20 @@ class SiLRI(InterventionMixin, TD3):
                 lagrange = th.full_like(behavior_mean[:, :1], float(self.fixed_lambda))
         return behavior_mean, behavior_std, lagrange
 
-    def _actor_step(self, obs: Any, behavior_mean: th.Tensor | None, lagrange: th.Tensor | None) -> dict[str, float]:
+    def _actor_step(
+        self,
+        obs: Any,
+        behavior_mean: th.Tensor | None,
+        lagrange: th.Tensor | None,
+        behavior_std: th.Tensor | None = None,
+    ) -> dict[str, float]:
         """
         One actor update (Eq. 10). Without imitation targets (β not fitted yet, or D_I empty) it is TD3's −Q.
 
         :param obs: Observations of the learner batch
         :param behavior_mean: μβ(s), or None
         :param lagrange: λ(s), or None
+        :param behavior_std: σβ(s), used by the standardized constraint only
         :return: Statistics to log
         """
         n_continuous = self.policy.n_continuous_actions
@@ -551,13 +612,34 @@ class SiLRI(InterventionMixin, TD3):
         q_values = th.min(th.cat(self.critic(obs, q_input), dim=1), dim=1, keepdim=True).values
         if behavior_mean is None or lagrange is None:
             behavior_mean = policy_actions[:, :n_continuous].detach()
+            behavior_std = th.ones_like(behavior_mean)
             lagrange = th.zeros_like(q_values)
         loss = actor_loss(
-            q_values, policy_actions[:, :n_continuous], behavior_mean, lagrange, self.rl_term, self.constraint_distance
+            q_values,
+            policy_actions[:, :n_continuous],
+            behavior_mean,
+            lagrange,
+            self.rl_term,
+            self.constraint_distance,
+            behavior_std,
         )
         self._optimize(loss, self.actor.optimizer)
         self.n_actor_updates += 1
         return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
+
+    @property
+    def _chi2_bound(self) -> float:
+        """χ²_k(q) of the standardized constraint, k the continuous action dims (computed once)."""
+        key = (self.policy.n_continuous_actions, self.constraint_quantile)
+        if getattr(self, "_chi2_cache", (None, None))[0] != key:
+            self._chi2_cache = (key, chi2_quantile(*key))
+        return self._chi2_cache[1]
+
+    def _constraint_tolerance(self, behavior_std_mean: th.Tensor) -> th.Tensor | float:
+        """:return: What the constraint distance may reach: χ²_k(q) (standardized) or κ·σ̄β(s) + c (Eq. 11)"""
+        if self.constraint_distance == "standardized":
+            return self._chi2_bound
+        return self.kappa_value * behavior_std_mean + self.constraint_relaxation
 
     def _lagrange_step(self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> dict[str, float]:
         """
@@ -571,9 +653,9 @@ class SiLRI(InterventionMixin, TD3):
         """
         with th.no_grad():
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
-            distance = constraint_distance(actions, behavior_mean, self.constraint_distance)
+            distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
             std_mean = behavior_std.mean(dim=1, keepdim=True)
-            slack = distance - self.kappa_value * std_mean - self.constraint_relaxation
+            slack = distance - self._constraint_tolerance(std_mean)
         stats = {
             "behavior_std_mean": std_mean.mean().item(),
             "bc_distance": distance.mean().item(),
@@ -581,7 +663,10 @@ class SiLRI(InterventionMixin, TD3):
         }
         if self.fixed_lambda is None:
             lagrange = self.lagrange(obs)
-            loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
+            if self.constraint_distance == "standardized":
+                loss = standardized_lagrange_loss(lagrange, distance, self._chi2_bound)
+            else:
+                loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
             self._optimize(loss, self.lagrange.optimizer)
             stats["lagrange_loss"] = loss.item()
         return stats
@@ -606,7 +691,7 @@ class SiLRI(InterventionMixin, TD3):
                 behavior_mean, behavior_std, lagrange = self._imitation_targets(data.observations)
                 stats["lambda_mean"].append(lagrange.mean().item())
                 stats["lambda_max"].append(lagrange.max().item())
-                step_stats = self._actor_step(data.observations, behavior_mean, lagrange)
+                step_stats = self._actor_step(data.observations, behavior_mean, lagrange, behavior_std)
                 step_stats.update(self._lagrange_step(data.observations, behavior_mean, behavior_std))
             elif self.rl_term:
                 step_stats = self._actor_step(data.observations, None, None)
