@@ -122,8 +122,9 @@ def _cli_result(completed: subprocess.CompletedProcess) -> str:
         raise _Traceback(lines[-1] if lines else "")
     if completed.returncode == 0:
         return "exit 0"
-    # The last line on stderr is what the user reads last (usage text ends with its last option).
-    message = next((line for line in reversed(completed.stderr.splitlines()) if line.strip()), "")
+    # The last line on stderr is the error; a usage text is shown by its first line.
+    lines = [line for line in completed.stderr.splitlines() if line.strip()]
+    message = lines[0] if lines and lines[0].startswith("usage:") else (lines[-1] if lines else "")
     raise _CliError(f"exit {completed.returncode}: {message.strip()}")
 
 
