@@ -2,9 +2,10 @@
 
 The actor steps ``silri/FetchReach-v0`` (SOP-gated unskilled human) at ``--hz`` for ``--steps`` steps with the
 current SiLRI policy; the learner trains without pause in another process. Prints and writes the period
-error (|measured period − 1/hz|: p50, p99, max) and the learner's updates per second.
+error (|measured period − 1/hz| within episodes: p50, p99, max; resets, the arm's homing motion, are timed
+apart), the scheduling the OS granted the control loop, and the learner's updates per second.
 
-    python benchmarks/actor_latency.py --hz 10 --steps 600 --output benchmarks/results/actor_latency.json
+    python benchmarks/actor_latency.py --hz 10 --steps 600 --realtime --output benchmarks/results/actor_latency.json
 """
 
 import argparse
@@ -27,6 +28,7 @@ def main() -> None:
     parser.add_argument("--hz", type=float, default=10.0)
     parser.add_argument("--steps", type=int, default=600)
     parser.add_argument("--output", type=pathlib.Path, default=None)
+    parser.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO for the control loop")
     args = parser.parse_args()
     make_env = functools.partial(make_task, "FetchReach", copilot_profile="unskilled", gating="sop", copilot_seed=0)
     make_model = model_factory(SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=50_000, seed=0)
@@ -41,7 +43,13 @@ def main() -> None:
             checkpoint_dir=checkpoints,
             checkpoint_every=10**9,
         )
-        actor = start_robot_actor("latency-learner", make_env=make_env, make_model=make_model, control_hz=args.hz)
+        actor = start_robot_actor(
+            "latency-learner",
+            make_env=make_env,
+            make_model=make_model,
+            control_hz=args.hz,
+            realtime_priority=args.realtime,
+        )
         before = ray.get(learner.stats.remote())
         started = time.perf_counter()
         counters = ray.get(actor.run.remote(args.steps, seed=0))
@@ -57,6 +65,8 @@ def main() -> None:
             "p99": float(np.percentile(errors_ms, 99)),
             "max": float(errors_ms.max()),
         },
+        "scheduling": report["scheduling"],
+        "reset_s": {"p50": float(np.percentile(report["reset_seconds"], 50)), "max": float(max(report["reset_seconds"]))},
         "learner_updates_per_s": (after["n_updates"] - before["n_updates"]) / elapsed,
         "learner_updates": after["n_updates"],
         "actor_counters": counters,

@@ -58,6 +58,38 @@ def exploration_action(model: Any, obs: Any) -> np.ndarray:
     return model.policy.unscale_action(scaled)
 
 
+def wait_until(deadline: float, spin_seconds: float) -> None:
+    """
+    Sleep until ``spin_seconds`` before ``deadline`` (``time.monotonic()`` time), then poll the clock up to it.
+
+    :param deadline: When to return
+    :param spin_seconds: How much of the wait is polled rather than slept
+    """
+    remaining = deadline - time.monotonic()
+    if remaining > spin_seconds:
+        time.sleep(remaining - spin_seconds)
+    while time.monotonic() < deadline:
+        pass
+
+
+def request_realtime_priority(priority: int = 10) -> str:
+    """
+    Put the calling thread under ``SCHED_FIFO`` at ``priority``, where the OS allows it.
+
+    :param priority: The real-time priority (1-99; 10 stays below the kernel's own threads)
+    :return: What the OS granted, e.g. ``"SCHED_FIFO 10"`` or ``"SCHED_OTHER (SCHED_FIFO refused: ...)"``
+    """
+    import os
+
+    if not hasattr(os, "sched_setscheduler"):
+        return "SCHED_OTHER (no SCHED_FIFO on this OS)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as error:
+        return f"SCHED_OTHER (SCHED_FIFO refused: {error.strerror}; grant CAP_SYS_NICE or an rtprio limit)"
+    return f"SCHED_FIFO {priority}"
+
+
 class RobotActor:
     """
     Runs the robot: one env step per control period (``control_hz``) with the current policy, the copilot's
@@ -82,6 +114,11 @@ class RobotActor:
         where it would grow without bound
     :param normalize: The learner's VecNormalize arguments, or None: the policy then sees observations scaled
         by the statistics the learner publishes (the chunks carry them unscaled)
+    :param realtime_priority: Run the control loop's thread at ``SCHED_FIFO`` priority 10 where the OS permits it
+        (Linux, with CAP_SYS_NICE or an rtprio limit): the learner's processes cannot then delay a control period.
+        What the OS allowed is in :attr:`scheduling`
+    :param spin_seconds: The last part of each wait is spent polling the clock instead of sleeping: an OS sleep
+        can end milliseconds late on a loaded machine
     """
 
     def __init__(
@@ -96,6 +133,8 @@ class RobotActor:
         retry_period: float = 0.5,
         keep_log: bool = False,
         normalize: dict[str, Any] | None = None,
+        realtime_priority: bool = False,
+        spin_seconds: float = 0.002,
     ):
         th.set_num_threads(1)
         self.env = make_env()
@@ -117,6 +156,11 @@ class RobotActor:
         self.connected = True
         self.counters = {"steps": 0, "episodes": 0, "sent_transitions": 0, "parameter_updates": 0, "disconnects": 0}
         self.periods: list[float] = []
+        #: How long each reset took (s): homing a real arm is its own motion, not a control period.
+        self.reset_seconds: list[float] = []
+        self.realtime_priority = realtime_priority
+        self.spin_seconds = spin_seconds
+        self.scheduling = "SCHED_OTHER (not requested)"
         self.keep_log = keep_log
         self.sent_log: list[TransitionChunk] = []
 
@@ -195,8 +239,10 @@ class RobotActor:
         :param seed: Seed of the first reset
         :return: The counters
         """
+        if self.realtime_priority:
+            self.scheduling = request_realtime_priority()
         self._sync_parameters()
-        obs, _ = self.env.reset(seed=seed)
+        obs = self._timed_reset(seed=seed)
         chunk = TransitionChunk(self.actor_id, self.sequence + 1)
         last_sync = next_tick = time.monotonic()
         last_tick = None
@@ -206,11 +252,9 @@ class RobotActor:
                     chunk.truncations[-1] = True  # the episode ends here, cut short
                     chunk = self._seal(chunk)
                 self._reconnect()
-                obs, _ = self.env.reset()
-                next_tick = time.monotonic()
-            delay = next_tick - time.monotonic()
-            if delay > 0:
-                time.sleep(delay)
+                obs = self._timed_reset()
+                next_tick, last_tick = time.monotonic(), None
+            wait_until(next_tick, self.spin_seconds)
             now = time.monotonic()
             if last_tick is not None:
                 self.periods.append(now - last_tick)
@@ -227,7 +271,9 @@ class RobotActor:
                 chunk = self._seal(chunk)
                 self._sync_parameters()
                 last_sync = time.monotonic()
-                obs, _ = self.env.reset()
+                obs = self._timed_reset()
+                # The next episode's first period starts after the reset.
+                next_tick, last_tick = time.monotonic(), None
             elif len(chunk) >= self.chunk_size:
                 chunk = self._seal(chunk)
             if time.monotonic() - last_sync >= self.sync_period:
@@ -249,6 +295,12 @@ class RobotActor:
                 time.sleep(self.retry_period)
         return dict(self.counters)
 
+    def _timed_reset(self, seed: int | None = None) -> Any:
+        started = time.monotonic()
+        obs, _ = self.env.reset(seed=seed)
+        self.reset_seconds.append(time.monotonic() - started)
+        return obs
+
     def report(self) -> dict[str, Any]:
         """:return: Counters, the parameter version, and every recorded transition's observation and action
         with its intervention flag (for tests and monitoring)"""
@@ -265,6 +317,8 @@ class RobotActor:
             "actions": np.array([t[1] for t in transitions]),
             "intervened": np.array([t[2] for t in transitions], dtype=bool),
             "periods": list(self.periods),
+            "reset_seconds": list(self.reset_seconds),
+            "scheduling": self.scheduling,
             "observation_statistics": {
                 key: value for key, value in pack_statistics(self.normalizer).items() if key.endswith(("mean", "count"))
             },

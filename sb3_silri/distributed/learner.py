@@ -2,6 +2,7 @@
 
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -107,10 +108,19 @@ class Learner:
         self.updates_per_burst = updates_per_burst
         self.max_updates_per_transition = max_updates_per_transition
         self._confirmed = dict(self.model.delivered_chunks)
+        # The model lock is held for a training burst or a checkpoint (hundreds of milliseconds, seconds): the
+        # actor's calls must not wait for it, or the robot's control loop misses its periods. insert() only
+        # queues (under the inbox lock), get_parameters() only reads the published copy (under its own lock);
+        # the training thread stores the queue and publishes between bursts.
         self._lock = threading.Lock()
+        self._inbox_lock = threading.Lock()
+        self._inbox: deque[TransitionChunk] = deque()
+        self._accepted = dict(self.model.delivered_chunks)
         self._version = 0
+        self._publish_lock = threading.Lock()
         self._parameters = self._snapshot()
         self._parameters_version = 0
+        self._parameters_requested = False
         self._running = True
         self._trainer = threading.Thread(target=self._train_forever, name="learner", daemon=True)
         self._trainer.start()
@@ -119,23 +129,36 @@ class Learner:
 
     def insert(self, chunk: TransitionChunk) -> bool:
         """
+        Accept a chunk: it is queued at once and stored into the buffers by the training thread before its next
+        burst (and before any checkpoint or :meth:`stats`), so that the actor never waits for training.
+
         :param chunk: A chunk from an actor
-        :return: True if it was new, False if it was a duplicate (already inserted) and dropped
+        :return: True if it was new, False if it was a duplicate (already accepted) and dropped
         """
-        with self._lock:
-            delivered = self.model.delivered_chunks
-            if chunk.sequence <= delivered.get(chunk.actor_id, 0):
+        with self._inbox_lock:
+            last = self._accepted.get(chunk.actor_id, 0)
+            if chunk.sequence <= last:
                 return False
-            if chunk.sequence != delivered.get(chunk.actor_id, 0) + 1:
+            if chunk.sequence != last + 1:
                 raise ValueError(
-                    f"chunk {chunk.sequence} of actor {chunk.actor_id!r} arrived before chunk "
-                    f"{delivered.get(chunk.actor_id, 0) + 1}: the actor must send its chunks in order"
+                    f"chunk {chunk.sequence} of actor {chunk.actor_id!r} arrived before chunk {last + 1}: the actor "
+                    f"must send its chunks in order"
                 )
-            self._store(chunk)
-            delivered[chunk.actor_id] = chunk.sequence
-            if self.model.num_timesteps - self.callback._last_saved >= self.checkpoint_every:
-                self._checkpoint()
+            self._inbox.append(chunk)
+            self._accepted[chunk.actor_id] = chunk.sequence
         return True
+
+    def _drain(self) -> None:
+        """Store every queued chunk (the caller holds the model lock), then checkpoint if one is due."""
+        while True:
+            with self._inbox_lock:
+                if not self._inbox:
+                    break
+                chunk = self._inbox.popleft()
+            self._store(chunk)
+            self.model.delivered_chunks[chunk.actor_id] = chunk.sequence
+        if self.model.num_timesteps - self.callback._last_saved >= self.checkpoint_every:
+            self._checkpoint()
 
     def _store(self, chunk: TransitionChunk) -> None:
         model = self.model
@@ -169,8 +192,9 @@ class Learner:
         self._confirmed = dict(self.model.delivered_chunks)
 
     def checkpoint(self) -> str:
-        """Write a checkpoint now. :return: its folder"""
+        """Write a checkpoint now, with every chunk accepted so far. :return: its folder"""
         with self._lock:
+            self._drain()
             self._checkpoint()
             return self.callback.latest_checkpoint() or ""
 
@@ -183,6 +207,7 @@ class Learner:
     def _train_forever(self) -> None:
         while self._running:
             with self._lock:
+                self._drain()
                 model = self.model
                 budget = None
                 if self.max_updates_per_transition is not None:
@@ -194,8 +219,17 @@ class Learner:
                     steps = self.updates_per_burst if budget is None else min(budget, self.updates_per_burst)
                     model.train(steps, model.batch_size)
                     self._version += 1
-            # Python's lock is not fair: without a pause here, insert() and get_parameters() could starve.
+                if self._parameters_requested:
+                    self._publish()
+            # Python's lock is not fair: without a pause here, checkpoint() and stats() could starve.
             time.sleep(0.01 if wait else 0.001)
+
+    def _publish(self) -> None:
+        """Copy the current policy for the actors (the caller holds the model lock)."""
+        snapshot, version = self._snapshot(), self._version
+        with self._publish_lock:
+            self._parameters, self._parameters_version = snapshot, version
+            self._parameters_requested = False
 
     def _snapshot(self) -> dict[str, np.ndarray]:
         parameters = {key: value.detach().cpu().numpy().copy() for key, value in self.model.policy.state_dict().items()}
@@ -203,18 +237,20 @@ class Learner:
 
     def get_parameters(self, known_version: int = -1) -> tuple[int, dict[str, np.ndarray] | None]:
         """
+        Never waits for training: returns the last published copy, and asks the training thread for a fresh one
+        when the policy has moved on since (copied when an actor asks, not after every burst).
+
         :param known_version: The version the actor has
-        :return: The current version, and the policy's parameters (with the observation statistics, when the
+        :return: The published version, and the policy's parameters (with the observation statistics, when the
             learner normalises) if they are newer than ``known_version``
         """
-        with self._lock:
-            version = self._version
-            if version <= known_version:
-                return version, None
-            # Copied when an actor asks, not after every burst: the training loop stays free of it.
-            if self._parameters_version != version:
-                self._parameters, self._parameters_version = self._snapshot(), version
-            return version, self._parameters
+        with self._publish_lock:
+            version, parameters = self._parameters_version, self._parameters
+            if self._version > version:
+                self._parameters_requested = True
+        if version <= known_version:
+            return version, None
+        return version, parameters
 
     def observation_statistics(self) -> dict[str, np.ndarray]:
         """:return: The normaliser's running observation statistics (empty without one)"""
@@ -222,8 +258,9 @@ class Learner:
             return pack_statistics(self.model.get_vec_normalize_env())
 
     def stats(self) -> dict[str, Any]:
-        """:return: Counters for monitoring and tests"""
+        """:return: Counters for monitoring and tests, every accepted chunk stored"""
         with self._lock:
+            self._drain()
             model = self.model
             return {
                 "num_timesteps": model.num_timesteps,
@@ -238,6 +275,7 @@ class Learner:
     def buffers(self) -> dict[str, Any]:
         """:return: The filled part of D_R's and D_I's observations and actions (tests, debugging)"""
         with self._lock:
+            self._drain()
             out = {}
             for name, buffer in (("online", self.model.replay_buffer), ("intervention", self.model.intervention_buffer)):
                 size = buffer.size()
