@@ -78,3 +78,32 @@ def test_each_algorithm_learns_through_the_split(algorithm, tmp_path):
                 np.testing.assert_array_equal(report["policy_parameters"][key], value)
     finally:
         learner.stop()
+
+
+def test_the_actors_calls_do_not_wait_for_a_training_burst_or_a_checkpoint(tmp_path):
+    import threading
+
+    from sb3_silri.distributed.chunks import TransitionChunk
+
+    env = MAKE_ENV()
+    make_model = model_factory(SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=500, seed=0)
+    learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
+    try:
+        obs, _ = env.reset(seed=0)
+        chunk = TransitionChunk("actor-0", 1)
+        next_obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+        chunk.append(obs, env.action_space.sample(), next_obs, float(reward), terminated, truncated, info)
+        answers = {}
+        with learner._lock:  # what a long burst or a checkpoint holds
+            caller = threading.Thread(
+                target=lambda: answers.update(inserted=learner.insert(chunk), parameters=learner.get_parameters(-1))
+            )
+            caller.start()
+            caller.join(timeout=5)
+            assert not caller.is_alive(), "insert / get_parameters waited for the model lock"
+        assert answers["inserted"] is True and answers["parameters"][1] is not None
+        # Accepted is stored before anything reads the buffers, and a resend is still a duplicate.
+        assert learner.stats()["num_timesteps"] == 1
+        assert learner.insert(chunk) is False
+    finally:
+        learner.stop()
