@@ -11,6 +11,7 @@ import importlib.util
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
+import numpy as np
 
 from silri_envs.copilots.base import Copilot
 from silri_envs.copilots.simulated import SimulatedCopilot
@@ -48,6 +49,38 @@ class GymHilSuccess(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class GymHilPixels(gym.ObservationWrapper):
+    """
+    gym-hil's image observation ``{"pixels": {camera: HxWx3}, "agent_pos": ...}`` as the flat dict SB3's
+    ``MultiInputPolicy`` takes: one channel-first uint8 key per camera (``front``, ``wrist``) beside ``agent_pos``.
+
+    :param env: A gym-hil env made with ``image_obs=True``
+    """
+
+    def __init__(self, env: gym.Env):
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Dict) or not isinstance(space.spaces.get("pixels"), gym.spaces.Dict):
+            raise ValueError(
+                f"GymHilPixels needs gym-hil's image observation (a 'pixels' dict of cameras), got {space}: make the "
+                f"env with image_obs=True"
+            )
+        super().__init__(env)
+        cameras = {
+            name: gym.spaces.Box(0, 255, (box.shape[2], box.shape[0], box.shape[1]), np.uint8)
+            for name, box in space["pixels"].spaces.items()
+        }
+        others = {key: value for key, value in space.spaces.items() if key != "pixels"}
+        overlap = set(cameras) & set(others)
+        if overlap:
+            raise ValueError(f"gym-hil camera names {sorted(overlap)} collide with its other observation keys")
+        self.observation_space = gym.spaces.Dict({**cameras, **others})
+
+    def observation(self, observation: dict[str, Any]) -> dict[str, Any]:
+        flat = {name: np.ascontiguousarray(image.transpose(2, 0, 1)) for name, image in observation["pixels"].items()}
+        flat.update({key: value for key, value in observation.items() if key != "pixels"})
+        return flat
+
+
 def wrap_gym_hil(
     env: gym.Env,
     task: str = "PandaPickCube",
@@ -69,7 +102,15 @@ def wrap_gym_hil(
     """
     if task not in GYM_HIL_TASKS:
         raise ValueError(f"no scripted expert for the gym-hil task {task!r}; known: {sorted(GYM_HIL_TASKS)}")
+    images = isinstance(env.observation_space, gym.spaces.Dict) and "pixels" in env.observation_space.spaces
+    if images:
+        env = GymHilPixels(env)
     env = GymHilSuccess(env)
+    if images and copilot is None and copilot_profile is not None:
+        raise ValueError(
+            "the simulated human reads the cube's position from gym-hil's state observation, which image_obs=True "
+            "replaces: pass copilot_profile=None (and take over with gym-hil's gamepad or keyboard) or use state obs"
+        )
     if copilot is None and copilot_profile is not None:
         copilot = SimulatedCopilot(task, copilot_profile, gating, seed=copilot_seed)
     if copilot is not None:

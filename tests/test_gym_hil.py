@@ -214,3 +214,23 @@ def test_zoo_trains_silri_on_gym_hils_own_env_id(tmp_path):
     # The 20 initial demonstrations of the simulated human went into D_I, and the gripper head has gym-hil's commands.
     assert model.n_demonstration_transitions > 0
     assert model.policy.gripper.commands == (-1.0, 0.0, 1.0)
+
+
+def test_gym_hils_7_dim_base_action_with_the_three_command_gripper_head():
+    # PandaPickCubeBase-v0: xyz, three rotations and the gripper, all in [-1, 1] (its gripper moves by the command).
+    env = gym.make("gym_hil/PandaPickCubeBase-v0")
+    assert env.action_space.shape == (7,)
+    model = SiLRI("MultiInputPolicy", env, learning_starts=10, policy_kwargs=THREE_COMMANDS, seed=0)
+    model.learn(30)
+    action, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
+    assert action.shape == (7,) and action[-1] in (-1.0, 0.0, 1.0)
+
+
+def test_gym_hil_camera_observations_become_channel_first_keys():
+    env = make_gym_hil_task(copilot_profile=None, image_obs=True)
+    assert set(env.observation_space.spaces) == {"front", "wrist", "agent_pos"}
+    assert env.observation_space["front"].shape == (3, 128, 128)
+    obs, _ = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    with pytest.raises(ValueError, match="replaces: pass copilot_profile=None"):
+        make_gym_hil_task(copilot_profile="unskilled", image_obs=True)
