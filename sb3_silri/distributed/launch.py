@@ -76,6 +76,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--learner-gpus", type=float, default=0)
     parser.add_argument("--actor-id", default="actor-0")
     parser.add_argument("--control-hz", type=float, default=10.0)
+    parser.add_argument(
+        "--realtime", action="store_true", help="control loop at SCHED_FIFO where the OS permits (what it granted is printed)"
+    )
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if args.address is not None:
@@ -131,8 +134,10 @@ def main(argv: list[str] | None = None) -> None:
         actor_id=args.actor_id,
         control_hz=args.control_hz,
         normalize=normalize,
+        realtime_priority=args.realtime,
     )
     counters = actor.run(args.steps or budget, seed=args.seed)
+    print(f"sb3-silri-distributed: control loop scheduling {actor.scheduling}")
     print(f"sb3-silri-distributed: learner {json.dumps(ray.get(learner.stats.remote()))}")
     print(f"sb3-silri-distributed: {json.dumps(counters)}")
 
