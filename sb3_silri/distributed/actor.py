@@ -1,6 +1,7 @@
 """The actor side: steps the robot at a fixed control rate with the latest policy and the human copilot, and
 streams what happened to the learner."""
 
+import threading
 import time
 from collections import deque
 from collections.abc import Callable
@@ -163,6 +164,16 @@ class RobotActor:
         self.scheduling = "SCHED_OTHER (not requested)"
         self.keep_log = keep_log
         self.sent_log: list[TransitionChunk] = []
+        # The control thread hands sealed chunks over through _sealed and takes fetched parameters from _fetched;
+        # the sender thread owns the outbox and every call to the learner, so no network wait lands in a period.
+        self._sealed: deque[TransitionChunk] = deque()
+        self._fetched: tuple[int, dict[str, np.ndarray]] | None = None
+        self._sender: threading.Thread | None = None
+        self._stop_sending = threading.Event()
+        # Set by the control thread at each episode end and sync period: parameters are fetched then, not on every
+        # exchange (they are the whole policy).
+        self._want_parameters = threading.Event()
+        self._sender_error: BaseException | None = None
 
     # ------------------------------------------------------------------ learner traffic
 
@@ -208,6 +219,15 @@ class RobotActor:
         self._sent_through = 0
 
     def _reconnect(self) -> None:
+        if self._sender is not None:
+            # The sender reconnects; the robot holds its pose meanwhile.
+            while not self.connected:
+                hold = getattr(self.env.unwrapped, "hold", None)
+                if hold is not None:
+                    hold()
+                self._raise_sender_error()
+                time.sleep(self.retry_period)
+            return
         while not self.connected:
             hold = getattr(self.env.unwrapped, "hold", None)
             if hold is not None:
@@ -221,12 +241,75 @@ class RobotActor:
         self._sync_parameters()
 
     def _seal(self, chunk: TransitionChunk) -> TransitionChunk:
-        self.outbox.append(chunk)
         if self.keep_log:
             self.sent_log.append(chunk)
-        self._flush()
+        if self._sender is not None:
+            self._sealed.append(chunk)  # the sender thread sends it
+        else:
+            self.outbox.append(chunk)
+            self._flush()
         self.sequence += 1
         return TransitionChunk(self.actor_id, self.sequence + 1)
+
+    # ------------------------------------------------------------------ the sender thread
+
+    def _send_forever(self, period: float) -> None:
+        """Move sealed chunks to the outbox, send them, fetch new parameters; reconnect when the learner is gone."""
+        try:
+            while not self._stop_sending.is_set():
+                while self._sealed:
+                    self.outbox.append(self._sealed.popleft())
+                if not self.connected:
+                    try:
+                        self.link.reconnect()
+                        self.connected = True
+                    except LearnerUnavailable:
+                        self._stop_sending.wait(self.retry_period)
+                        continue
+                self._flush()
+                if self.connected and self._want_parameters.is_set():
+                    self._want_parameters.clear()
+                    try:
+                        version, parameters = self.link.get_parameters(
+                            self.version if self._fetched is None else self._fetched[0]
+                        )
+                    except LearnerUnavailable:
+                        self._lost_learner()
+                        continue
+                    if parameters is not None:
+                        self._fetched = (version, parameters)
+                self._stop_sending.wait(period)
+        except BaseException as error:  # surfaced in the control thread, which must not run on without a sender
+            self._sender_error = error
+
+    def _start_sender(self) -> None:
+        self._stop_sending.clear()
+        self._sender = threading.Thread(target=self._send_forever, args=(min(self.period, 0.05),), name="sender", daemon=True)
+        self._sender.start()
+
+    def _stop_sender(self) -> None:
+        if self._sender is not None:
+            self._stop_sending.set()
+            self._sender.join()
+            self._sender = None
+        while self._sealed:
+            self.outbox.append(self._sealed.popleft())
+        self._raise_sender_error()
+
+    def _raise_sender_error(self) -> None:
+        if self._sender_error is not None:
+            error, self._sender_error = self._sender_error, None
+            raise RuntimeError(f"the actor's sender thread failed: {error}") from error
+
+    def _load_fetched(self) -> None:
+        """Load parameters the sender fetched (in the control thread: the normaliser is the policy's)."""
+        fetched, self._fetched = self._fetched, None
+        if fetched is not None and fetched[0] > self.version:
+            version, parameters = fetched
+            policy = unpack_statistics(parameters, self.normalizer)
+            self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in policy.items()})
+            self.version = version
+            self.counters["parameter_updates"] += 1
 
     # ------------------------------------------------------------------ control loop
 
@@ -239,9 +322,11 @@ class RobotActor:
         :param seed: Seed of the first reset
         :return: The counters
         """
-        if self.realtime_priority:
-            self.scheduling = request_realtime_priority()
         self._sync_parameters()
+        self._start_sender()
+        if self.realtime_priority:
+            # The control thread only: the sender thread stays at normal priority.
+            self.scheduling = request_realtime_priority()
         obs = self._timed_reset(seed=seed)
         chunk = TransitionChunk(self.actor_id, self.sequence + 1)
         last_sync = next_tick = time.monotonic()
@@ -269,7 +354,8 @@ class RobotActor:
             if terminated or truncated:
                 self.counters["episodes"] += 1
                 chunk = self._seal(chunk)
-                self._sync_parameters()
+                self._load_fetched()
+                self._want_parameters.set()
                 last_sync = time.monotonic()
                 obs = self._timed_reset()
                 # The next episode's first period starts after the reset.
@@ -277,11 +363,14 @@ class RobotActor:
             elif len(chunk) >= self.chunk_size:
                 chunk = self._seal(chunk)
             if time.monotonic() - last_sync >= self.sync_period:
-                self._sync_parameters()
+                self._load_fetched()
+                self._want_parameters.set()
                 last_sync = time.monotonic()
+            self._raise_sender_error()
         if len(chunk):
             chunk.truncations[-1] = True
             self._seal(chunk)
+        self._stop_sender()
         while self.outbox:
             if not self.connected:
                 self._reconnect()
