@@ -24,7 +24,10 @@ BUDGET = 20_000
 MARGIN = 0.10
 
 
+# 20,000 env steps take about 12 minutes on two idle cores and passed the suite's 900 s limit when the cores were
+# shared (measured 2026-12-16): this one test gets twice the limit.
 @pytest.mark.slow
+@pytest.mark.timeout(1800)
 def test_interventions_lift_autonomous_success_above_the_demonstrations_alone():
     result = hil_push.run("FetchPush", budget=BUDGET, eval_every=5_000, eval_episodes=30, seed=0)
     alone = result["demonstrations_alone"]
