@@ -37,17 +37,18 @@ class InterventionWrapper(gym.Wrapper):
         self._warned_outside_end = False
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[Any, dict[str, Any]]:
-        if self._steps > 0 and not self._warned_outside_end:
-            # The last episode ended without this wrapper seeing terminated or truncated: a TimeLimit outside it.
-            self._warned_outside_end = True
-            warnings.warn(
-                f"an episode was reset after {self._steps} steps without ending inside InterventionWrapper (a TimeLimit "
-                f"outside it, e.g. gym.make(id, max_episode_steps=N)): its hil_episode statistics are missing and the "
-                f"copilot did not see it end. Put the time limit inside: time_limit=N for silri_envs' tasks",
-                UserWarning,
-                stacklevel=2,
-            )
         if self._steps > 0:
+            # The last episode ended without this wrapper seeing terminated or truncated: a TimeLimit outside it.
+            if not self._warned_outside_end:
+                self._warned_outside_end = True
+                warnings.warn(
+                    f"an episode was reset after {self._steps} steps without ending inside InterventionWrapper (a "
+                    f"TimeLimit outside it, e.g. gym.make(id, max_episode_steps=N)): its hil_episode statistics are "
+                    f"missing and the copilot did not see it end. Put the time limit inside: time_limit=N for "
+                    f"silri_envs' tasks",
+                    UserWarning,
+                    stacklevel=2,
+                )
             self.copilot.episode_end(False, self._intervention_steps, self._steps)
         obs, info = self.env.reset(seed=seed, options=options)
         self._last_obs, self._intervention_steps, self._steps = obs, 0, 0

@@ -202,7 +202,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         os.makedirs(partial)
         model.save(os.path.join(partial, "model.zip"))
         if writes_as_npz(model.replay_buffer):
-            # The filled rows only, without pickle: SB3's pickle holds the whole capacity (346 MB for a state task).
+            # The filled rows only, without pickle: SB3's pickle holds the whole capacity (524 MB for FetchPickAndPlace).
             save_buffer_npz(model.replay_buffer, os.path.join(partial, "replay_buffer.npz"))
         else:
             model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
@@ -274,7 +274,7 @@ class HILCheckpointCallback(HILMetricsCallback):
             setattr(model, name, value)
         self.history = state["history"]
         copilots = state.get("copilots")
-        if copilots is not None and self._copilot_states() is not None:
+        if copilots is not None and self.training_env.has_attr("copilot_state"):
             if len(copilots) != self.training_env.num_envs:
                 raise ValueError(
                     f"{folder} holds the copilot state of {len(copilots)} envs, this run has {self.training_env.num_envs}: "

@@ -206,10 +206,14 @@ class RobotActor:
             self._lost_learner()
             return
         if parameters is not None:
-            policy = unpack_statistics(parameters, self.normalizer)
-            self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in policy.items()})
-            self.version = version
-            self.counters["parameter_updates"] += 1
+            self._load_parameters(version, parameters)
+
+    def _load_parameters(self, version: int, parameters: dict[str, np.ndarray]) -> None:
+        """Load a published policy (with the observation statistics, when the learner normalises) into the actor."""
+        policy = unpack_statistics(parameters, self.normalizer)
+        self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in policy.items()})
+        self.version = version
+        self.counters["parameter_updates"] += 1
 
     def _lost_learner(self) -> None:
         if self.connected:
@@ -219,17 +223,16 @@ class RobotActor:
         self._sent_through = 0
 
     def _reconnect(self) -> None:
+        hold = getattr(self.env.unwrapped, "hold", None)  # the robot holds its pose while the learner is away
         if self._sender is not None:
-            # The sender reconnects; the robot holds its pose meanwhile.
+            # The sender thread reconnects.
             while not self.connected:
-                hold = getattr(self.env.unwrapped, "hold", None)
                 if hold is not None:
                     hold()
                 self._raise_sender_error()
                 time.sleep(self.retry_period)
             return
         while not self.connected:
-            hold = getattr(self.env.unwrapped, "hold", None)
             if hold is not None:
                 hold()
             try:
@@ -305,11 +308,7 @@ class RobotActor:
         """Load parameters the sender fetched (in the control thread: the normaliser is the policy's)."""
         fetched, self._fetched = self._fetched, None
         if fetched is not None and fetched[0] > self.version:
-            version, parameters = fetched
-            policy = unpack_statistics(parameters, self.normalizer)
-            self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in policy.items()})
-            self.version = version
-            self.counters["parameter_updates"] += 1
+            self._load_parameters(*fetched)
 
     # ------------------------------------------------------------------ control loop
 

@@ -438,6 +438,8 @@ class SiLRI(InterventionMixin, TD3):
     def _setup_model(self) -> None:
         super()._setup_model()
         assert isinstance(self.action_space, spaces.Box)
+        # χ²_k(q) of the standardized constraint, k the continuous action dims: fixed for the model's life.
+        self._chi2_bound = chi2_quantile(self.policy.n_continuous_actions, self.constraint_quantile)
         self._setup_intervention_buffer()
         if self.action_noise is None and self.exploration_noise_std > 0:
             sigma = np.full(self.action_space.shape, self.exploration_noise_std, dtype=np.float32)
@@ -626,14 +628,6 @@ class SiLRI(InterventionMixin, TD3):
         self._optimize(loss, self.actor.optimizer)
         self.n_actor_updates += 1
         return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
-
-    @property
-    def _chi2_bound(self) -> float:
-        """χ²_k(q) of the standardized constraint, k the continuous action dims (computed once)."""
-        key = (self.policy.n_continuous_actions, self.constraint_quantile)
-        if getattr(self, "_chi2_cache", (None, None))[0] != key:
-            self._chi2_cache = (key, chi2_quantile(*key))
-        return self._chi2_cache[1]
 
     def _constraint_tolerance(self, behavior_std_mean: th.Tensor) -> th.Tensor | float:
         """:return: What the constraint distance may reach: χ²_k(q) (standardized) or κ·σ̄β(s) + c (Eq. 11)"""
