@@ -23,6 +23,7 @@ import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
+from typing import Any
 
 #: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human) with
 #: rl-zoo's published hyperparameters, "tqc_small" the same at the HIL methods' size (zoo_configs/tqc_her_small.yml).
@@ -41,6 +42,25 @@ METHODS = (
     "tqc_small",
 )
 NO_HUMAN = frozenset({"tqc", "tqc_small"})
+#: Issue 12's isolation: SiLRI as released with one of the released code's settings put back to the printed one
+#: (method ``silri_released-<name>``: these hyperparameters over ``zoo_configs/silri_released.yml``, as rl-zoo
+#: ``-params``). A policy_kwargs string repeats the config's other entries; rl_zoo3 evaluates it as the config's.
+_RELEASED_POLICY = "net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4"
+RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
+    "targets_per_learner_step": {"target_update": "learner_step"},
+    "no_actor_pretrain": {"actor_pretrain_steps": 0},
+    "no_clip": {"max_grad_norm": None},
+    "plain_mlp": {
+        "policy_kwargs": f"dict({_RELEASED_POLICY}, layer_norm=False, activation_fn=nn.ReLU, "
+        "lagrange_output_init='orthogonal')"
+    },
+    "lambda_init_zero": {
+        "policy_kwargs": f"dict({_RELEASED_POLICY}, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='zero')"
+    },
+    "behavior_batch_128": {"behavior_batch_size": 128},
+    "squared_distance": {"constraint_distance": "squared", "constraint_relaxation": 0.1},
+}
+METHODS = METHODS + tuple(f"silri_released-{name}" for name in RELEASED_WITHOUT)
 #: silri_envs' Fetch tasks (the object disturbance exists only for them); "PandaPickCube" is gym-hil's (needs the
 #: gym-hil extra).
 FETCH_TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
@@ -55,6 +75,11 @@ class Run:
     profile: str
     seed: int
     budget: int
+
+    @property
+    def algorithm(self) -> str:
+        """The zoo algorithm (a leave-one-out variant's is the part before the dash)."""
+        return self.method.split("-")[0]
 
     @property
     def name(self) -> str:
@@ -81,7 +106,7 @@ def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> li
         "sb3_silri.zoo",
         "train",
         "--algo",
-        run.method,
+        run.algorithm,
         "--env",
         f"silri/{run.task}-v0",
         "--seed",
@@ -99,7 +124,11 @@ def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> li
         "--env-kwargs",
         *env_kwargs,
     ]
-    if run.method == "conrft" and extra_params:
+    if run.method != run.algorithm:
+        # -params values are Python expressions; a policy_kwargs string is evaluated again by rl_zoo3 (with nn).
+        overrides = RELEASED_WITHOUT[run.method.split("-", 1)[1]]
+        command += ["-params", *(f"{key}:{value!r}" for key, value in overrides.items())]
+    elif run.method == "conrft" and extra_params:
         command += ["-params", *extra_params]
     elif run.method == "conrft":
         # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
@@ -139,7 +168,7 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
         # One critic and one actor step per gradient step; SB3 does not time its learner.
         counts = {"critic_updates": model._n_updates, "actor_updates": model._n_updates, "pretrain_updates": 0}
     else:
-        model = ALGORITHMS[run.method].load(model_path, device="cpu")
+        model = ALGORITHMS[run.algorithm].load(model_path, device="cpu")
         counts = model.update_counts
     statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
     normalize_obs = None

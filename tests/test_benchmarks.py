@@ -114,3 +114,29 @@ def test_pure_rl_reference_learns_fetch_reach(tmp_path):
     assert "reward_mode:'env'" in result["command"] and "copilot_profile:None" in result["command"]
     assert all(episode["intervention_ratio"] == 0.0 for episode in result["episodes"])
     assert result["robustness"]["without_disturbance"] >= 0.7
+
+
+def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
+    import run_grid
+    import torch as th
+    from rl_zoo3.utils import StoreDict
+
+    run = run_grid.Run("silri_released-plain_mlp", "FetchReach", "unskilled", 0, 100)
+    command = run_grid.train_command(run, pathlib.Path("/tmp/unused"), [])
+    assert command[command.index("--algo") + 1] == "silri_released"
+    namespace = type("N", (), {})()
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, command[command.index("-params") + 1 :])
+    # rl_zoo3 evaluates the policy_kwargs string a second time, with torch's nn in scope.
+    policy_kwargs = eval(namespace.params["policy_kwargs"], {"nn": th.nn})
+    assert policy_kwargs["layer_norm"] is False and policy_kwargs["activation_fn"] is th.nn.ReLU
+    assert policy_kwargs["lagrange_output_init"] == "orthogonal"
+    no_clip = run_grid.train_command(
+        run_grid.Run("silri_released-no_clip", "FetchReach", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
+    )
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, no_clip[no_clip.index("-params") + 1 :])
+    assert namespace.params == {"max_grad_norm": None}
+    squared = run_grid.train_command(
+        run_grid.Run("silri_released-squared_distance", "FetchReach", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
+    )
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, squared[squared.index("-params") + 1 :])
+    assert namespace.params == {"constraint_distance": "squared", "constraint_relaxation": 0.1}
