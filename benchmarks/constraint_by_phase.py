@@ -3,7 +3,8 @@
 For each SiLRI run of the grid (its zoo log folder holds the model and VecNormalize's statistics), the
 run's own simulated human (its copilot profile) drives ``--episodes`` episodes of the run's task; at every state it visits the
 script records the phase of the human's task (the scripted expert's phase), and, from the trained model,
-β's mean standard deviation σ̄β(s), λ(s), ‖π(s) − μβ(s)‖² and the slack ‖π − μβ‖² − κσ̄β − c. A state
+β's mean standard deviation σ̄β(s), λ(s), the constraint distance d(π(s), μβ(s)) of the run's own setting (squared,
+norm or standardized) and the slack d − tolerance (κσ̄β + c, or χ²_k(q) for the standardized constraint). A state
 with positive slack is one where the constraint is violated and Eq. (11) raises λ(s).
 
     python benchmarks/constraint_by_phase.py benchmarks/results/grid/runs/silri__FetchPush__unskilled__seed* \\
@@ -23,6 +24,7 @@ import torch as th
 
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
+from sb3_silri.silri.silri import constraint_distance
 from silri_envs.copilots.simulated import SimulatedCopilot
 
 
@@ -46,8 +48,8 @@ class VisitedStates:
     phases: np.ndarray  # the human's task phase in each state
     behavior_std_mean: np.ndarray  # σ̄β(s)
     lagrange: np.ndarray  # λ(s)
-    distance: np.ndarray  # ‖π(s) − μβ(s)‖²
-    slack: np.ndarray  # ‖π − μβ‖² − κσ̄β − c
+    distance: np.ndarray  # the run's constraint distance between π(s) and μβ(s)
+    slack: np.ndarray  # distance − the run's tolerance
 
 
 @th.no_grad()
@@ -64,7 +66,7 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
         normalizer = pickle.load(file)
     copilot = SimulatedCopilot(task, profile, "always", seed=seed)
     env = gym.make(f"silri/{task}-v0", copilot=copilot)
-    policy, kappa, relaxation = model.policy, model.kappa_value, model.constraint_relaxation
+    policy = model.policy
     observations, phases, rows = collections.defaultdict(list), [], []
     idle = np.zeros(env.action_space.shape, dtype=np.float32)
     for episode in range(episodes):
@@ -75,9 +77,10 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
             tensor, _ = policy.obs_to_tensor(normalized)
             mean, std = policy.behavior(tensor)
             actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
-            distance = float(((actions - mean) ** 2).sum())
-            std_mean = float(std.mean())
-            rows.append((std_mean, float(policy.lagrange(tensor)), distance, distance - kappa * std_mean - relaxation))
+            distance = constraint_distance(actions, mean, model.constraint_distance, std)
+            std_mean = std.mean(dim=1, keepdim=True)
+            slack = distance - model._constraint_tolerance(std_mean)
+            rows.append((float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack)))
             phases.append(copilot.human.phase(obs))
             for key, value in normalized.items():
                 observations[key].append(np.asarray(value, dtype=np.float32))
@@ -98,13 +101,14 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
     :param run: A grid run folder of SiLRI
     :param episodes: Episodes the human drives
     :param seed: Seed of the human and of the first reset
-    :return: Per phase: states, mean σ̄β, λ, ‖π − μβ‖², slack, the fraction of states with positive slack,
-        the mean λ over those states and the largest λ
+    :return: Per phase: states, mean σ̄β, λ, the constraint distance, slack, the fraction of states with positive
+        slack, the mean λ over those states and over the others, and the largest λ
     """
     visited = visit_states(run, episodes, seed)
     summary = {}
-    for phase in dict.fromkeys(visited.phases):
-        here = visited.phases == phase
+    # "all" is every visited state: issue 15's criterion compares λ over violated and satisfied states there.
+    for phase in [*dict.fromkeys(visited.phases), "all"]:
+        here = np.ones_like(visited.slack, dtype=bool) if phase == "all" else visited.phases == phase
         violated = here & (visited.slack > 0)
         summary[str(phase)] = {
             "states": int(here.sum()),
@@ -114,6 +118,7 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
             "constraint_slack": float(visited.slack[here].mean()),
             "violated_fraction": float(violated.sum() / here.sum()),
             "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
+            "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,
             "lagrange_max": float(visited.lagrange[here].max()),
         }
     return summary
@@ -134,8 +139,9 @@ def main() -> None:
         for phase, stats in results[run.name].items():
             print(
                 f"  {phase:>9}: {stats['states']:4d} states, σ̄β {stats['behavior_std_mean']:.3f}, λ {stats['lagrange']:.3f}, "
-                f"‖π−μβ‖² {stats['bc_distance']:.3f}, slack {stats['constraint_slack']:+.3f}, "
-                f"violated in {stats['violated_fraction']:.0%}"
+                f"distance {stats['bc_distance']:.3f}, slack {stats['constraint_slack']:+.3f}, "
+                f"violated in {stats['violated_fraction']:.0%}, λ violated / satisfied "
+                f"{stats['lagrange_where_violated'] or float('nan'):.3f} / {stats['lagrange_where_satisfied'] or float('nan'):.3f}"
             )
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

@@ -38,6 +38,7 @@ METHODS = (
     "silri_no_rl",
     "silri_constant_lambda",
     "silri_standardized",
+    "silri_standardized_dual_ascent",
     "tqc",
     "tqc_small",
 )

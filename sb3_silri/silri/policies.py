@@ -140,12 +140,19 @@ class LagrangeNetwork(_StateHead):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "output_init": self.output_init}
 
+    def logit(self, obs: PyTorchObs) -> th.Tensor:
+        """
+        :param obs: Observations
+        :return: z(s), the pre-activation of λ(s) = softplus(z(s)), shape (batch, 1)
+        """
+        return self.output(self._latent(obs))
+
     def forward(self, obs: PyTorchObs) -> th.Tensor:
         """
         :param obs: Observations
         :return: λ(s) of shape (batch, 1)
         """
-        return F.softplus(self.output(self._latent(obs)))
+        return F.softplus(self.logit(obs))
 
 
 def validate_gripper_commands(commands: tuple[float, ...] | list[float]) -> tuple[float, ...]:

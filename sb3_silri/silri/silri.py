@@ -40,6 +40,10 @@ CONSTRAINT_DISTANCES = ("squared", "norm", "standardized")
 #: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
 #: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
 TARGET_UPDATES = ("learner_step", "critic_step")
+#: How λ(s) is trained: "gradient" (Eq. 11 minimised by λ's optimizer, the paper's and the released code's) or
+#: "dual_ascent" (issue 15: per-state projected dual ascent, λ's network regressed onto its own next iterate,
+#: :func:`dual_ascent_lagrange_loss`).
+LAGRANGE_UPDATES = ("gradient", "dual_ascent")
 
 
 def constraint_distance(
@@ -103,6 +107,49 @@ def standardized_lagrange_loss(lagrange: th.Tensor, standardized_distance: th.Te
     :return: The scalar loss
     """
     return (-lagrange * (standardized_distance - bound).detach()).mean()
+
+
+def softplus_inverse(value: th.Tensor) -> th.Tensor:
+    """:return: z with softplus(z) = value, for value > 0 (log(expm1(v)), written to stay finite for large v)"""
+    return value + th.log(-th.expm1(-value))
+
+
+def dual_ascent_lagrange_loss(
+    lagrange_logit: th.Tensor,
+    slack: th.Tensor,
+    tolerance: th.Tensor | float,
+    step_size: float,
+    floor: float,
+    ceiling: float,
+) -> th.Tensor:
+    """
+    Eq. (11)'s multiplier by projected dual ascent per state (issue 15): the next iterate
+    ``λ⁺(s) = clip(λ(s) + η·slack(s)/tolerance(s), floor, ceiling)`` is the regression target of λ's network, in the
+    softplus' pre-activation: ``mean_s (z(s) − softplus⁻¹(λ⁺(s)))²``, λ(s) = softplus(z(s)).
+
+    Why not Eq. (11)'s gradient: λ's network is trained by Adam, whose step follows the sign of the gradient and not its
+    size, so Eq. (11) moves λ(s) at a rate set by the learning rate alone, the same for a violation of 0.1 as of 1 and
+    with no bound (``tests/test_dual_ascent_lagrange.py``). At the paper's rate (3e-6) that is too slow to come back:
+    in issue 15's design runs λ fell from 0.5 to 0.01 in the first ~2,000 updates, while the actor's behavior-cloning
+    warm start made every state satisfied, and stayed there although a third of the visited states violated the
+    constraint at the end (``benchmarks/constraint_by_phase.py``); at a rate fast enough to come back it overshoots.
+    Here each state's λ moves by η times its relative slack per update: proportional to the violation, bounded, and
+    set by η rather than by the optimizer, which only has to let the network follow (give λ the actor's learning rate).
+    The floor keeps z finite, so the way back from it is a bounded number of updates. The slack is divided by the
+    tolerance so that η means the same for every constraint distance (a violation by the whole tolerance raises λ by η).
+
+    :param lagrange_logit: z(s), λ's pre-activation, with gradient, shape (batch, 1)
+    :param slack: Constraint distance minus tolerance per state, shape (batch, 1)
+    :param tolerance: χ²_k(q), or κ·σ̄β(s) + c, shape (batch, 1) or a number
+    :param step_size: η, the change of λ per update at a relative slack of 1
+    :param floor: Least λ (> 0)
+    :param ceiling: Largest λ
+    :return: The scalar loss
+    """
+    with th.no_grad():
+        lagrange = F.softplus(lagrange_logit)
+        target = (lagrange + step_size * slack / tolerance).clamp(floor, ceiling)
+    return F.mse_loss(lagrange_logit, softplus_inverse(target))
 
 
 def td_loss(
@@ -272,6 +319,13 @@ class SiLRI(InterventionMixin, TD3):
         ``"standardized"`` Σ((π − μβ)/σβ)² against the χ² bound of ``constraint_quantile`` instead of κ·σ̄β + c
         (this package's scale-free variant, :func:`standardized_lagrange_loss`; κ and c are then unused)
     :param constraint_quantile: q of the standardized constraint: it holds where π(s) lies inside β's q-region
+    :param lagrange_update: How λ(s) is trained, one of :data:`LAGRANGE_UPDATES`: ``"gradient"`` minimises Eq. (11)
+        with λ's optimizer (the paper's); ``"dual_ascent"`` regresses λ's network onto its projected dual-ascent iterate
+        (:func:`dual_ascent_lagrange_loss`; give λ a learning rate that lets it follow, e.g. the actor's)
+    :param lagrange_step_size: η of ``"dual_ascent"``: how much λ(s) rises per update where the constraint is violated
+        by its whole tolerance (and falls where π(s) = μβ(s))
+    :param lagrange_floor: Least λ(s) of ``"dual_ascent"`` (> 0: λ = softplus(z) reaches 0 only as z → −∞)
+    :param lagrange_ceiling: Largest λ(s) of ``"dual_ascent"``
     :param fixed_lambda: When set, λ(s) is this constant and the Lagrange network is not trained
         (the paper's "constant λ" ablation)
     :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
@@ -337,6 +391,10 @@ class SiLRI(InterventionMixin, TD3):
         behavior_batch_size: int = 256,
         constraint_distance: str = "norm",
         constraint_quantile: float = 0.9,
+        lagrange_update: str = "gradient",
+        lagrange_step_size: float = 0.01,
+        lagrange_floor: float = 1e-3,
+        lagrange_ceiling: float = 10.0,
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
@@ -373,6 +431,12 @@ class SiLRI(InterventionMixin, TD3):
             raise ValueError(f"actor_pretrain_steps must be >= 0, got {actor_pretrain_steps}")
         if not 0.0 < constraint_quantile < 1.0:
             raise ValueError(f"constraint_quantile must be a probability strictly between 0 and 1, got {constraint_quantile}")
+        if lagrange_update not in LAGRANGE_UPDATES:
+            raise ValueError(f"lagrange_update must be one of {LAGRANGE_UPDATES}, got {lagrange_update!r}")
+        if not 0.0 < lagrange_floor < lagrange_ceiling:
+            raise ValueError(f"need 0 < lagrange_floor < lagrange_ceiling, got {lagrange_floor} and {lagrange_ceiling}")
+        if lagrange_step_size <= 0:
+            raise ValueError(f"lagrange_step_size must be > 0, got {lagrange_step_size}")
         validate_max_grad_norm(max_grad_norm)
         validate_discount(gamma)
         super().__init__(
@@ -417,6 +481,10 @@ class SiLRI(InterventionMixin, TD3):
         self.behavior_batch_size = behavior_batch_size
         self.constraint_distance = constraint_distance
         self.constraint_quantile = constraint_quantile
+        self.lagrange_update = lagrange_update
+        self.lagrange_step_size = lagrange_step_size
+        self.lagrange_floor = lagrange_floor
+        self.lagrange_ceiling = lagrange_ceiling
         self.fixed_lambda = fixed_lambda
         self.demonstrations = demonstrations
         self.intervention_info_keys = validate_info_keys(intervention_info_keys)
@@ -650,12 +718,33 @@ class SiLRI(InterventionMixin, TD3):
             distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
             std_mean = behavior_std.mean(dim=1, keepdim=True)
             slack = distance - self._constraint_tolerance(std_mean)
+            violated = slack > 0
         stats = {
             "behavior_std_mean": std_mean.mean().item(),
             "bc_distance": distance.mean().item(),
             "constraint_slack": slack.mean().item(),
+            # Issue 15's question, batch by batch: is λ higher where the constraint is violated?
+            "violated_fraction": violated.float().mean().item(),
         }
         if self.fixed_lambda is None:
+            with th.no_grad():
+                lagrange_before = self.lagrange(obs)
+            if violated.any():
+                stats["lambda_where_violated"] = lagrange_before[violated].mean().item()
+            if not violated.all():
+                stats["lambda_where_satisfied"] = lagrange_before[~violated].mean().item()
+        if self.fixed_lambda is None and self.lagrange_update == "dual_ascent":
+            loss = dual_ascent_lagrange_loss(
+                self.lagrange.logit(obs),
+                slack,
+                self._constraint_tolerance(std_mean),
+                self.lagrange_step_size,
+                self.lagrange_floor,
+                self.lagrange_ceiling,
+            )
+            self._optimize(loss, self.lagrange.optimizer)
+            stats["lagrange_loss"] = loss.item()
+        elif self.fixed_lambda is None:
             lagrange = self.lagrange(obs)
             if self.constraint_distance == "standardized":
                 loss = standardized_lagrange_loss(lagrange, distance, self._chi2_bound)
