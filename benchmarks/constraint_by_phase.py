@@ -12,116 +12,13 @@ with positive slack is one where the constraint is violated and Eq. (11) raises 
 """
 
 import argparse
-import collections
-import dataclasses
 import json
 import pathlib
-import pickle
+from math import nan
 
-import gymnasium as gym
-import numpy as np
 import torch as th
 
-import silri_envs  # noqa: F401
-from sb3_silri import SiLRI
-from sb3_silri.silri.silri import constraint_distance
-from silri_envs.copilots.simulated import SimulatedCopilot
-
-
-def run_folder_parts(run: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path, str, str]:
-    """:return: The model file, the VecNormalize statistics, the task and the copilot profile of a grid run folder"""
-    models = sorted(run.glob("logs/*/*/*.zip"))
-    if not models:
-        raise SystemExit(f"{run}: no trained model under logs/ (was the run finished?)")
-    model = models[-1]
-    statistics = model.with_suffix("") / "vecnormalize.pkl"
-    _, task, profile, _ = run.name.split("__")
-    return model, statistics, task, profile
-
-
-@dataclasses.dataclass
-class VisitedStates:
-    """The states a run's human visited, as the trained SiLRI model sees them."""
-
-    model: SiLRI
-    observations: dict[str, np.ndarray]  # normalised as the model was trained, stacked over states
-    phases: np.ndarray  # the human's task phase in each state
-    behavior_std_mean: np.ndarray  # σ̄β(s)
-    lagrange: np.ndarray  # λ(s)
-    distance: np.ndarray  # the run's constraint distance between π(s) and μβ(s)
-    slack: np.ndarray  # distance − the run's tolerance
-
-
-@th.no_grad()
-def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
-    """
-    :param run: A grid run folder of SiLRI
-    :param episodes: Episodes the run's simulated human drives
-    :param seed: Seed of the human and of the first reset
-    :return: Every state visited, with the trained model's β, λ and constraint there
-    """
-    model_path, statistics_path, task, profile = run_folder_parts(run)
-    model = SiLRI.load(model_path, device="cpu")
-    with open(statistics_path, "rb") as file:
-        normalizer = pickle.load(file)
-    copilot = SimulatedCopilot(task, profile, "always", seed=seed)
-    env = gym.make(f"silri/{task}-v0", copilot=copilot)
-    policy = model.policy
-    observations, phases, rows = collections.defaultdict(list), [], []
-    idle = np.zeros(env.action_space.shape, dtype=np.float32)
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        done = False
-        while not done:
-            normalized = normalizer.normalize_obs(obs)
-            tensor, _ = policy.obs_to_tensor(normalized)
-            mean, std = policy.behavior(tensor)
-            actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
-            distance = constraint_distance(actions, mean, model.constraint_distance, std)
-            std_mean = std.mean(dim=1, keepdim=True)
-            slack = distance - model._constraint_tolerance(std_mean)
-            rows.append((float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack)))
-            phases.append(copilot.human.phase(obs))
-            for key, value in normalized.items():
-                observations[key].append(np.asarray(value, dtype=np.float32))
-            obs, _, terminated, truncated, _ = env.step(idle)
-            done = terminated or truncated
-    env.close()
-    table = np.array(rows)
-    return VisitedStates(
-        model,
-        {key: np.stack(values) for key, values in observations.items()},
-        np.array(phases),
-        *table.T,
-    )
-
-
-def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str, dict[str, float]]:
-    """
-    :param run: A grid run folder of SiLRI
-    :param episodes: Episodes the human drives
-    :param seed: Seed of the human and of the first reset
-    :return: Per phase: states, mean σ̄β, λ, the constraint distance, slack, the fraction of states with positive
-        slack, the mean λ over those states and over the others, and the largest λ
-    """
-    visited = visit_states(run, episodes, seed)
-    summary = {}
-    # "all" is every visited state: issue 15's criterion compares λ over violated and satisfied states there.
-    for phase in [*dict.fromkeys(visited.phases), "all"]:
-        here = np.ones_like(visited.slack, dtype=bool) if phase == "all" else visited.phases == phase
-        violated = here & (visited.slack > 0)
-        summary[str(phase)] = {
-            "states": int(here.sum()),
-            "behavior_std_mean": float(visited.behavior_std_mean[here].mean()),
-            "lagrange": float(visited.lagrange[here].mean()),
-            "bc_distance": float(visited.distance[here].mean()),
-            "constraint_slack": float(visited.slack[here].mean()),
-            "violated_fraction": float(violated.sum() / here.sum()),
-            "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
-            "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,
-            "lagrange_max": float(visited.lagrange[here].max()),
-        }
-    return summary
+from sb3_silri.analysis.constraint import constraint_by_phase
 
 
 def main() -> None:
@@ -141,7 +38,7 @@ def main() -> None:
                 f"  {phase:>9}: {stats['states']:4d} states, σ̄β {stats['behavior_std_mean']:.3f}, λ {stats['lagrange']:.3f}, "
                 f"distance {stats['bc_distance']:.3f}, slack {stats['constraint_slack']:+.3f}, "
                 f"violated in {stats['violated_fraction']:.0%}, λ violated / satisfied "
-                f"{stats['lagrange_where_violated'] or float('nan'):.3f} / {stats['lagrange_where_satisfied'] or float('nan'):.3f}"
+                f"{stats['lagrange_where_violated'] or nan:.3f} / {stats['lagrange_where_satisfied'] or nan:.3f}"
             )
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

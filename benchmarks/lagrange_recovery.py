@@ -21,8 +21,8 @@ import json
 import pathlib
 
 import torch as th
-from constraint_by_phase import visit_states
 
+from sb3_silri.analysis.constraint import visit_states
 from sb3_silri.silri.silri import lagrange_loss
 
 

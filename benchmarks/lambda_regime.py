@@ -23,6 +23,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from sb3_silri.analysis.grid import Run
+
 SCALARS = {
     "lambda": "train/lambda_mean",
     "distance": "train/bc_distance",
@@ -99,7 +101,7 @@ def plot(task: str, runs: dict[str, dict], path: pathlib.Path) -> None:
     fig, axes = plt.subplots(1, len(panels), figsize=(16, 3.6))
     colours: dict[str, str] = {}
     for name, run in sorted(runs.items()):
-        method = name.split("__")[0]
+        method = Run.parse(name).method
         colour = colours.setdefault(method, f"C{len(colours)}")
         for axis, (key, label) in zip(axes, panels, strict=True):
             axis.plot(
@@ -137,7 +139,7 @@ def main() -> None:
         summary = regime(scalars, kappa, relaxation)
         summary.update(kappa=kappa, distance_kind=distance_kind, n_logs=len(scalars["step"]))
         results[folder.name] = summary
-        task = folder.name.split("__")[1]
+        task = Run.parse(folder.name).task
         by_task[task][folder.name] = {"series": {key: values.tolist() for key, values in scalars.items()}}
         print(
             f"{folder.name}: λ {summary['lambda_first']:.2f} → max {summary['lambda_max']:.2f} "

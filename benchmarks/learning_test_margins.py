@@ -74,8 +74,7 @@ def end_to_end_push(seed: int) -> dict[str, float]:
     """The setting of ``tests/test_end_to_end_push.py``: demonstrations alone, the last 100 episodes, the final trials."""
     import numpy as np
 
-    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
-    import hil_push
+    from sb3_silri.analysis import hil_push
 
     result = hil_push.run("FetchPush", budget=20_000, eval_every=5_000, eval_episodes=30, seed=seed)
     late = float(np.mean([episode["autonomous_success"] for episode in result["episodes"][-100:]]))

@@ -9,7 +9,6 @@ one method, drawn as the mean over its runs with the min-max band.
 """
 
 import argparse
-import csv
 import pathlib
 import re
 from collections import defaultdict
@@ -20,77 +19,13 @@ import numpy as np
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from sb3_silri.analysis.metrics import CSV_NAME, find_runs, read_run, sliding_mean, superseded  # noqa: F401
+
 METRICS = (
     ("autonomous_success", "autonomous success"),
     ("intervention_ratio", "intervention ratio"),
     ("episode_length", "episode length (steps)"),
 )
-CSV_NAME = "hil_metrics.csv"
-
-
-def read_run(path: pathlib.Path) -> dict[str, np.ndarray]:
-    """
-    :param path: A ``hil_metrics.csv`` file
-    :return: Column name → values
-    """
-    with open(path) as file:
-        rows = list(csv.DictReader(file))
-    if not rows:
-        raise ValueError(f"{path} holds no episode yet")
-    return {key: np.array([float(row[key]) for row in rows]) for key in rows[0]}
-
-
-def sliding_mean(values: np.ndarray, window: int = 10) -> np.ndarray:
-    """
-    :param values: Per-episode values
-    :param window: Episodes per window: each one and its ``window - 1`` predecessors
-    :return: The smoothed values
-    """
-    cumulative = np.cumsum(np.insert(values, 0, 0.0))
-    index = np.arange(1, len(values) + 1)
-    start = np.maximum(0, index - window)
-    return (cumulative[index] - cumulative[start]) / (index - start)
-
-
-def find_runs(folders: list[pathlib.Path]) -> list[pathlib.Path]:
-    """
-    :param folders: Run folders, or folders above them
-    :return: Every ``hil_metrics.csv`` below them, except those a resumed run superseded (see :func:`superseded`)
-    """
-    found = []
-    for folder in folders:
-        found += [folder] if folder.is_file() else sorted(folder.rglob(CSV_NAME))
-    if not found:
-        raise FileNotFoundError(
-            f"no {CSV_NAME} under {', '.join(map(str, folders))}: train with the HIL metrics callback first"
-        )
-    dropped = superseded(found)
-    return [path for path in found if path not in dropped]
-
-
-def superseded(paths: list[pathlib.Path]) -> set[pathlib.Path]:
-    """
-    A run resumed from a checkpoint (``--resume`` into the same TensorBoard folder) writes a new CSV that starts with
-    the checkpointed episodes of the run it continues, row for row, wall-clock included, which no independent run
-    does. Of each such lineage only the CSV that reaches the most env steps is a run; the others are its past.
-
-    :param paths: ``hil_metrics.csv`` files
-    :return: Those superseded by a resumed run
-    """
-    first_rows: dict[pathlib.Path, tuple[dict[str, str], float]] = {}
-    for path in paths:
-        with open(path) as file:
-            rows = list(csv.DictReader(file))
-        if rows:
-            first_rows[path] = (rows[0], float(rows[-1]["env_steps"]))
-    lineages: dict[tuple, list[pathlib.Path]] = defaultdict(list)
-    for path, (first, _) in first_rows.items():
-        lineages[(path.parent.parent, tuple(sorted(first.items())))].append(path)
-    dropped = set()
-    for members in lineages.values():
-        furthest = max(members, key=lambda path: first_rows[path][1])
-        dropped.update(path for path in members if path != furthest)
-    return dropped
 
 
 def plot_run(run: dict[str, np.ndarray], title: str, output: pathlib.Path, window: int = 10) -> pathlib.Path:

@@ -8,10 +8,10 @@ import sys
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from sb3_silri.analysis import grid as run_grid
+from sb3_silri.analysis import metrics, tables
 
-import summarize_grid  # noqa: E402
+ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def episodes(successes: list[int], steps_per_episode: int = 10) -> list[dict]:
@@ -31,8 +31,8 @@ def test_steps_to_90_percent_needs_a_full_window():
     # The partial windows of episodes 1-9 are at 100 %, but the first full window (episode 10) is the first
     # that counts: 9 of 10.
     result = {"episodes": episodes([1] * 9 + [0] + [1] * 5)}
-    assert summarize_grid.time_to_target(result) == (100, 10.0)
-    assert summarize_grid.time_to_target({"episodes": episodes([1, 0] * 10)}) == (None, None)
+    assert metrics.time_to_target(result["episodes"]) == (100, 10.0)
+    assert metrics.time_to_target(episodes([1, 0] * 10)) == (None, None)
 
 
 def test_headline_ratio_counts_not_reached_as_slower_than_the_budget():
@@ -49,12 +49,12 @@ def test_headline_ratio_counts_not_reached_as_slower_than_the_budget():
         ("FetchReach", "silri", "unskilled"): [never],
         ("FetchReach", "hil_serl", "unskilled"): [never],
     }
-    lines = "\n".join(summarize_grid.headline(runs))
+    lines = "\n".join(tables.headline(runs))
     assert "FetchPush: **0.58**" in lines
     assert "FetchPickAndPlace: **> 1.25**" in lines and "reached 1/3" in lines  # 300 / 240
     assert "FetchReach: not defined" in lines
-    assert summarize_grid.censored_median([100, None, 300]) == 300
-    assert summarize_grid.censored_median([100, None]) == float("inf")
+    assert metrics.censored_median([100, None, 300]) == 300
+    assert metrics.censored_median([100, None]) == float("inf")
 
 
 def test_compute_and_old_against_new_cells_by_hand():
@@ -67,13 +67,13 @@ def test_compute_and_old_against_new_cells_by_hand():
 
     # 15 episodes of 10 steps: 150 env steps; 300 critic and 150 actor updates are 2.00 and 1.00 per env step
     new = [run([0] * 5 + [1] * 10, 300, 150, 500, 12.0), run([0] * 5 + [1] * 10, 300, 150, 500, 14.0)]
-    assert summarize_grid.compute_cell(new) == "2.00 / 1.00 (+500) / 13 s"
-    assert summarize_grid.compute_cell([{"episodes": episodes([1])}]) == "not recorded"
+    assert tables.compute_cell(new) == "2.00 / 1.00 (+500) / 13 s"
+    assert tables.compute_cell([{"episodes": episodes([1])}]) == "not recorded"
     old = {("FetchReach", "silri", "unskilled"): [run([0] * 15 + [1] * 10, 250, 250)]}
-    lines = summarize_grid.changes_table({("FetchReach", "silri_released", "unskilled"): new}, old)
+    lines = tables.changes_table({("FetchReach", "silri_released", "unskilled"): new}, old)
     assert "| FetchReach | silri_released | silri | 1 / 2 | 240 → 140 | 1.00 → 1.00 | 0.50 → 0.50 |" in lines
     headline = "\n".join(
-        summarize_grid.headline(
+        tables.headline(
             {**old, ("FetchReach", "silri_released", "unskilled"): new, ("FetchReach", "hil_serl", "unskilled"): new}
         )
     )
@@ -94,7 +94,7 @@ def test_quick_grid_runs_resumes_and_summarises(tmp_path):
         assert set(result["robustness"]) == {"without_disturbance", "with_disturbance"}
     again = subprocess.run(command, check=True, env=env, capture_output=True, text=True, timeout=300)
     assert again.stdout.count("skip ") == 3
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "summarize_grid.py"), str(output)], check=True, timeout=300)
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "tables.py"), str(output)], check=True, timeout=300)
     summary = (output / "summary.md").read_text()
     assert "| FetchReach | silri | 1 |" in summary and "### RQ2" in summary
     assert all((output / f"{name}_FetchReach.png").stat().st_size > 10_000 for name in ("rq1", "rq3", "rq4"))
@@ -105,7 +105,6 @@ def test_pure_rl_reference_learns_fetch_reach(tmp_path):
     """TQC + HER with rl-zoo's FetchReach hyperparameters (``zoo_configs/tqc_her.yml``), no human, through the
     grid's own run: the reference row is a policy that learned, not a misconfigured one. Budget: 4,000 env
     steps, about a minute; the grid's 3 seeds gave 0.80-1.00 over 15 copilot-free trials."""
-    import run_grid
 
     run = run_grid.Run("tqc", "FetchReach", "none", seed=0, budget=4_000)
     message = run_grid.execute(run, tmp_path, trials=15, extra_params=[])
@@ -117,7 +116,6 @@ def test_pure_rl_reference_learns_fetch_reach(tmp_path):
 
 
 def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
-    import run_grid
     import torch as th
     from rl_zoo3.utils import StoreDict
 
@@ -140,3 +138,20 @@ def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
     )
     StoreDict(["-params"], "params", nargs="+")(None, namespace, squared[squared.index("-params") + 1 :])
     assert namespace.params == {"constraint_distance": "squared", "constraint_relaxation": 0.1}
+
+
+def test_run_names_read_back_and_a_foreign_name_is_refused():
+    run = run_grid.Run("silri_released-no_clip", "FetchPickAndPlace", "skilled", 3, 20_000)
+    assert run_grid.Run.parse(f"/some/folder/{run.name}", budget=20_000) == run
+    assert run.algorithm == "silri_released"
+    with pytest.raises(ValueError, match="is not a grid run name"):
+        run_grid.Run.parse("silri-FetchPush-v0_1")
+
+
+def test_print_commands_lists_every_run_and_runs_nothing(tmp_path):
+    command = [sys.executable, str(ROOT / "benchmarks" / "run_grid.py"), "--methods", "silri_released-no_clip", "hil_serl"]
+    command += ["--tasks", "FetchReach", "--seeds", "0", "1", "--profiles", "unskilled", "--output", str(tmp_path / "g")]
+    printed = subprocess.run([*command, "--print-commands"], check=True, capture_output=True, text=True, timeout=120)
+    lines = [line for line in printed.stdout.splitlines() if "sb3_silri.zoo train" in line]
+    assert len(lines) == 4 and sum("max_grad_norm:None" in line for line in lines) == 2
+    assert not (tmp_path / "g" / "runs").exists()

@@ -10,15 +10,10 @@ printed-style defaults: 0.03/0.10/0.13/0.17 and 0.22, ``benchmarks/results/hil_p
 margin 0.23 over that), and the final copilot-free success is above it too.
 """
 
-import pathlib
-import sys
-
 import numpy as np
 import pytest
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parents[1] / "benchmarks"))
-
-import hil_push
+from sb3_silri.analysis import hil_push
 
 BUDGET = 20_000
 MARGIN = 0.10

@@ -1,0 +1,123 @@
+"""Where SiLRI's constraint binds: β's σ, λ(s) and the slack of Eq. (3) per task phase, for trained runs
+(``benchmarks/constraint_by_phase.py`` is its command line).
+
+For each SiLRI run of the grid (its zoo log folder holds the model and VecNormalize's statistics), the
+run's own simulated human (its copilot profile) drives ``--episodes`` episodes of the run's task; at every state it visits the
+script records the phase of the human's task (the scripted expert's phase), and, from the trained model,
+β's mean standard deviation σ̄β(s), λ(s), the constraint distance d(π(s), μβ(s)) of the run's own setting (squared,
+norm or standardized) and the slack d − tolerance (κσ̄β + c, or χ²_k(q) for the standardized constraint). A state
+with positive slack is one where the constraint is violated and Eq. (11) raises λ(s).
+
+    python benchmarks/constraint_by_phase.py benchmarks/results/grid/runs/silri__FetchPush__unskilled__seed* \\
+        --output benchmarks/results/constraint_by_phase.json
+"""
+
+import collections
+import dataclasses
+import pathlib
+import pickle
+
+import gymnasium as gym
+import numpy as np
+import torch as th
+
+import silri_envs  # noqa: F401
+from sb3_silri import SiLRI
+from sb3_silri.analysis.grid import Run
+from sb3_silri.silri.silri import constraint_distance
+from silri_envs.copilots.simulated import SimulatedCopilot
+
+
+def run_folder_parts(run: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path, str, str]:
+    """:return: The model file, the VecNormalize statistics, the task and the copilot profile of a grid run folder"""
+    models = sorted(run.glob("logs/*/*/*.zip"))
+    if not models:
+        raise SystemExit(f"{run}: no trained model under logs/ (was the run finished?)")
+    model = models[-1]
+    parsed = Run.parse(run.name)
+    return model, model.with_suffix("") / "vecnormalize.pkl", parsed.task, parsed.profile
+
+
+@dataclasses.dataclass
+class VisitedStates:
+    """The states a run's human visited, as the trained SiLRI model sees them."""
+
+    model: SiLRI
+    observations: dict[str, np.ndarray]  # normalised as the model was trained, stacked over states
+    phases: np.ndarray  # the human's task phase in each state
+    behavior_std_mean: np.ndarray  # σ̄β(s)
+    lagrange: np.ndarray  # λ(s)
+    distance: np.ndarray  # the run's constraint distance between π(s) and μβ(s)
+    slack: np.ndarray  # distance − the run's tolerance
+
+
+@th.no_grad()
+def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
+    """
+    :param run: A grid run folder of SiLRI
+    :param episodes: Episodes the run's simulated human drives
+    :param seed: Seed of the human and of the first reset
+    :return: Every state visited, with the trained model's β, λ and constraint there
+    """
+    model_path, statistics_path, task, profile = run_folder_parts(run)
+    model = SiLRI.load(model_path, device="cpu")
+    with open(statistics_path, "rb") as file:
+        normalizer = pickle.load(file)
+    copilot = SimulatedCopilot(task, profile, "always", seed=seed)
+    env = gym.make(f"silri/{task}-v0", copilot=copilot)
+    policy = model.policy
+    observations, phases, rows = collections.defaultdict(list), [], []
+    idle = np.zeros(env.action_space.shape, dtype=np.float32)
+    for episode in range(episodes):
+        obs, _ = env.reset(seed=seed + episode)
+        done = False
+        while not done:
+            normalized = normalizer.normalize_obs(obs)
+            tensor, _ = policy.obs_to_tensor(normalized)
+            mean, std = policy.behavior(tensor)
+            actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
+            distance = constraint_distance(actions, mean, model.constraint_distance, std)
+            std_mean = std.mean(dim=1, keepdim=True)
+            slack = distance - model._constraint_tolerance(std_mean)
+            rows.append((float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack)))
+            phases.append(copilot.human.phase(obs))
+            for key, value in normalized.items():
+                observations[key].append(np.asarray(value, dtype=np.float32))
+            obs, _, terminated, truncated, _ = env.step(idle)
+            done = terminated or truncated
+    env.close()
+    table = np.array(rows)
+    return VisitedStates(
+        model,
+        {key: np.stack(values) for key, values in observations.items()},
+        np.array(phases),
+        *table.T,
+    )
+
+
+def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str, dict[str, float]]:
+    """
+    :param run: A grid run folder of SiLRI
+    :param episodes: Episodes the human drives
+    :param seed: Seed of the human and of the first reset
+    :return: Per phase: states, mean σ̄β, λ, the constraint distance, slack, the fraction of states with positive
+        slack, the mean λ over those states and over the others, and the largest λ
+    """
+    visited = visit_states(run, episodes, seed)
+    summary = {}
+    # "all" is every visited state: issue 15's criterion compares λ over violated and satisfied states there.
+    for phase in [*dict.fromkeys(visited.phases), "all"]:
+        here = np.ones_like(visited.slack, dtype=bool) if phase == "all" else visited.phases == phase
+        violated = here & (visited.slack > 0)
+        summary[str(phase)] = {
+            "states": int(here.sum()),
+            "behavior_std_mean": float(visited.behavior_std_mean[here].mean()),
+            "lagrange": float(visited.lagrange[here].mean()),
+            "bc_distance": float(visited.distance[here].mean()),
+            "constraint_slack": float(visited.slack[here].mean()),
+            "violated_fraction": float(violated.sum() / here.sum()),
+            "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
+            "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,
+            "lagrange_max": float(visited.lagrange[here].max()),
+        }
+    return summary

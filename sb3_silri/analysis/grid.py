@@ -1,0 +1,227 @@
+"""The paper's comparison in simulation as a grid of runs: methods × tasks × seeds × copilot profiles, each run through
+the rl-zoo launcher (``python -m sb3_silri.zoo train``), then the trained policy's robustness trials
+(``benchmarks/run_grid.py`` is its command line).
+
+One JSON per run: every episode's autonomous success, intervention ratio, length, env steps, wall-clock and λ mean
+(the HILMetricsCallback CSV), the success over copilot-free trials with and without the object disturbance, and the
+updates the run received. A run whose JSON exists is skipped, so an interrupted grid resumes where it stopped.
+"""
+
+import glob
+import json
+import os
+import pathlib
+import pickle
+import subprocess
+import sys
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+from sb3_silri.analysis.metrics import find_runs, read_metrics
+
+#: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human) with
+#: rl-zoo's published hyperparameters, "tqc_small" the same at the HIL methods' size (zoo_configs/tqc_her_small.yml).
+METHODS = (
+    "silri",
+    "silri_printed",
+    "silri_released",
+    "hil_serl",
+    "hg_dagger",
+    "conrft",
+    "silri_no_bc",
+    "silri_no_rl",
+    "silri_constant_lambda",
+    "silri_standardized",
+    "silri_standardized_dual_ascent",
+    "tqc",
+    "tqc_small",
+)
+NO_HUMAN = frozenset({"tqc", "tqc_small"})
+#: Issue 12's isolation: SiLRI as released with one of the released code's settings put back to the printed one
+#: (method ``silri_released-<name>``: these hyperparameters over ``zoo_configs/silri_released.yml``, as rl-zoo
+#: ``-params``). A policy_kwargs string repeats the config's other entries; rl_zoo3 evaluates it as the config's.
+_RELEASED_POLICY = "net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4"
+RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
+    "targets_per_learner_step": {"target_update": "learner_step"},
+    "no_actor_pretrain": {"actor_pretrain_steps": 0},
+    "no_clip": {"max_grad_norm": None},
+    "plain_mlp": {
+        "policy_kwargs": f"dict({_RELEASED_POLICY}, layer_norm=False, activation_fn=nn.ReLU, "
+        "lagrange_output_init='orthogonal')"
+    },
+    "lambda_init_zero": {
+        "policy_kwargs": f"dict({_RELEASED_POLICY}, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='zero')"
+    },
+    "behavior_batch_128": {"behavior_batch_size": 128},
+    "squared_distance": {"constraint_distance": "squared", "constraint_relaxation": 0.1},
+}
+METHODS = METHODS + tuple(f"silri_released-{name}" for name in RELEASED_WITHOUT)
+#: silri_envs' Fetch tasks (the object disturbance exists only for them); "PandaPickCube" is gym-hil's (needs the
+#: gym-hil extra).
+FETCH_TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
+
+
+@dataclass(frozen=True)
+class Run:
+    """One cell of the grid."""
+
+    method: str
+    task: str
+    profile: str
+    seed: int
+    budget: int
+
+    @property
+    def algorithm(self) -> str:
+        """The zoo algorithm (a leave-one-out variant's is the part before the dash)."""
+        return self.method.split("-")[0]
+
+    @property
+    def name(self) -> str:
+        """The run's folder and result name, ``<method>__<task>__<profile>__seed<seed>`` (read back by :meth:`parse`)."""
+        return f"{self.method}__{self.task}__{self.profile}__seed{self.seed}"
+
+    @classmethod
+    def parse(cls, name: str, budget: int = 0) -> "Run":
+        """
+        :param name: A run name (:attr:`name`), or a path whose last part is one
+        :param budget: The run's budget (not part of its name)
+        :return: The run
+        :raises ValueError: If ``name`` is not a run name
+        """
+        parts = pathlib.Path(name).name.split("__")
+        if len(parts) != 4 or not parts[3].startswith("seed") or not parts[3][4:].isdigit():
+            raise ValueError(f"{name!r} is not a grid run name (<method>__<task>__<profile>__seed<n>)")
+        return cls(parts[0], parts[1], parts[2], int(parts[3][4:]), budget)
+
+
+def grid(methods: list[str], tasks: list[str], profiles: list[str], seeds: list[int], budget: int) -> list[Run]:
+    runs = []
+    for task in tasks:
+        for method in methods:
+            for profile in ["none"] if method in NO_HUMAN else profiles:
+                runs.extend(Run(method, task, profile, seed, budget) for seed in seeds)
+    return runs
+
+
+def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> list[str]:
+    if run.method in NO_HUMAN:
+        env_kwargs = ["copilot_profile:None", "reward_mode:'env'"]
+    else:
+        env_kwargs = [f"copilot_profile:'{run.profile}'", "gating:'sop'"]
+    command = [
+        sys.executable,
+        "-m",
+        "sb3_silri.zoo",
+        "train",
+        "--algo",
+        run.algorithm,
+        "--env",
+        f"silri/{run.task}-v0",
+        "--seed",
+        str(run.seed),
+        "-n",
+        str(run.budget),
+        "--num-threads",
+        "1",
+        "--eval-freq",
+        "-1",
+        "-f",
+        str(folder / "logs"),
+        "--tensorboard-log",
+        str(folder / "tb"),
+        "--env-kwargs",
+        *env_kwargs,
+    ]
+    if run.method != run.algorithm:
+        # -params values are Python expressions; a policy_kwargs string is evaluated again by rl_zoo3 (with nn).
+        overrides = RELEASED_WITHOUT[run.method.split("-", 1)[1]]
+        command += ["-params", *(f"{key}:{value!r}" for key, value in overrides.items())]
+    elif run.method == "conrft" and extra_params:
+        command += ["-params", *extra_params]
+    elif run.method == "conrft":
+        # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
+        command += ["-params", f"offline_steps:{min(2_000, max(100, run.budget // 5))}"]
+    return command
+
+
+def read_episodes(folder: pathlib.Path) -> list[dict]:
+    """:return: The per-episode rows of the one run in ``folder`` (a resumed run's CSV supersedes its past)"""
+    (path,) = find_runs([folder / "tb"])
+    return read_metrics(path)
+
+
+def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, float | None], dict[str, float]]:
+    """
+    :return: Success of the trained policy over ``trials`` copilot-free episodes, with and without the disturbance
+        (None where the task has none); and the compute the run received (critic and actor updates, pre-training
+        updates, learner seconds)
+    """
+    import gymnasium as gym
+    import torch as th
+
+    import silri_envs  # noqa: F401
+    from sb3_silri.zoo import ALGORITHMS
+    from silri_envs.evaluation import success_rate
+
+    th.set_num_threads(1)
+    model_path = next(p for p in glob.glob(str(folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
+    if run.method in NO_HUMAN:
+        from sb3_contrib import TQC
+
+        # A HER model loads only with an env to relabel goals with.
+        model = TQC.load(model_path, env=gym.make(f"silri/{run.task}-v0", copilot_profile=None, reward_mode="env"))
+        # One critic and one actor step per gradient step; SB3 does not time its learner.
+        counts = {"critic_updates": model._n_updates, "actor_updates": model._n_updates, "pretrain_updates": 0}
+    else:
+        model = ALGORITHMS[run.algorithm].load(model_path, device="cpu")
+        counts = model.update_counts
+    statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
+    normalize_obs = None
+    if statistics:
+        with open(statistics[0], "rb") as file:
+            vec_normalize = pickle.load(file)
+        vec_normalize.training = False
+        normalize_obs = vec_normalize.normalize_obs
+    results: dict[str, float | None] = {"with_disturbance": None}
+    # The object disturbance exists for the Fetch tasks; gym-hil's tasks get the undisturbed trials only.
+    for label, disturbance in (("without_disturbance", False), ("with_disturbance", True)):
+        if disturbance and run.task not in FETCH_TASKS:
+            continue
+        kwargs = {"disturbance": True} if disturbance else {}
+        env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, copilot_seed=run.seed, **kwargs)
+        results[label] = success_rate(model, env, trials, seed=100_000, normalize_obs=normalize_obs)
+    return results, counts
+
+
+def execute(run: Run, output: pathlib.Path, trials: int, extra_params: list[str]) -> str:
+    result_path = output / f"{run.name}.json"
+    if result_path.exists():
+        return f"skip {run.name} (done)"
+    folder = (output / "runs" / run.name).resolve()
+    command = train_command(run, folder, extra_params)
+    started = time.perf_counter()
+    env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
+    folder.mkdir(parents=True, exist_ok=True)
+    with open(folder / "train.log", "w") as log:
+        # In the run's folder, not the repository root: there "import sb3_silri" would find the source tree
+        # (whose zoo_configs live outside the package) instead of the installed package.
+        completed = subprocess.run(command, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=folder, check=False)
+    if completed.returncode != 0:
+        return f"FAILED {run.name} (exit {completed.returncode}, see {folder / 'train.log'})"
+    wall_clock = time.perf_counter() - started
+    trial_results, counts = robustness(run, folder, trials)
+    result = {
+        **asdict(run),
+        "command": " ".join(command[1:]),
+        "wall_clock_s": wall_clock,
+        "episodes": read_episodes(folder),
+        "robustness": trial_results,
+        "trials": trials,
+        "updates": counts,
+    }
+    partial = result_path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(result))
+    os.replace(partial, result_path)
+    return f"done {run.name} in {wall_clock:.0f} s, robustness {result['robustness']}"

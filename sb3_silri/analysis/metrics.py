@@ -1,0 +1,119 @@
+"""Readers and statistics of human-in-the-loop runs, shared by the plots, the benchmark scripts and the tests.
+
+The per-episode metrics of a run are the rows of its ``hil_metrics.csv`` (written by
+:class:`sb3_silri.common.callbacks.HILMetricsCallback`). Success is autonomous success (no human step in the
+episode), smoothed over each episode and its ``WINDOW - 1`` predecessors; "steps to 90 %" is the env-step count of
+the first episode whose smoothed success over a full window reaches ``TARGET``.
+"""
+
+import csv
+import pathlib
+from collections import defaultdict
+
+import numpy as np
+
+CSV_NAME = "hil_metrics.csv"
+#: Episodes per sliding window of the success rate.
+WINDOW = 10
+#: The autonomous success the benchmark times ("steps to 90 %").
+TARGET = 0.9
+
+
+def read_metrics(path: pathlib.Path) -> list[dict[str, float]]:
+    """
+    :param path: A ``hil_metrics.csv`` file
+    :return: One row per episode, every field as a float
+    """
+    with open(path, newline="") as file:
+        return [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
+
+
+def read_run(path: pathlib.Path) -> dict[str, np.ndarray]:
+    """
+    :param path: A ``hil_metrics.csv`` file
+    :return: Column name → values
+    """
+    rows = read_metrics(path)
+    if not rows:
+        raise ValueError(f"{path} holds no episode yet")
+    return {key: np.array([row[key] for row in rows]) for key in rows[0]}
+
+
+def sliding_mean(values: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """
+    :param values: Per-episode values
+    :param window: Episodes per window: each one and its ``window - 1`` predecessors
+    :return: The smoothed values
+    """
+    cumulative = np.cumsum(np.insert(values, 0, 0.0))
+    index = np.arange(1, len(values) + 1)
+    start = np.maximum(0, index - window)
+    return (cumulative[index] - cumulative[start]) / (index - start)
+
+
+def find_runs(folders: list[pathlib.Path]) -> list[pathlib.Path]:
+    """
+    :param folders: Run folders, or folders above them
+    :return: Every ``hil_metrics.csv`` below them, except those a resumed run superseded (see :func:`superseded`)
+    """
+    found = []
+    for folder in folders:
+        found += [folder] if folder.is_file() else sorted(folder.rglob(CSV_NAME))
+    if not found:
+        raise FileNotFoundError(
+            f"no {CSV_NAME} under {', '.join(map(str, folders))}: train with the HIL metrics callback first"
+        )
+    dropped = superseded(found)
+    return [path for path in found if path not in dropped]
+
+
+def superseded(paths: list[pathlib.Path]) -> set[pathlib.Path]:
+    """
+    A run resumed from a checkpoint (``--resume`` into the same TensorBoard folder) writes a new CSV that starts with
+    the checkpointed episodes of the run it continues, row for row, wall-clock included, which no independent run
+    does. Of each such lineage only the CSV that reaches the most env steps is a run; the others are its past.
+
+    :param paths: ``hil_metrics.csv`` files
+    :return: Those superseded by a resumed run
+    """
+    first_rows: dict[pathlib.Path, tuple[dict[str, str], float]] = {}
+    for path in paths:
+        with open(path) as file:
+            rows = list(csv.DictReader(file))
+        if rows:
+            first_rows[path] = (rows[0], float(rows[-1]["env_steps"]))
+    lineages: dict[tuple, list[pathlib.Path]] = defaultdict(list)
+    for path, (first, _) in first_rows.items():
+        lineages[(path.parent.parent, tuple(sorted(first.items())))].append(path)
+    dropped = set()
+    for members in lineages.values():
+        furthest = max(members, key=lambda path: first_rows[path][1])
+        dropped.update(path for path in members if path != furthest)
+    return dropped
+
+
+def time_to_target(episodes: list[dict[str, float]]) -> tuple[float | None, float | None]:
+    """
+    :param episodes: A run's per-episode rows (:func:`read_metrics`)
+    :return: env steps and wall-clock seconds at which the smoothed autonomous success first reaches ``TARGET`` over a
+        full window, or None
+    """
+    success = sliding_mean(np.array([row["autonomous_success"] for row in episodes], dtype=float))
+    # Only full windows count: one lucky first episode is not 90 %.
+    reached = np.flatnonzero(success >= TARGET)
+    reached = reached[reached >= WINDOW - 1]
+    if len(reached) == 0:
+        return None, None
+    row = episodes[int(reached[0])]
+    return row["env_steps"], row["wall_clock_s"]
+
+
+def final(episodes: list[dict[str, float]], key: str) -> float:
+    """:return: The mean of ``key`` over the last ``WINDOW`` episodes"""
+    return float(np.mean([row[key] for row in episodes[-WINDOW:]]))
+
+
+def censored_median(values: list[float | None]) -> float:
+    """Median of steps-to-90 % with "not reached" as +inf: a run that did not reach 90 % within its budget took
+    longer than any that did. Finite only where more than half of the seeds reached 90 %."""
+    return float(np.median([np.inf if value is None else value for value in values]))

@@ -1,0 +1,232 @@
+"""The result tables (markdown) and figures of a grid (:mod:`sb3_silri.analysis.grid`): the paper's RQ1–RQ4, the headline
+ratio and the change from an earlier grid (``benchmarks/summarize_grid.py`` is its command line). Figures are medians
+over seeds with the min–max band; steps to 90 % as in :mod:`sb3_silri.analysis.metrics`.
+"""
+
+import json
+import pathlib
+import warnings
+from collections import defaultdict
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from sb3_silri.analysis import metrics
+from sb3_silri.analysis.metrics import TARGET, WINDOW, censored_median, sliding_mean
+
+
+def time_to_target(result: dict) -> tuple[float | None, float | None]:
+    """:return: A run result's env steps and wall-clock seconds to 90 % (:func:`metrics.time_to_target`), or None"""
+    return metrics.time_to_target(result["episodes"])
+
+
+def final(result: dict, key: str) -> float:
+    """:return: The mean of ``key`` over a run result's last ``WINDOW`` episodes"""
+    return metrics.final(result["episodes"], key)
+
+
+ABLATIONS = ("silri", "silri_no_bc", "silri_no_rl", "silri_constant_lambda")
+#: Every SiLRI setting whose steps to 90 % the headline divides by HIL-SERL's.
+SILRI_VARIANTS = ("silri", "silri_printed", "silri_released")
+
+
+def spread(values: list[float], digits: int = 2) -> str:
+    if not values:
+        return "–"
+    return f"{np.median(values):.{digits}f} [{min(values):.{digits}f}, {max(values):.{digits}f}]"
+
+
+def reached_cell(values: list[float | None], digits: int = 0) -> str:
+    hits = [value for value in values if value is not None]
+    if not hits:
+        return f"not reached (0/{len(values)})"
+    note = "" if len(hits) == len(values) else f", reached {len(hits)}/{len(values)}"
+    return f"{spread(hits, digits)}{note}"
+
+
+def load(folder: pathlib.Path) -> list[dict]:
+    return [json.loads(path.read_text()) for path in sorted(folder.glob("*.json"))]
+
+
+def group(results: list[dict]) -> dict[tuple[str, str, str], list[dict]]:
+    groups: dict[tuple[str, str, str], list[dict]] = defaultdict(list)
+    for result in results:
+        groups[(result["task"], result["method"], result["profile"])].append(result)
+    return groups
+
+
+def compute_cell(runs: list[dict]) -> str:
+    """The compute the runs received: critic / actor updates per env step, pre-training updates, learner seconds."""
+    counts = [run["updates"] for run in runs if run.get("updates")]
+    if not counts:
+        return "not recorded"
+    steps = [run["episodes"][-1]["env_steps"] for run in runs if run.get("updates")]
+    critic = np.median([c["critic_updates"] / n for c, n in zip(counts, steps, strict=True)])
+    actor = np.median([c["actor_updates"] / n for c, n in zip(counts, steps, strict=True)])
+    seconds = [c["learner_seconds"] for c in counts if c.get("learner_seconds") is not None]
+    learner = f"{np.median(seconds):.0f} s" if seconds else "–"
+    return f"{critic:.2f} / {actor:.2f} (+{np.median([c['pretrain_updates'] for c in counts]):.0f}) / {learner}"
+
+
+def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
+    lines = [
+        f"### RQ1: time to 90 % autonomous success ({profile} human; pure RL has none)",
+        "",
+        "Compute: critic / actor updates per env step (+ pre-training updates) / learner seconds, medians over seeds.",
+        "",
+        "| task | method | seeds | env steps to 90 % | wall-clock to 90 % (s) | final success "
+        "| final intervention ratio | final episode length | compute |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for (task, method, run_profile), runs in sorted(groups.items()):
+        if run_profile not in (profile, "none"):
+            continue
+        times = [time_to_target(run) for run in runs]
+        lines.append(
+            f"| {task} | {method} | {len(runs)} | {reached_cell([t[0] for t in times])} | "
+            f"{reached_cell([t[1] for t in times])} | {spread([final(r, 'autonomous_success') for r in runs])} | "
+            f"{spread([final(r, 'intervention_ratio') for r in runs])} | "
+            f"{spread([final(r, 'episode_length') for r in runs], 1)} | {compute_cell(runs)} |"
+        )
+    return lines
+
+
+def headline(groups: dict, profile: str = "unskilled") -> list[str]:
+    """SiLRI's median steps to 90 % over HIL-SERL's, per task. A seed that did not reach 90 % counts as
+    slower than the budget, so a median over more than half reached seeds is exact and otherwise a bound."""
+    lines = ["### Headline: SiLRI's median env steps to 90 % divided by HIL-SERL's", ""]
+    for task, variant in sorted({(key[0], method) for key in groups for method in SILRI_VARIANTS}):
+        silri_runs = groups.get((task, variant, profile), [])
+        hil_serl_runs = groups.get((task, "hil_serl", profile), [])
+        if not silri_runs or not hil_serl_runs:
+            continue
+        silri = [time_to_target(r)[0] for r in silri_runs]
+        hil_serl = [time_to_target(r)[0] for r in hil_serl_runs]
+        budget = max(r["budget"] for r in silri_runs + hil_serl_runs)
+        silri_median, hil_serl_median = censored_median(silri), censored_median(hil_serl)
+        seeds = (
+            f"env steps to 90 %, median [min, max] over the seeds that reached it: SiLRI {reached_cell(silri)}; "
+            f"HIL-SERL {reached_cell(hil_serl)}"
+        )
+        if np.isfinite(silri_median) and np.isfinite(hil_serl_median):
+            ratio = f"**{silri_median / hil_serl_median:.2f}**;"
+        elif np.isfinite(hil_serl_median):
+            ratio = f"**> {budget / hil_serl_median:.2f}**, SiLRI's median seed did not reach 90 % in {budget:,.0f} steps;"
+        elif np.isfinite(silri_median):
+            ratio = f"**< {silri_median / budget:.2f}**, HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps;"
+        else:
+            ratio = "not defined, neither median seed reached 90 %;"
+        label = task if variant == "silri" else f"{task}, {variant}"
+        lines.append(f"- {label}: {ratio} {seeds}")
+    return [*lines, ""]
+
+
+def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") -> list[str]:
+    """Round 1 against round 2, per task and method (a new SiLRI variant against round 1's ``silri``)."""
+    lines = [
+        "### What changed: the earlier grid (old) against this one (new)",
+        "",
+        "Steps to 90 %: censored median over seeds (a seed that did not reach 90 % counts as slower than the budget).",
+        "",
+        "| task | method (new) | old method | seeds old / new | steps to 90 % old → new | final success old → new "
+        "| trials without disturbance old → new |",
+        "|---|---|---|---|---|---|---|",
+    ]
+
+    def median_steps(runs: list[dict]) -> str:
+        value = censored_median([time_to_target(run)[0] for run in runs])
+        return f"{value:,.0f}" if np.isfinite(value) else f"> {max(run['budget'] for run in runs):,}"
+
+    def median_of(runs: list[dict], value) -> str:
+        return f"{np.median([value(run) for run in runs]):.2f}"
+
+    for (task, method, run_profile), runs in sorted(groups.items()):
+        if run_profile != profile:
+            continue
+        old_method = "silri" if method in SILRI_VARIANTS else method
+        old_runs = old_groups.get((task, old_method, profile))
+        if not old_runs:
+            continue
+        lines.append(
+            f"| {task} | {method} | {old_method} | {len(old_runs)} / {len(runs)} | "
+            f"{median_steps(old_runs)} → {median_steps(runs)} | "
+            f"{median_of(old_runs, lambda r: final(r, 'autonomous_success'))} → "
+            f"{median_of(runs, lambda r: final(r, 'autonomous_success'))} | "
+            f"{median_of(old_runs, lambda r: r['robustness']['without_disturbance'])} → "
+            f"{median_of(runs, lambda r: r['robustness']['without_disturbance'])} |"
+        )
+    return lines
+
+
+def rq2_table(groups: dict) -> list[str]:
+    lines = [
+        "### RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
+        "",
+        "| task | method | profile | success without disturbance | success with disturbance |",
+        "|---|---|---|---|---|",
+    ]
+    for (task, method, profile), runs in sorted(groups.items()):
+        lines.append(
+            f"| {task} | {method} | {profile} | {spread([r['robustness']['without_disturbance'] for r in runs])} | "
+            f"{spread([value for r in runs if (value := r['robustness']['with_disturbance']) is not None])} |"
+        )
+    return lines
+
+
+def rq4_table(groups: dict) -> list[str]:
+    lines = [
+        "### RQ4: skilled vs unskilled human",
+        "",
+        "| task | method | profile | env steps to 90 % | final success | final intervention ratio |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (task, method, profile), runs in sorted(groups.items()):
+        if method not in ("silri", "hg_dagger") or profile == "none":
+            continue
+        lines.append(
+            f"| {task} | {method} | {profile} | {reached_cell([time_to_target(r)[0] for r in runs])} | "
+            f"{spread([final(r, 'autonomous_success') for r in runs])} | "
+            f"{spread([final(r, 'intervention_ratio') for r in runs])} |"
+        )
+    return lines
+
+
+def curve(runs: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
+    """Each run's smoothed ``key`` against env steps, interpolated onto ``grid``: (runs, len(grid))."""
+    curves = []
+    for run in runs:
+        steps = np.array([row["env_steps"] for row in run["episodes"]])
+        values = sliding_mean(np.array([row[key] for row in run["episodes"]], dtype=float))
+        curves.append(np.interp(grid, steps, values, left=np.nan))
+    return np.array(curves)
+
+
+def figure(groups: dict, task: str, selection: list[tuple[str, str]], path: pathlib.Path, title: str) -> None:
+    keys = (("autonomous_success", "autonomous success"), ("intervention_ratio", "intervention ratio"))
+    fig, axes = plt.subplots(1, len(keys), figsize=(11, 4))
+    budget = max(run["budget"] for runs in groups.values() for run in runs)
+    grid = np.linspace(0, budget, 200)
+    for method, profile in selection:
+        runs = groups.get((task, method, profile))
+        if not runs:
+            continue
+        for axis, (key, label) in zip(axes, keys, strict=True):
+            values = curve(runs, key, grid)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", RuntimeWarning)  # before a run's first episode: NaN columns
+                median, low, high = (np.nanmedian(values, 0), np.nanmin(values, 0), np.nanmax(values, 0))
+            axis.plot(grid, median, label=f"{method} ({profile}, {len(runs)} seeds)")
+            axis.fill_between(grid, low, high, alpha=0.15)
+            axis.set_xlabel("env steps")
+            axis.set_ylabel(f"{label} ({WINDOW}-episode mean)")
+            axis.set_ylim(-0.02, 1.02)
+            axis.grid(alpha=0.3)
+    axes[0].axhline(TARGET, color="grey", linestyle=":", linewidth=1)
+    axes[0].legend(fontsize=7, loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
