@@ -89,3 +89,35 @@ def test_flag_without_action_names_the_missing_key():
 def test_bad_key_pairs_are_refused(keys):
     with pytest.raises(ValueError, match="intervention_info_keys must be a"):
         validate_info_keys(keys)
+
+
+def test_the_info_keys_are_spelled_once_in_the_code():
+    """Every info key of the contract is a constant of ``sb3_silri.info_keys``; no other module of either package spells
+    it as a string literal (docstrings and comments may name it)."""
+    import ast
+    import pathlib
+
+    from sb3_silri import info_keys
+
+    root = pathlib.Path(__file__).resolve().parents[1]
+    keys = {info_keys.INTERVENED, info_keys.INTERVENE_ACTION, info_keys.EPISODE_STATS, info_keys.IS_SUCCESS}
+    keys |= {info_keys.OPERATOR_LABEL, *(key for pair in info_keys.INTERVENTION_INFO_KEYS.values() for key in pair)}
+    spelled = []
+    for path in [*(root / "sb3_silri").rglob("*.py"), *(root / "envs").rglob("*.py")]:
+        if path.name == "info_keys.py":
+            continue
+        tree = ast.parse(path.read_text())
+        docstrings = {
+            id(node.body[0].value)
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef)
+            and node.body
+            and isinstance(node.body[0], ast.Expr)
+            and isinstance(node.body[0].value, ast.Constant)
+        }
+        spelled += [
+            f"{path.relative_to(root)}:{node.lineno} {node.value!r}"
+            for node in ast.walk(tree)
+            if isinstance(node, ast.Constant) and node.value in keys and id(node) not in docstrings
+        ]
+    assert not spelled, spelled

@@ -15,6 +15,8 @@ import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_silri.info_keys import IS_SUCCESS
+
 
 class SuccessClassifier(nn.Module):
     """
@@ -232,7 +234,7 @@ def collect_labelled_frames(
         done = False
         while not done:
             obs, _, terminated, truncated, info = env.step(idle)
-            buffer.add(obs, bool(info["is_success"]))
+            buffer.add(obs, bool(info[IS_SUCCESS]))
             done = terminated or truncated
     return buffer.arrays()
 

@@ -6,6 +6,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.info_keys import IS_SUCCESS
+
 
 def success_rate(
     model: Any, env: gym.Env, n_episodes: int, seed: int, normalize_obs: Callable[[Any], Any] | None = None
@@ -30,5 +32,5 @@ def success_rate(
             action, _ = model.predict(obs if normalize_obs is None else normalize_obs(obs), deterministic=True)
             obs, _, terminated, truncated, info = env.step(action)
             done = terminated or truncated
-        successes.append(bool(info.get("is_success", False)))
+        successes.append(bool(info.get(IS_SUCCESS, False)))
     return float(np.mean(successes))

@@ -13,6 +13,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.info_keys import IS_SUCCESS
 from silri_envs.copilots.base import Copilot
 from silri_envs.copilots.simulated import SimulatedCopilot
 from silri_envs.wrappers.intervention import InterventionWrapper
@@ -45,7 +46,7 @@ class GymHilSuccess(gym.Wrapper):
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = dict(info)
-        info["is_success"] = bool(info.get("succeed", False))
+        info[IS_SUCCESS] = bool(info.get("succeed", False))
         return obs, reward, terminated, truncated, info
 
 

@@ -6,6 +6,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.info_keys import INTERVENE_ACTION, IS_SUCCESS
+
 
 def _stack(observations: list[Any]) -> np.ndarray | dict[str, np.ndarray]:
     if isinstance(observations[0], dict):
@@ -49,13 +51,13 @@ def record_episodes(
             action = np.asarray(act(obs), dtype=np.float32)
             obs, reward, terminated, truncated, info = env.step(action)
             # The intervention wrapper reports the copilot's action only on the steps the copilot took over.
-            executed = info.get("intervene_action", action)
+            executed = info.get(INTERVENE_ACTION, action)
             observations.append(obs)
             actions.append(np.asarray(executed, dtype=np.float32))
             rewards.append(float(reward))
             terminations.append(bool(terminated))
             truncations.append(bool(truncated))
-            success = success or bool(info.get("is_success", False))
+            success = success or bool(info.get(IS_SUCCESS, False))
             done = terminated or truncated
         if success or not successful_only:
             episodes.append(

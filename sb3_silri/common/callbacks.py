@@ -10,9 +10,9 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_silri.common.buffers import read_buffer_npz, save_buffer_npz, writes_as_npz
+from sb3_silri.info_keys import EPISODE_STATS, IS_SUCCESS
 
 #: Key of the per-episode statistics that ``silri_envs.wrappers.InterventionWrapper`` puts in the final info.
-EPISODE_STATS = "hil_episode"
 #: What a resumed run takes over besides networks, optimizers and buffers: SB3's step counters and SiLRI's
 #: β schedule (learn() resets the former, and set_parameters restores neither).
 RESUMED_COUNTERS = (
@@ -82,7 +82,7 @@ class HILMetricsCallback(BaseCallback):
                 self._record_episode(info[EPISODE_STATS])
             elif done and "episode" in info:
                 # No intervention wrapper (a pure-RL reference run): every step is the robot's.
-                success = bool(info.get("is_success", False))
+                success = bool(info.get(IS_SUCCESS, False))
                 steps = int(info["episode"]["l"])
                 stats = dict(success=success, intervention_ratio=0.0, intervention_steps=0, steps=steps)
                 self._record_episode({"autonomous_success": success, **stats})

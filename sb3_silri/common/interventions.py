@@ -29,18 +29,8 @@ from sb3_silri.common.buffers import (
 )
 from sb3_silri.common.datasets import minari_episodes
 from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
+from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
 
-#: Keys of the info contract between the intervention wrapper and the algorithms (spec §2).
-INTERVENED = "intervened"
-INTERVENE_ACTION = "intervene_action"
-
-#: The info-key conventions for a person's takeover that every algorithm reads, as (flag, executed action): ours and
-#: HIL-SERL's, and LeRobot's (its HIL-SERL port and gym-hil). A model built with ``intervention_info_keys=(flag,
-#: action)`` reads that pair instead.
-INTERVENTION_INFO_KEYS: dict[str, tuple[str, str]] = {
-    "hil_serl": (INTERVENED, INTERVENE_ACTION),
-    "lerobot": ("is_intervention", "teleop_action"),
-}
 #: Parts of an info key that suggest a takeover reported under a convention we do not read.
 _TAKEOVER_HINTS = ("interven", "teleop", "takeover", "override", "human")
 #: Env steps without any takeover after which a model that expects interventions says so.

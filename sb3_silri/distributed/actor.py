@@ -13,6 +13,7 @@ import torch as th
 
 from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics, unpack_statistics
 from sb3_silri.distributed.learner import learner_env
+from sb3_silri.info_keys import INTERVENED
 
 
 class LearnerUnavailable(Exception):
@@ -403,7 +404,7 @@ class RobotActor:
             "policy_parameters": {k: v.detach().cpu().numpy() for k, v in self.model.policy.state_dict().items()},
             "observations": [t[0] for t in transitions],
             "actions": np.array([t[1] for t in transitions]),
-            "intervened": np.array([t[2] for t in transitions], dtype=bool),
+            INTERVENED: np.array([t[2] for t in transitions], dtype=bool),
             "periods": list(self.periods),
             "reset_seconds": list(self.reset_seconds),
             "scheduling": self.scheduling,

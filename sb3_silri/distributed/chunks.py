@@ -5,8 +5,8 @@ from typing import Any
 
 import numpy as np
 
-from sb3_silri.common.callbacks import EPISODE_STATS
 from sb3_silri.common.interventions import takeover_action
+from sb3_silri.info_keys import EPISODE_STATS
 
 Observation = np.ndarray | dict[str, np.ndarray]
 

@@ -6,6 +6,7 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.info_keys import IS_SUCCESS
 from silri_envs.classifier import LabelBuffer, SuccessClassifier, train_classifier
 
 #: A correction source sees the observation and the classifier's verdict and returns the corrected label,
@@ -25,7 +26,7 @@ def simulated_corrections(error_rate: float = 0.1, seed: int | None = None) -> C
     rng = np.random.default_rng(seed)
 
     def correct(observation: dict[str, Any], predicted: bool, info: dict[str, Any]) -> bool | None:
-        truth = bool(info.get("is_success", False))
+        truth = bool(info.get(IS_SUCCESS, False))
         if predicted != truth and rng.random() >= error_rate:
             return truth
         return None

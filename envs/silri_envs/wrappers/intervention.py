@@ -6,15 +6,9 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.info_keys import EPISODE_STATS, INTERVENE_ACTION, INTERVENED, IS_SUCCESS
 from silri_envs.actions import checked_action
 from silri_envs.copilots.base import Copilot
-
-#: Keys of the info contract (compatible with HIL-SERL's): whether the executed action was the human's,
-#: and that action in env units.
-INTERVENED = "intervened"
-INTERVENE_ACTION = "intervene_action"
-#: Key of the per-episode statistics put in the final step's info.
-EPISODE_STATS = "hil_episode"
 
 
 class InterventionWrapper(gym.Wrapper):
@@ -72,7 +66,7 @@ class InterventionWrapper(gym.Wrapper):
         if intervened:
             info[INTERVENE_ACTION] = action
         if terminated or truncated:
-            success = bool(info.get("is_success", False))
+            success = bool(info.get(IS_SUCCESS, False))
             info[EPISODE_STATS] = {
                 "intervention_steps": self._intervention_steps,
                 "steps": self._steps,

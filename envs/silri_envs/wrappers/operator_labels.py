@@ -4,6 +4,7 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 
+from sb3_silri.info_keys import IS_SUCCESS, OPERATOR_LABEL
 from silri_envs.copilots.teleop import TeleopDevice
 
 
@@ -30,7 +31,7 @@ class OperatorSuccess(gym.Wrapper):
         obs, reward, terminated, truncated, info = self.env.step(action)
         label = self.device.take_label()
         info = dict(info)
-        info["is_success"] = bool(info.get("is_success", False)) or label is True
+        info[IS_SUCCESS] = bool(info.get(IS_SUCCESS, False)) or label is True
         if label is not None:
-            info["operator_label"] = label
+            info[OPERATOR_LABEL] = label
         return obs, reward, terminated or label is True, truncated or label is False, info

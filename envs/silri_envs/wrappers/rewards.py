@@ -5,6 +5,8 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.info_keys import IS_SUCCESS
+
 
 class SparseRewardWrapper(gym.Wrapper):
     """
@@ -27,7 +29,7 @@ class SparseRewardWrapper(gym.Wrapper):
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, _, terminated, truncated, info = self.env.step(action)
-        success = bool(info.get("is_success", False))
+        success = bool(info.get(IS_SUCCESS, False))
         reward = self.success_reward if success else self.step_reward
         return obs, reward, terminated or (success and self.terminate_on_success), truncated, info
 
