@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_silri.common.buffers import read_buffer_npz, save_buffer_npz, writes_as_npz
 from sb3_silri.info_keys import EPISODE_STATS, IS_SUCCESS
@@ -189,12 +190,19 @@ class HILCheckpointCallback(HILMetricsCallback):
         with open(pointer) as file:
             return os.path.join(self.checkpoint_dir, json.load(file)["checkpoint"])
 
+    def _off_policy_model(self) -> OffPolicyAlgorithm:
+        """:return: The model, which has replay buffers to checkpoint"""
+        if not isinstance(self.model, OffPolicyAlgorithm):
+            name = type(self.model).__name__
+            raise TypeError(f"HILCheckpointCallback checkpoints off-policy models with replay buffers, got {name}")
+        return self.model
+
     def save_checkpoint(self) -> str:
         """:return: Folder of the checkpoint just written"""
         import json
         import shutil
 
-        model = self.model
+        model = self._off_policy_model()
         name = f"step_{model.num_timesteps:09d}"
         final = os.path.join(self.checkpoint_dir, name)
         partial = final + ".partial"
@@ -205,7 +213,7 @@ class HILCheckpointCallback(HILMetricsCallback):
             # The filled rows only, without pickle: SB3's pickle holds the whole capacity (524 MB for FetchPickAndPlace).
             save_buffer_npz(model.replay_buffer, os.path.join(partial, "replay_buffer.npz"))
         else:
-            model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))  # type: ignore[attr-defined]
+            model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))
         if hasattr(model, "save_intervention_buffer"):
             model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.npz"))
         vec_normalize = model.get_vec_normalize_env()
@@ -246,13 +254,13 @@ class HILCheckpointCallback(HILMetricsCallback):
             if self.verbose:
                 print(f"no checkpoint in {self.checkpoint_dir}: starting afresh")
             return
-        model = self.model
+        model = self._off_policy_model()
         model.set_parameters(os.path.join(folder, "model.zip"), exact_match=True, device=model.device)
         if os.path.exists(os.path.join(folder, "replay_buffer.npz")):
             read_buffer_npz(os.path.join(folder, "replay_buffer.npz"), model.replay_buffer, "replay buffer", "buffer_size")
         else:
             # An earlier checkpoint, or a buffer class without an .npz form: SB3's pickle, which this run wrote itself.
-            model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))  # type: ignore[attr-defined]
+            model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
         if hasattr(model, "load_intervention_buffer"):
             model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.npz"))
         vec_normalize = model.get_vec_normalize_env()

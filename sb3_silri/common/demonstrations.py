@@ -32,7 +32,7 @@ class Episode:
     truncations: np.ndarray
 
 
-def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...], space: spaces.Box | None) -> np.ndarray:
+def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...], space: spaces.Space | None) -> np.ndarray:
     array = np.asarray(value)
     if array.shape != shape:
         raise DemonstrationError(
@@ -44,7 +44,8 @@ def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...], space: sp
         raise DemonstrationError(
             f"demonstration field {name} holds a non-finite value at step {bad}: drop or repair that episode"
         )
-    if space is not None and np.issubdtype(space.dtype, np.integer):
+    # Integer observations (images) must lie in their Box's range to be cast to its dtype without wrapping around.
+    if isinstance(space, spaces.Box) and np.issubdtype(space.dtype, np.integer):
         if array.min() < space.low.min() or array.max() > space.high.max():
             raise DemonstrationError(f"demonstration field {name} lies outside [{space.low.min()}, {space.high.max()}]")
         array = array.astype(space.dtype)
@@ -102,8 +103,8 @@ def validate_episode(
             key: _check_array(
                 f"observations[{key!r}]",
                 observations[key],
-                (n_steps + 1, *subspace.shape),
-                subspace,  # type: ignore[arg-type]
+                (n_steps + 1, *(subspace.shape or ())),
+                subspace,
             )
             for key, subspace in observation_space.spaces.items()
         }
@@ -113,8 +114,8 @@ def validate_episode(
         checked_obs = _check_array(
             "observations",
             observations,
-            (n_steps + 1, *observation_space.shape),
-            observation_space,  # type: ignore[arg-type]
+            (n_steps + 1, *(observation_space.shape or ())),
+            observation_space,
         )
 
     rewards = _check_array("rewards", np.asarray(rewards, dtype=np.float32), (n_steps,), None)

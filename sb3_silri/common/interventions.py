@@ -17,6 +17,7 @@ import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.save_util import load_from_pkl
+from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_silri.common.buffers import (
     InterventionSplitter,
@@ -37,6 +38,7 @@ _TAKEOVER_HINTS = ("interven", "teleop", "takeover", "override", "human")
 EXPECTED_TAKEOVER_WITHIN = 1_000
 
 TrainMethod = TypeVar("TrainMethod", bound=Callable[..., None])
+SelfInterventionMixin = TypeVar("SelfInterventionMixin", bound="InterventionMixin")
 
 
 def _npz_path(path: str | pathlib.Path) -> str:
@@ -126,6 +128,19 @@ class InterventionMixin:
     ``intervention_buffer_size`` and ``intervention_batch_size`` before ``_setup_model``.
     """
 
+    # What the host algorithm (SB3's TD3 or SAC) provides, declared here for the type checker.
+    action_space: spaces.Box
+    observation_space: spaces.Space
+    device: th.device
+    policy: Any
+    num_timesteps: int
+    replay_buffer: ReplayBuffer | None
+    _vec_normalize_env: Any
+    logger: Any
+    _n_updates: int
+    gamma: float
+    verbose: int
+
     intervention_buffer: ReplayBuffer
     intervention_buffer_size: int
     intervention_batch_size: int
@@ -147,12 +162,12 @@ class InterventionMixin:
     learner_seconds: float = 0.0
 
     def _setup_intervention_buffer(self) -> None:
-        assert isinstance(self.action_space, spaces.Box)  # type: ignore[attr-defined]
+        assert isinstance(self.action_space, spaces.Box)
         self.intervention_buffer = make_intervention_buffer(
             self.intervention_buffer_size,
-            self.observation_space,  # type: ignore[attr-defined]
-            self.action_space,  # type: ignore[attr-defined]
-            self.device,  # type: ignore[attr-defined]
+            self.observation_space,
+            self.action_space,
+            self.device,
         )
 
     def _optimize(self, loss: th.Tensor, optimizer: th.optim.Optimizer) -> None:
@@ -181,6 +196,35 @@ class InterventionMixin:
             "learner_seconds": self.learner_seconds,
         }
 
+    def learn(
+        self: SelfInterventionMixin,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 4,
+        tb_log_name: str | None = None,
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> SelfInterventionMixin:
+        """
+        SB3's ``learn``; the run's TensorBoard folder is named after the algorithm (``SiLRI_1``, ``HILSERL_1``, ...).
+
+        :param total_timesteps: Env steps to train for
+        :param callback: Callback(s) called at every step
+        :param log_interval: Episodes between two logs
+        :param tb_log_name: Name of the run for TensorBoard; None is the algorithm's class name
+        :param reset_num_timesteps: Whether to reset the step counter (False continues a run)
+        :param progress_bar: Whether to show a progress bar
+        :return: The trained model
+        """
+        return super().learn(  # type: ignore[misc]
+            total_timesteps=total_timesteps,
+            callback=callback,
+            log_interval=log_interval,
+            tb_log_name=type(self).__name__ if tb_log_name is None else tb_log_name,
+            reset_num_timesteps=reset_num_timesteps,
+            progress_bar=progress_bar,
+        )
+
     def _on_demonstrations_added(self, n_transitions: int) -> None:
         """Called after demonstrations (or a loaded D_I) entered the buffer; SiLRI schedules β's pre-training."""
 
@@ -204,7 +248,7 @@ class InterventionMixin:
             buffer_action = buffer_action.copy()
             for env_index in np.flatnonzero(intervened):
                 human_action = self._executed_human_action(human_actions[env_index])
-                buffer_action[env_index] = self.policy.scale_action(human_action)  # type: ignore[attr-defined]
+                buffer_action[env_index] = self.policy.scale_action(human_action)
             self.n_online_interventions += int(intervened.sum())
             replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
@@ -214,7 +258,7 @@ class InterventionMixin:
         A NaN or inf in an observation or a reward would enter both buffers and, at the next update, every
         weight: refuse it before it is stored, naming what and when.
         """
-        num_timesteps = self.num_timesteps  # type: ignore[attr-defined]
+        num_timesteps = self.num_timesteps
         if not np.all(np.isfinite(reward)):
             raise ValueError(
                 f"the env returned a non-finite reward {np.asarray(reward).tolist()} at env step {num_timesteps}: "
@@ -242,7 +286,7 @@ class InterventionMixin:
                     UserWarning,
                     stacklevel=2,
                 )
-        num_timesteps = self.num_timesteps  # type: ignore[attr-defined]
+        num_timesteps = self.num_timesteps
         if (
             self.expect_interventions
             and not self._warned_no_takeover
@@ -267,7 +311,7 @@ class InterventionMixin:
         :param reported: The executed action as the env reported it (a sequence, array or CPU tensor, env units)
         :return: It as a float32 array inside the action space
         """
-        action_space = self.action_space  # type: ignore[attr-defined]
+        action_space = self.action_space
         action = np.asarray(reported, dtype=np.float32).reshape(-1)
         if action.shape != action_space.shape or not np.all(np.isfinite(action)):
             raise ValueError(f"the takeover's executed action must be finite and of shape {action_space.shape}, got {action}")
@@ -310,9 +354,7 @@ class InterventionMixin:
         for index, episode in enumerate(episodes):
             fields = vars(episode) if isinstance(episode, Episode) else dict(episode)
             try:
-                validated.append(
-                    validate_episode(self.observation_space, self.action_space, **fields)  # type: ignore[attr-defined]
-                )
+                validated.append(validate_episode(self.observation_space, self.action_space, **fields))
             except ValueError as error:
                 raise type(error)(f"episode {index}: {error}") from error
         if not validated:
@@ -331,7 +373,7 @@ class InterventionMixin:
         :param episode: A validated episode
         :return: The number of transitions written to D_I
         """
-        scaled_actions = self.policy.scale_action(episode.actions)  # type: ignore[attr-defined]
+        scaled_actions = self.policy.scale_action(episode.actions)
         for step in range(len(episode.actions)):
             self.intervention_buffer.add(
                 select_env_row(episode.observations, step),  # type: ignore[arg-type]
@@ -350,9 +392,7 @@ class InterventionMixin:
         :param dataset: A ``MinariDataset`` or the id of a local one
         :return: The number of transitions added
         """
-        return self.add_demonstrations(
-            minari_episodes(dataset, self.observation_space, self.action_space)  # type: ignore[attr-defined]
-        )
+        return self.add_demonstrations(minari_episodes(dataset, self.observation_space, self.action_space))
 
     def save_intervention_buffer(self, path: str | pathlib.Path) -> None:
         """
@@ -371,14 +411,14 @@ class InterventionMixin:
         :param allow_pickle: Also read a ``.pkl`` buffer of this package's earlier versions. A pickle can run any
             code when it is read: only for files you made yourself
         """
-        observation_space, action_space = self.observation_space, self.action_space  # type: ignore[attr-defined]
+        observation_space, action_space = self.observation_space, self.action_space
         if str(path).endswith(".pkl"):
             if not allow_pickle:
                 raise ValueError(
                     f"{path} is a pickle, which can run code when it is read: pass allow_pickle=True if you made it "
                     f"yourself, then save_intervention_buffer() writes it as .npz"
                 )
-            buffer = load_from_pkl(path, self.verbose)  # type: ignore[attr-defined]
+            buffer = load_from_pkl(path, self.verbose)
             if not isinstance(buffer, ReplayBuffer):
                 raise TypeError(f"{path} holds a {type(buffer).__name__}, not an intervention buffer")
             if buffer.observation_space != observation_space or buffer.action_space != action_space:
@@ -387,14 +427,14 @@ class InterventionMixin:
                     f"and action space {buffer.action_space}, but the model has {observation_space} and "
                     f"{action_space}: load it into a model built for the same env"
                 )
-            buffer.device = self.device  # type: ignore[attr-defined]
+            buffer.device = self.device
         else:
             buffer = load_buffer_npz(
                 _npz_path(path),
                 observation_space,
                 action_space,
                 self.intervention_buffer_size,
-                self.device,  # type: ignore[attr-defined]
+                self.device,
             )
         self.intervention_buffer = buffer
         self._on_intervention_buffer_loaded()
@@ -412,26 +452,26 @@ class InterventionMixin:
         :param batch_size: How many transitions to draw from D_R
         :return: The concatenated samples
         """
-        vec_normalize_env = self._vec_normalize_env  # type: ignore[attr-defined]
-        replay_buffer = self.replay_buffer  # type: ignore[attr-defined]
+        vec_normalize_env = self._vec_normalize_env
+        replay_buffer = self.replay_buffer
         parts = [
             buffer.sample(size, env=vec_normalize_env)
             for buffer, size in ((replay_buffer, batch_size), (self.intervention_buffer, self.intervention_batch_size))
             if buffer is not None and buffer.size() > 0
         ]
-        return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)  # type: ignore[attr-defined]
+        return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
 
     def _record_train_stats(self, stats: dict[str, list[float]]) -> None:
         """Log the learner step's statistics (means over the gradient steps) and both buffers' sizes."""
-        logger = self.logger  # type: ignore[attr-defined]
-        logger.record("train/n_updates", self._n_updates, exclude="tensorboard")  # type: ignore[attr-defined]
+        logger = self.logger
+        logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         for key, values in stats.items():
             logger.record(f"train/{key}", float(np.mean(values)))
-        replay_buffer = self.replay_buffer  # type: ignore[attr-defined]
+        replay_buffer = self.replay_buffer
         logger.record("train/online_buffer_size", replay_buffer.size() if replay_buffer is not None else 0)
         logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
 
     def _has_learning_data(self) -> bool:
         """Right after ``load()`` both buffers are empty: nothing to learn from yet."""
-        replay_buffer = self.replay_buffer  # type: ignore[attr-defined]
+        replay_buffer = self.replay_buffer
         return (replay_buffer is not None and replay_buffer.size() > 0) or self.intervention_buffer.size() > 0

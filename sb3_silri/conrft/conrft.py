@@ -2,21 +2,18 @@
 demonstrations, then online TD learning with a BC + Q actor over the mixed D_R + D_I batch."""
 
 from collections import defaultdict
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
 from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.silri.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.silri import SiLRI
-
-SelfConRFT = TypeVar("SelfConRFT", bound="ConRFT")
 
 
 def monte_carlo_returns(rewards: np.ndarray, terminations: np.ndarray, gamma: float) -> np.ndarray:
@@ -241,21 +238,3 @@ class ConRFT(SiLRI):
             if self.target_update == "learner_step":
                 self._update_targets()
         self._record_train_stats(stats)
-
-    def learn(
-        self: SelfConRFT,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "ConRFT",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfConRFT:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )

@@ -1,17 +1,14 @@
 """HG-DAgger (human-gated DAgger): behavior cloning on the demonstrations and the human's takeovers only."""
 
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.hg_dagger.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.silri import SiLRI
-
-SelfHGDAgger = TypeVar("SelfHGDAgger", bound="HGDAgger")
 
 
 def behavior_cloning_loss(actions: th.Tensor, human_actions: th.Tensor) -> th.Tensor:
@@ -71,21 +68,3 @@ class HGDAgger(SiLRI):
         if gripper_losses:
             self.logger.record("train/gripper_loss", float(np.mean(gripper_losses)))
         self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())
-
-    def learn(
-        self: SelfHGDAgger,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "HGDAgger",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfHGDAgger:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )

@@ -2,7 +2,7 @@
 ratio, learning from the same online buffer D_R and intervention buffer D_I as SiLRI."""
 
 from collections import defaultdict
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -11,7 +11,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac import SAC
 
@@ -24,8 +24,6 @@ from sb3_silri.common.interventions import (
     validate_max_grad_norm,
 )
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
-
-SelfHILSERL = TypeVar("SelfHILSERL", bound="HILSERL")
 
 
 def soft_td_loss(
@@ -53,7 +51,8 @@ def soft_td_loss(
     with th.no_grad():
         next_q = th.min(th.cat(next_q_values, dim=1), dim=1, keepdim=True).values - ent_coef * next_log_prob
         target = rewards + (1.0 - dones) * discounts * next_q
-    return sum(F.mse_loss(current_q, target) for current_q in current_q_values)  # type: ignore[return-value]
+    losses = [F.mse_loss(current_q, target) for current_q in current_q_values]
+    return sum(losses[1:], losses[0])
 
 
 #: How the actor's objective combines the critics: "min" (the SiLRI authors' SAC, and SB3's) or "mean"
@@ -302,24 +301,6 @@ class HILSERL(InterventionMixin, SAC):
             for key, value in self._actor_step(data.observations).items():
                 stats[key].append(value)
         self._record_train_stats(stats)
-
-    def learn(
-        self: SelfHILSERL,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "HILSERL",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfHILSERL:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "intervention_buffer"]

@@ -1,7 +1,7 @@
 """SiLRI: State-wise Lagrangian Reinforcement learning from suboptimal Interventions, on SB3's TD3."""
 
 from collections import defaultdict
-from typing import Any, ClassVar, TypeVar
+from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
@@ -10,7 +10,7 @@ from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.type_aliases import GymEnv, MaybeCallback, Schedule
+from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3 import TD3
 
@@ -31,8 +31,6 @@ from sb3_silri.silri.policies import (
     MultiInputPolicy,
     SiLRIPolicy,
 )
-
-SelfSiLRI = TypeVar("SelfSiLRI", bound="SiLRI")
 
 #: The distance between π(s) and μβ(s) in the constraint: "squared" ‖π − μβ‖², as the paper prints Eq. (3), (10) and
 #: (11), or "norm" ‖π − μβ‖, as the authors' released code computes it in the actor and the λ loss.
@@ -177,7 +175,8 @@ def td_loss(
     with th.no_grad():
         next_q = th.min(th.cat(next_q_values, dim=1), dim=1, keepdim=True).values
         target = rewards + (1.0 - dones) * discounts * next_q
-    return sum(F.mse_loss(current_q, target) for current_q in current_q_values)  # type: ignore[return-value]
+    losses = [F.mse_loss(current_q, target) for current_q in current_q_values]
+    return sum(losses[1:], losses[0])
 
 
 def actor_loss(
@@ -788,24 +787,6 @@ class SiLRI(InterventionMixin, TD3):
                 self._update_targets()
 
         self._record_train_stats(stats)
-
-    def learn(
-        self: SelfSiLRI,
-        total_timesteps: int,
-        callback: MaybeCallback = None,
-        log_interval: int = 4,
-        tb_log_name: str = "SiLRI",
-        reset_num_timesteps: bool = True,
-        progress_bar: bool = False,
-    ) -> SelfSiLRI:
-        return super().learn(
-            total_timesteps=total_timesteps,
-            callback=callback,
-            log_interval=log_interval,
-            tb_log_name=tb_log_name,
-            reset_num_timesteps=reset_num_timesteps,
-            progress_bar=progress_bar,
-        )
 
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "behavior", "lagrange", "gripper", "intervention_buffer"]

@@ -80,7 +80,9 @@ class ClassifierReward(gym.Wrapper):
         retrain_epochs: int = 10,
     ):
         super().__init__(env)
-        missing = set(classifier.image_keys) - set(env.observation_space.spaces)  # type: ignore[attr-defined]
+        if not isinstance(env.observation_space, gym.spaces.Dict):
+            raise ValueError("the success classifier reads image keys of a Dict observation space; this env has none")
+        missing = set(classifier.image_keys) - set(env.observation_space.spaces)
         if missing:
             raise ValueError(f"the classifier looks at {sorted(missing)}, which the observations do not have")
         self.classifier = classifier

@@ -6,6 +6,8 @@ import gymnasium as gym
 import mujoco
 import numpy as np
 
+from silri_envs.mujoco_handles import fetch_env
+
 
 class ObjectDisturbance(gym.Wrapper):
     """
@@ -45,17 +47,17 @@ class ObjectDisturbance(gym.Wrapper):
         return self.rng.uniform(*self.distance_range) * np.array([np.cos(angle), np.sin(angle)])
 
     def _disturb(self) -> None:
-        base = self.env.unwrapped
+        base = fetch_env(self.env, "ObjectDisturbance")
         if getattr(base, "has_object", False):
-            qpos = base._utils.get_joint_qpos(base.model, base.data, "object0:joint").copy()  # type: ignore[attr-defined]
+            qpos = base._utils.get_joint_qpos(base.model, base.data, "object0:joint").copy()
             qpos[:2] += self._displacement()
-            base._utils.set_joint_qpos(base.model, base.data, "object0:joint", qpos)  # type: ignore[attr-defined]
+            base._utils.set_joint_qpos(base.model, base.data, "object0:joint", qpos)
             qvel = np.zeros(6)
-            base._utils.set_joint_qvel(base.model, base.data, "object0:joint", qvel)  # type: ignore[attr-defined]
-            mujoco.mj_forward(base.model, base.data)  # type: ignore[attr-defined]
+            base._utils.set_joint_qvel(base.model, base.data, "object0:joint", qvel)
+            mujoco.mj_forward(base.model, base.data)
         else:
-            base.goal = base.goal.copy()  # type: ignore[attr-defined]
-            base.goal[:2] += self._displacement()  # type: ignore[attr-defined]
+            base.goal = base.goal.copy()
+            base.goal[:2] += self._displacement()
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         disturbed = self._t == self._disturb_at

@@ -9,6 +9,8 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from silri_envs.mujoco_handles import mujoco_env
+
 CameraSpec = str | dict[str, Any]
 
 #: Fetch cameras: a view of the table from the robot's side, a little above and behind the gripper's
@@ -60,7 +62,10 @@ class CameraObservation(gym.ObservationWrapper):
     def __init__(self, env: gym.Env, cameras: dict[str, str] | None = None, size: int = 84, keep_state: bool = True):
         super().__init__(env)
         self.cameras = dict(FETCH_CAMERAS if cameras is None else cameras)
-        model = env.unwrapped.model  # type: ignore[attr-defined]
+        self._simulation = mujoco_env(env, "CameraObservation")
+        if keep_state and not isinstance(env.observation_space, spaces.Dict):
+            raise ValueError("keep_state needs a Dict observation space to add the images to (or keep_state=False)")
+        model = self._simulation.model
         known = {model.camera(index).name for index in range(model.ncam)}
         unknown = {camera for camera in self.cameras.values() if isinstance(camera, str)} - known
         if unknown:
@@ -69,21 +74,22 @@ class CameraObservation(gym.ObservationWrapper):
         self.keep_state = keep_state
         self._renderer: mujoco.Renderer | None = None
         image_space = spaces.Box(0, 255, (3, size, size), dtype=np.uint8)
-        state_spaces = dict(env.observation_space.spaces) if keep_state else {}  # type: ignore[attr-defined]
+        state = env.observation_space
+        state_spaces = dict(state.spaces) if keep_state and isinstance(state, spaces.Dict) else {}
         self.observation_space = spaces.Dict({**state_spaces, **{key: image_space for key in self.cameras}})
 
     def _render(self, camera: CameraSpec) -> np.ndarray:
         if self._renderer is None:
-            self._renderer = mujoco.Renderer(self.env.unwrapped.model, self.size, self.size)  # type: ignore[attr-defined]
+            self._renderer = mujoco.Renderer(self._simulation.model, self.size, self.size)
             _track(self._renderer)
         if isinstance(camera, dict):
             free = mujoco.MjvCamera()
             free.type = mujoco.mjtCamera.mjCAMERA_FREE
             free.lookat[:] = camera["lookat"]
             free.distance, free.azimuth, free.elevation = camera["distance"], camera["azimuth"], camera["elevation"]
-            self._renderer.update_scene(self.env.unwrapped.data, camera=free)  # type: ignore[attr-defined]
+            self._renderer.update_scene(self._simulation.data, camera=free)
         else:
-            self._renderer.update_scene(self.env.unwrapped.data, camera=camera)  # type: ignore[attr-defined]
+            self._renderer.update_scene(self._simulation.data, camera=camera)
         return np.ascontiguousarray(self._renderer.render().transpose(2, 0, 1))
 
     def observation(self, observation: dict[str, Any]) -> dict[str, Any]:

@@ -5,8 +5,10 @@ from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
+from gymnasium import spaces
 
 from silri_envs.actions import checked_action
+from silri_envs.mujoco_handles import fetch_env
 
 
 def fetch_gripper_position(env: gym.Env) -> np.ndarray:
@@ -14,8 +16,8 @@ def fetch_gripper_position(env: gym.Env) -> np.ndarray:
     :param env: A gymnasium-robotics Fetch env (any wrapper around it)
     :return: The gripper's current xyz position (m)
     """
-    base = env.unwrapped
-    return base._utils.get_site_xpos(base.model, base.data, "robot0:grip").copy()  # type: ignore[attr-defined]
+    base = fetch_env(env, "fetch_gripper_position")
+    return base._utils.get_site_xpos(base.model, base.data, "robot0:grip").copy()
 
 
 class WorkspaceClip(gym.ActionWrapper):
@@ -50,18 +52,21 @@ class WorkspaceClip(gym.ActionWrapper):
         self.get_position = get_position
         self.translation_scale = translation_scale
         self.rotation_limit = rotation_limit
-        if rotation_limit is not None and env.action_space.shape[0] < 6:  # type: ignore[index]
+        if not isinstance(env.action_space, spaces.Box):
+            raise ValueError(f"the workspace box clips continuous actions, got a {type(env.action_space).__name__} space")
+        self.action_box: spaces.Box = env.action_space
+        if rotation_limit is not None and self.action_box.shape[0] < 6:
             raise ValueError("rotation_limit needs an action with rotation increments in dims 3:6")
 
     def action(self, action: np.ndarray) -> np.ndarray:
-        action = checked_action(action, self.env.action_space, "the agent (policy or copilot)").astype(np.float64)  # type: ignore[arg-type]
+        action = checked_action(action, self.action_box, "the agent (policy or copilot)").astype(np.float64)
         position = self.get_position(self.env)
         target = np.clip(position + self.translation_scale * action[:3], self.low, self.high)
         # From outside the box (after a reset or a push) the way back may be longer than one action allows.
         action[:3] = np.clip((target - position) / self.translation_scale, -1.0, 1.0)
         if self.rotation_limit is not None:
             action[3:6] = np.clip(action[3:6], -self.rotation_limit, self.rotation_limit)
-        return action.astype(self.env.action_space.dtype)  # type: ignore[union-attr]
+        return action.astype(self.action_box.dtype)
 
     def commanded_target(self, action: np.ndarray) -> np.ndarray:
         """
