@@ -68,6 +68,7 @@ def same_rows(first: np.ndarray, second: np.ndarray) -> bool:
 NORMALIZE = {"norm_obs": True, "norm_reward": False}
 
 
+@pytest.mark.slow
 def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     learner = start("learner-delivery", tmp_path, checkpoint_every=100, normalize=NORMALIZE)
     actor = start_robot_actor(
@@ -145,6 +146,7 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     ray.kill(resumed)
 
 
+@pytest.mark.slow
 def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
     learner = start("learner-crash", tmp_path, checkpoint_every=60)
     actor = start_robot_actor(

@@ -19,6 +19,7 @@ def _zoo(*args: str, cwd, timeout: int = 600) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_train_then_enjoy_fetch_reach(tmp_path):
     result = _zoo(
         "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "300", "--eval-freq", "150",
@@ -88,6 +89,7 @@ def test_bad_hyperparameter_and_mismatched_demonstrations_fail_in_one_line(tmp_p
     assert "DemonstrationError: Minari dataset 'silri/push-one-v0' does not match the env" in last
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     import json
     import signal
@@ -161,6 +163,7 @@ def test_checkpoint_dir_adds_to_the_configured_callbacks():
     assert len(callbacks) == 2 and "sb3_silri.common.callbacks.HILCheckpointCallback" in callbacks[1]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algo", ["silri", "hg_dagger"])
 def test_optuna_search_runs_with_our_search_spaces(tmp_path, algo):
     result = _zoo(

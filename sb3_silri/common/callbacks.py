@@ -14,24 +14,6 @@ from sb3_silri.common.buffers import read_buffer_npz, save_buffer_npz, writes_as
 from sb3_silri.info_keys import EPISODE_STATS, IS_SUCCESS
 
 #: Key of the per-episode statistics that ``silri_envs.wrappers.InterventionWrapper`` puts in the final info.
-#: What a resumed run takes over besides networks, optimizers and buffers: SB3's step counters and SiLRI's
-#: β schedule (learn() resets the former, and set_parameters restores neither).
-RESUMED_COUNTERS = (
-    "_episode_num",
-    "_n_updates",
-    "n_online_interventions",
-    "n_demonstration_transitions",
-    "n_behavior_updates",
-    "_behavior_rounds_done",
-    "_offline_done",
-    "delivered_chunks",
-    "_behavior_pretrain_pending",
-    "_actor_pretrained",
-    "n_critic_updates",
-    "n_actor_updates",
-    "n_pretrain_updates",
-    "learner_seconds",
-)
 CSV_FIELDS = (
     "episode",
     "env_steps",
@@ -90,7 +72,7 @@ class HILMetricsCallback(BaseCallback):
         return True
 
     def _record_episode(self, stats: dict[str, Any]) -> None:
-        lambda_mean = self.logger.name_to_value.get("train/lambda_mean", float("nan"))
+        lambda_mean = getattr(self.model, "last_train_stats", {}).get("lambda_mean", float("nan"))
         row = {
             "episode": len(self.history) + 1,
             "env_steps": self.num_timesteps,
@@ -220,7 +202,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         if vec_normalize is not None:
             # Without its running statistics a resumed run would see differently scaled observations.
             vec_normalize.save(os.path.join(partial, "vecnormalize.pkl"))
-        counters = {name: getattr(model, name) for name in RESUMED_COUNTERS if hasattr(model, name)}
+        counters = model.resumed_counters() if hasattr(model, "resumed_counters") else {}
         state = {
             "num_timesteps": model.num_timesteps,
             "counters": counters,

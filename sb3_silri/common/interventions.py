@@ -10,7 +10,7 @@ import pathlib
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any, TypeVar
+from typing import Any, ClassVar, TypeVar
 
 import numpy as np
 import torch as th
@@ -160,6 +160,8 @@ class InterventionMixin:
     n_actor_updates: int = 0
     n_pretrain_updates: int = 0
     learner_seconds: float = 0.0
+    #: The means of the last learner step's statistics (losses, λ, slack, ...), as logged under ``train/``.
+    last_train_stats: dict[str, float] = {}  # noqa: RUF012  (replaced, never mutated)
 
     def _setup_intervention_buffer(self) -> None:
         assert isinstance(self.action_space, spaces.Box)
@@ -185,6 +187,25 @@ class InterventionMixin:
             parameters = [parameter for group in optimizer.param_groups for parameter in group["params"]]
             th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)
         optimizer.step()
+
+    #: What a resumed run takes over besides networks, optimizers and buffers (learn() resets SB3's step counters and
+    #: set_parameters restores none of these); each algorithm adds its own schedule's. ``delivered_chunks`` is the
+    #: distributed learner's record of each actor's last stored chunk.
+    RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (
+        "_episode_num",
+        "_n_updates",
+        "n_online_interventions",
+        "n_demonstration_transitions",
+        "n_critic_updates",
+        "n_actor_updates",
+        "n_pretrain_updates",
+        "learner_seconds",
+        "delivered_chunks",
+    )
+
+    def resumed_counters(self) -> dict[str, Any]:
+        """:return: The counters a resumed run continues from (:data:`RESUMED_COUNTERS`), those this model has"""
+        return {name: getattr(self, name) for name in self.RESUMED_COUNTERS if hasattr(self, name)}
 
     @property
     def update_counts(self) -> dict[str, float]:
@@ -461,12 +482,32 @@ class InterventionMixin:
         ]
         return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
 
+    def _critic_step(self, data: Samples) -> float:
+        """One critic update on ``data``; each algorithm has its own TD target. :return: The critic loss"""
+        raise NotImplementedError
+
+    def _critic_steps(self, n_steps: int, batch_size: int, losses: list[float]) -> Samples:
+        """
+        ``n_steps`` critic updates, each on a fresh D_R + D_I batch (the released code's update-to-data ratio).
+
+        :param n_steps: Critic updates
+        :param batch_size: D_R's share of each batch
+        :param losses: Where each critic loss is appended
+        :return: The last batch: the actor (and λ) step of the same learner step trains on it, as in the released code
+        """
+        for _ in range(n_steps):
+            data = self._sample_learner_batch(batch_size)
+            losses.append(self._critic_step(data))
+        return data
+
     def _record_train_stats(self, stats: dict[str, list[float]]) -> None:
         """Log the learner step's statistics (means over the gradient steps) and both buffers' sizes."""
         logger = self.logger
         logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        for key, values in stats.items():
-            logger.record(f"train/{key}", float(np.mean(values)))
+        # Kept on the model as well: the metrics callback reads the last learner step's λ from here, not from the logger.
+        self.last_train_stats = {key: float(np.mean(values)) for key, values in stats.items()}
+        for key, value in self.last_train_stats.items():
+            logger.record(f"train/{key}", value)
         replay_buffer = self.replay_buffer
         logger.record("train/online_buffer_size", replay_buffer.size() if replay_buffer is not None else 0)
         logger.record("train/intervention_buffer_size", self.intervention_buffer.size())

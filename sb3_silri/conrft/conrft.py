@@ -99,6 +99,7 @@ class ConRFT(SiLRI):
     :param kwargs: Every other argument of :class:`SiLRI`
     """
 
+    RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (*SiLRI.RESUMED_COUNTERS, "_offline_done")
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,
@@ -229,9 +230,7 @@ class ConRFT(SiLRI):
         stats: dict[str, list[float]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
-            for _ in range(self.critic_updates_per_step):
-                data = self._sample_learner_batch(batch_size)
-                stats["critic_loss"].append(self._critic_step(data))
+            data = self._critic_steps(self.critic_updates_per_step, batch_size, stats["critic_loss"])
             for key, value in self._bc_q_actor_step(data, self.bc_weight, self.q_weight).items():
                 stats[key].append(value)
             self.n_actor_updates += 1

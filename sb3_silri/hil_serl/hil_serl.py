@@ -295,9 +295,7 @@ class HILSERL(InterventionMixin, SAC):
         stats: dict[str, list[float]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
-            for _ in range(self.critic_actor_ratio):
-                data = self._sample_learner_batch(batch_size)
-                stats["critic_loss"].append(self._critic_step(data))
+            data = self._critic_steps(self.critic_actor_ratio, batch_size, stats["critic_loss"])
             for key, value in self._actor_step(data.observations).items():
                 stats[key].append(value)
         self._record_train_stats(stats)

@@ -345,6 +345,13 @@ class SiLRI(InterventionMixin, TD3):
     :param _init_setup_model: Whether or not to build the network at the creation of the instance
     """
 
+    RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (
+        *InterventionMixin.RESUMED_COUNTERS,
+        "n_behavior_updates",
+        "_behavior_rounds_done",
+        "_behavior_pretrain_pending",
+        "_actor_pretrained",
+    )
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,
@@ -764,9 +771,7 @@ class SiLRI(InterventionMixin, TD3):
         stats: dict[str, list[float]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
-            for _ in range(self.critic_updates_per_step):
-                data = self._sample_learner_batch(batch_size)
-                stats["critic_loss"].append(self._critic_step(data))
+            data = self._critic_steps(self.critic_updates_per_step, batch_size, stats["critic_loss"])
 
             imitation = self.imitation_ready and self.intervention_buffer.size() > 0
             if imitation:
