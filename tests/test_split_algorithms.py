@@ -107,3 +107,38 @@ def test_the_actors_calls_do_not_wait_for_a_training_burst_or_a_checkpoint(tmp_p
         assert learner.insert(chunk) is False
     finally:
         learner.stop()
+
+
+def test_the_learner_stores_takeovers_through_the_models_own_writer_and_keeps_conrfts_returns(tmp_path):
+    """The learner writes D_I with the same method as the synchronous loop: a takeover that wraps around onto a
+    demonstration row of ConRFT clears that row's Monte-Carlo return, as it does without the split."""
+    from sb3_silri.distributed.chunks import TransitionChunk
+    from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
+
+    env = MAKE_ENV()
+    make_model = model_factory(
+        ConRFT, policy="MultiInputPolicy", learning_starts=0, buffer_size=500, intervention_buffer_size=8, seed=0
+    )
+    learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
+    try:
+        model = learner.model
+        obs, _ = env.reset(seed=0)
+        episode_obs = {key: np.stack([value] * 9) for key, value in obs.items()}
+        actions = np.zeros((8, *env.action_space.shape), np.float32)
+        model.add_demonstration(episode_obs, actions, np.full(8, -1.0), np.zeros(8, bool))
+        assert model.intervention_buffer.full and np.all(np.isfinite(model.mc_returns))
+        chunk = TransitionChunk("actor-0", 1)
+        for step in range(3):
+            human = np.full(env.action_space.shape, 0.5, np.float32)
+            next_obs, reward, terminated, truncated, _ = env.step(human)
+            info = {INTERVENED: step != 1, INTERVENE_ACTION: human} if step != 1 else {INTERVENED: False}
+            chunk.append(obs, np.zeros_like(human), next_obs, float(reward), terminated, truncated, info)
+            obs = next_obs
+        assert learner.insert(chunk) is True
+        learner.stats()  # waits until the queued chunk is stored
+        # Two takeovers overwrote rows 0 and 1 (the buffer had wrapped); the other demonstration rows keep their returns.
+        assert model.n_online_interventions == 2
+        assert np.all(np.isneginf(model.mc_returns[:2])) and np.all(np.isfinite(model.mc_returns[2:]))
+        np.testing.assert_allclose(model.intervention_buffer.actions[:2, 0], np.stack([model.policy.scale_action(human)] * 2))
+    finally:
+        learner.stop()

@@ -1,5 +1,6 @@
 """Helpers around SB3 replay buffers for the two-buffer (online D_R + intervention D_I) scheme."""
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -50,18 +51,19 @@ def select_env_row(obs: np.ndarray | dict[str, np.ndarray], index: int) -> np.nd
 
 class InterventionSplitter:
     """
-    Stands in for the online buffer during one ``_store_transition`` call: every transition goes to D_R,
-    and the rows of intervened envs go to D_I as well. It receives exactly what SB3 would store (terminal
+    Stands in for the online buffer during one ``_store_transition`` call: every transition goes to D_R, and the rows
+    of intervened envs go to the model's one D_I writer as well. It receives exactly what SB3 would store (terminal
     observations restored, VecNormalize undone), so both buffers see the same transition.
 
     :param online_buffer: D_R
-    :param intervention_buffer: D_I
+    :param store_interventions: The model's writer of online D_I rows
+        (:meth:`sb3_silri.common.interventions.InterventionMixin.store_interventions`)
     :param intervened: One flag per env: whether the human executed this step's action
     """
 
-    def __init__(self, online_buffer: ReplayBuffer, intervention_buffer: ReplayBuffer, intervened: np.ndarray):
+    def __init__(self, online_buffer: Any, store_interventions: Callable[..., None], intervened: np.ndarray):
         self.online_buffer = online_buffer
-        self.intervention_buffer = intervention_buffer
+        self.store_interventions = store_interventions
         self.intervened = intervened
 
     def add(
@@ -73,16 +75,8 @@ class InterventionSplitter:
         done: np.ndarray,
         infos: list[dict[str, Any]],
     ) -> None:
-        self.online_buffer.add(obs, next_obs, action, reward, done, infos)  # type: ignore[arg-type]
-        for env_index in np.flatnonzero(self.intervened):
-            self.intervention_buffer.add(
-                select_env_row(obs, env_index),  # type: ignore[arg-type]
-                select_env_row(next_obs, env_index),  # type: ignore[arg-type]
-                action[env_index : env_index + 1],
-                reward[env_index : env_index + 1],
-                done[env_index : env_index + 1],
-                [infos[env_index]],
-            )
+        self.online_buffer.add(obs, next_obs, action, reward, done, infos)
+        self.store_interventions(obs, next_obs, action, reward, done, infos, self.intervened)
 
 
 def _cat(first: th.Tensor | dict[str, th.Tensor], second: th.Tensor | dict[str, th.Tensor]):

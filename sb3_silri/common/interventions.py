@@ -270,9 +270,46 @@ class InterventionMixin:
             for env_index in np.flatnonzero(intervened):
                 human_action = self._executed_human_action(human_actions[env_index])
                 buffer_action[env_index] = self.policy.scale_action(human_action)
-            self.n_online_interventions += int(intervened.sum())
-            replay_buffer = InterventionSplitter(replay_buffer, self.intervention_buffer, intervened)  # type: ignore[assignment]
+            replay_buffer = InterventionSplitter(replay_buffer, self.store_interventions, intervened)  # type: ignore[assignment]
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
+
+    def store_interventions(
+        self,
+        obs: np.ndarray | dict[str, np.ndarray],
+        next_obs: np.ndarray | dict[str, np.ndarray],
+        actions: np.ndarray,
+        rewards: np.ndarray,
+        dones: np.ndarray,
+        infos: list[dict[str, Any]],
+        intervened: np.ndarray,
+    ) -> None:
+        """
+        The one writer of online rows into D_I, for the synchronous loop (through :class:`InterventionSplitter`) and the
+        distributed learner alike: the rows of the intervened envs, each with the human's executed action.
+
+        :param obs: Observations, env index first (array or dict of arrays), as D_R stores them
+        :param next_obs: Next observations (terminal observations restored)
+        :param actions: Actions in the policy's [-1, 1] units, the human's where intervened
+        :param rewards: Rewards, one per env
+        :param dones: Done flags, one per env
+        :param infos: Infos, one per env
+        :param intervened: One flag per env
+        """
+        for env_index in np.flatnonzero(intervened):
+            row = self.intervention_buffer.pos
+            self.intervention_buffer.add(
+                select_env_row(obs, env_index),  # type: ignore[arg-type]
+                select_env_row(next_obs, env_index),  # type: ignore[arg-type]
+                actions[env_index : env_index + 1],
+                rewards[env_index : env_index + 1],
+                dones[env_index : env_index + 1],
+                [infos[env_index]],
+            )
+            self.n_online_interventions += 1
+            self._on_online_intervention_row(row)
+
+    def _on_online_intervention_row(self, row: int) -> None:
+        """Called for each online row written into D_I; an algorithm with per-row data of its own updates it here."""
 
     def _check_finite(self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray) -> None:
         """

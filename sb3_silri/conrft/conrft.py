@@ -6,7 +6,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
-from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.policies import BasePolicy
 
 from sb3_silri.common.buffers import Samples
@@ -148,12 +147,9 @@ class ConRFT(SiLRI):
         self.mc_returns[rows] = monte_carlo_returns(episode.rewards, episode.terminations, self.gamma)
         return n_added
 
-    def _store_transition(self, replay_buffer: ReplayBuffer, buffer_action: np.ndarray, *args: Any) -> None:
-        start = self.intervention_buffer.pos
-        before = self.n_online_interventions
-        super()._store_transition(replay_buffer, buffer_action, *args)
-        n_new = self.n_online_interventions - before
-        self.mc_returns[(start + np.arange(n_new)) % self.intervention_buffer_size] = -np.inf
+    def _on_online_intervention_row(self, row: int) -> None:
+        # An online takeover is no part of a complete demonstration episode: it has no Monte-Carlo return.
+        self.mc_returns[row] = -np.inf
 
     def _sample_demonstrations(self) -> tuple[Samples, th.Tensor]:
         indices = np.random.randint(0, self.intervention_buffer.size(), size=self.intervention_batch_size)

@@ -12,7 +12,6 @@ import torch as th
 from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
-from sb3_silri.common.buffers import select_env_row
 from sb3_silri.common.callbacks import HILCheckpointCallback
 from sb3_silri.distributed.chunks import Observation, TransitionChunk, pack_statistics
 
@@ -169,9 +168,7 @@ class Learner:
             infos = [{"TimeLimit.truncated": chunk.truncations[step] and not chunk.terminations[step]}]
             args = (obs, next_obs, scaled[step : step + 1], np.array([chunk.rewards[step]]), done, infos)
             model.replay_buffer.add(*args)
-            if chunk.intervened[step]:
-                model.intervention_buffer.add(select_env_row(obs, 0), select_env_row(next_obs, 0), *args[2:])
-                model.n_online_interventions += 1
+            model.store_interventions(*args, np.array([chunk.intervened[step]]))
             model.num_timesteps += 1
         normalizer = model.get_vec_normalize_env()
         if normalizer is not None and normalizer.norm_obs:
