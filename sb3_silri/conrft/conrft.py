@@ -12,7 +12,7 @@ from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
 from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.silri.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.silri import SiLRI
+from sb3_silri.silri.silri import SiLRI, squared_action_distance
 
 
 def monte_carlo_returns(rewards: np.ndarray, terminations: np.ndarray, gamma: float) -> np.ndarray:
@@ -69,7 +69,7 @@ def bc_q_actor_loss(
     :param q_weight: Weight of the Q term
     :return: The scalar loss
     """
-    bc = ((actions - batch_actions) ** 2).sum(dim=1).mean()
+    bc = squared_action_distance(actions, batch_actions).mean()
     return bc_weight * bc + q_weight * (-q_values).mean()
 
 

@@ -8,7 +8,7 @@ from stable_baselines3.common.policies import BasePolicy
 
 from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.hg_dagger.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.silri import SiLRI
+from sb3_silri.silri.silri import SiLRI, squared_action_distance
 
 
 def behavior_cloning_loss(actions: th.Tensor, human_actions: th.Tensor) -> th.Tensor:
@@ -20,7 +20,7 @@ def behavior_cloning_loss(actions: th.Tensor, human_actions: th.Tensor) -> th.Te
     :param human_actions: The human's (normalised) actions, shape (batch, n)
     :return: The scalar loss
     """
-    return ((actions - human_actions) ** 2).sum(dim=1).mean()
+    return squared_action_distance(actions, human_actions).mean()
 
 
 class HGDAgger(SiLRI):

@@ -44,6 +44,16 @@ TARGET_UPDATES = ("learner_step", "critic_step")
 LAGRANGE_UPDATES = ("gradient", "dual_ascent")
 
 
+def squared_action_distance(actions: th.Tensor, targets: th.Tensor) -> th.Tensor:
+    """
+    :param actions: Actions, shape (batch, n)
+    :param targets: The actions they are compared with (μβ(s), the human's), shape (batch, n)
+    :return: ``‖actions − targets‖²`` per state, shape (batch, 1): Eq. (3)'s distance as printed, and the
+        behavior-cloning term of HG-DAgger, ConRFT and the actor's pre-training
+    """
+    return ((actions - targets) ** 2).sum(dim=1, keepdim=True)
+
+
 def constraint_distance(
     actions: th.Tensor, behavior_mean: th.Tensor, kind: str = "squared", behavior_std: th.Tensor | None = None
 ) -> th.Tensor:
@@ -62,7 +72,7 @@ def constraint_distance(
         if behavior_std is None:
             raise ValueError("the standardized constraint distance needs β's standard deviation (behavior_std)")
         return (((actions - behavior_mean) / behavior_std) ** 2).sum(dim=1, keepdim=True)
-    squared = ((actions - behavior_mean) ** 2).sum(dim=1, keepdim=True)
+    squared = squared_action_distance(actions, behavior_mean)
     if kind == "squared":
         return squared
     if kind == "norm":
@@ -512,7 +522,9 @@ class SiLRI(InterventionMixin, TD3):
     def _setup_model(self) -> None:
         super()._setup_model()
         assert isinstance(self.action_space, spaces.Box)
-        # χ²_k(q) of the standardized constraint, k the continuous action dims: fixed for the model's life.
+        # Resolved once, as SAC resolves its "auto" entropy coefficient: κ as used in the losses (the number of
+        # continuous action dims when kappa="auto"), and χ²_k(q) of the standardized constraint.
+        self.kappa_value = float(self.policy.n_continuous_actions if self.kappa == "auto" else self.kappa)
         self._chi2_bound = chi2_quantile(self.policy.n_continuous_actions, self.constraint_quantile)
         self._setup_intervention_buffer()
         if self.action_noise is None and self.exploration_noise_std > 0:
@@ -526,11 +538,6 @@ class SiLRI(InterventionMixin, TD3):
         self.behavior = self.policy.behavior
         self.lagrange = self.policy.lagrange
         self.gripper = self.policy.gripper
-
-    @property
-    def kappa_value(self) -> float:
-        """κ as used in the losses: the number of continuous action dims when ``kappa="auto"``."""
-        return float(self.policy.n_continuous_actions if self.kappa == "auto" else self.kappa)
 
     @property
     def imitation_ready(self) -> bool:
