@@ -1,0 +1,124 @@
+"""What the launcher adds to rl_zoo3's command line: our config file, checkpointing, copilot-free evaluation."""
+
+import os
+from typing import Any
+
+from sb3_silri.zoo.algorithms import ALGORITHMS, REFERENCE_CONFIGS
+from sb3_silri.zoo.config import config_callbacks, default_config
+
+#: The per-episode metrics callback of the configs, which ``--checkpoint-dir``'s callback replaces (it subclasses it).
+METRICS_CALLBACK = "sb3_silri.common.callbacks.HILMetricsCallback"
+
+
+def option_value(argv: list[str], *flags: str) -> str | None:
+    for index, token in enumerate(argv):
+        for flag in flags:
+            if token == flag and index + 1 < len(argv):
+                return argv[index + 1]
+            if token.startswith(flag + "="):
+                return token.split("=", 1)[1]
+    return None
+
+
+def pop_option(argv: list[str], flag: str, has_value: bool = True) -> str | None:
+    if has_value:
+        for index, token in enumerate(argv):
+            if token.startswith(flag + "="):  # --checkpoint-freq=200
+                del argv[index]
+                return token.split("=", 1)[1]
+    if flag not in argv:
+        return None
+    index = argv.index(flag)
+    if not has_value:
+        del argv[index]
+        return "1"
+    if index + 1 >= len(argv):
+        raise SystemExit(f"sb3-silri-zoo: {flag} needs a value")
+    value = argv[index + 1]
+    del argv[index : index + 2]
+    return value
+
+
+def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | None = None) -> list[str]:
+    """Turn ``--checkpoint-dir``, ``--checkpoint-freq`` and ``--resume`` into rl_zoo3's callback hyperparameter."""
+    checkpoint_dir = pop_option(argv, "--checkpoint-dir")
+    frequency = pop_option(argv, "--checkpoint-freq")
+    resume = pop_option(argv, "--resume", has_value=False) is not None
+    if checkpoint_dir is None:
+        if frequency is not None or resume:
+            raise SystemExit("sb3-silri-zoo: --checkpoint-freq and --resume need --checkpoint-dir DIR")
+        return argv
+    try:
+        save_freq = int(frequency or 10_000)
+    except ValueError:
+        raise SystemExit(f"sb3-silri-zoo: --checkpoint-freq must be a number of env steps, got {frequency!r}") from None
+    # Found now, not at the first checkpoint after minutes of training.
+    try:
+        os.makedirs(checkpoint_dir, exist_ok=True)
+        probe = os.path.join(checkpoint_dir, ".sb3-silri-write-test")
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as error:
+        raise SystemExit(f"sb3-silri-zoo: --checkpoint-dir {checkpoint_dir} is not writable ({error.strerror})") from None
+    checkpoint_kwargs: dict[str, Any] = {"checkpoint_dir": checkpoint_dir, "save_freq": save_freq, "resume": resume}
+    # rl_zoo3's -params replaces the config's callback list: keep the configured callbacks (the initial
+    # demonstrations, ...) and add the checkpointing. The checkpoint callback is itself the HIL metrics callback:
+    # it takes the configured one's place and arguments, or two would write every episode into the same CSV.
+    kept = []
+    for configured in configured_callbacks or []:
+        name = configured if isinstance(configured, str) else next(iter(configured), None)
+        if name == METRICS_CALLBACK:
+            checkpoint_kwargs.update({} if isinstance(configured, str) else configured[name] or {})
+        else:
+            kept.append(configured)
+    callback = {"sb3_silri.common.callbacks.HILCheckpointCallback": {**checkpoint_kwargs, "verbose": 1}}
+    entry = f"callback:{[*kept, callback]!r}"
+    for flag in ("-params", "--hyperparams"):
+        if flag in argv:
+            argv.insert(argv.index(flag) + 1, entry)
+            return argv
+    return [*argv, "-params", entry]
+
+
+def _copilot_free_evaluation(argv: list[str]) -> list[str]:
+    """
+    Evaluation episodes run without the simulated human: ``copilot_profile:None`` joins the user's
+    ``--eval-env-kwargs`` (rl_zoo3 would otherwise take theirs alone, and the human would drive "autonomous"
+    evaluation), unless they name ``copilot_profile`` themselves.
+    """
+    if "--eval-env-kwargs" not in argv:
+        return [*argv, "--eval-env-kwargs", "copilot_profile:None"]
+    start = argv.index("--eval-env-kwargs") + 1
+    end = start
+    while end < len(argv) and not argv[end].startswith("-"):
+        end += 1
+    if any(token.startswith("copilot_profile:") for token in argv[start:end]):
+        return argv
+    return [*argv[:end], "copilot_profile:None", *argv[end:]]
+
+
+def prepare_arguments(command: str, argv: list[str]) -> list[str]:
+    """
+    :param command: "train", "enjoy" or "record_video"
+    :param argv: The rl_zoo3 arguments, plus ours for train: ``--checkpoint-dir DIR``, ``--checkpoint-freq N``
+        (env steps) and ``--resume`` (continue from the latest checkpoint in DIR)
+    :return: The arguments completed with our defaults
+    """
+    argv = list(argv)
+    algo = option_value(argv, "--algo")
+    env_id = option_value(argv, "--env") or ""
+    if command == "train" and option_value(argv, "--conf-file", "-conf") is None:
+        if algo in ALGORITHMS:
+            argv += ["--conf-file", default_config(algo)]
+        elif algo in REFERENCE_CONFIGS and env_id.startswith("silri/"):
+            zoo_algo, config = REFERENCE_CONFIGS[algo]
+            argv = [zoo_algo if token == algo else token.replace(f"={algo}", f"={zoo_algo}") for token in argv]
+            argv += ["--conf-file", default_config(config)]
+    if command == "train":
+        argv = _checkpoint_arguments(argv, config_callbacks(option_value(argv, "--conf-file", "-conf"), env_id))
+    if command == "train" and env_id.startswith("silri/"):
+        argv = _copilot_free_evaluation(argv)
+    if command in ("enjoy", "record_video") and env_id.startswith("silri/") and option_value(argv, "--env-kwargs") is None:
+        argv += ["--env-kwargs", "copilot_profile:None"]
+    return argv

@@ -1,0 +1,79 @@
+"""This package's rl-zoo hyperparameter files: where they are, and one entry read as rl_zoo3 reads it."""
+
+import ast
+import importlib.resources
+import os
+import pathlib
+from typing import Any
+
+#: Zoo keys that belong to rl_zoo3's training loop, not to the model's constructor.
+ZOO_ONLY_KEYS = ("n_timesteps", "env_kwargs", "callback", "env_wrapper", "frame_stack", "n_envs", "normalize")
+
+
+def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any], int, dict[str, Any] | None]:
+    """
+    One entry of a zoo config, for code that builds the model itself (the actor–learner split, benchmarks).
+
+    :param path: A zoo_configs YAML file
+    :param env_id: The entry to use
+    :return: Model arguments (``policy_kwargs`` evaluated as rl_zoo3 does), env arguments, the step budget,
+        and VecNormalize's arguments (None when the entry does not normalise)
+    :raises SystemExit: If the file has no entry for ``env_id``
+    """
+    import torch as th
+    import yaml
+
+    with open(path) as file:
+        configs = yaml.safe_load(file)
+    if env_id not in configs:
+        raise SystemExit(f"{path} has no entry for {env_id!r}; its entries: {sorted(k for k in configs if k != 'default')}")
+    hyperparams = dict(configs[env_id])
+    normalize = hyperparams.get("normalize", False)
+    if isinstance(normalize, str):
+        # rl_zoo3 accepts a quoted boolean or a dict literal here.
+        word = normalize.strip().lower()
+        normalize = word == "true" if word in ("true", "false") else ast.literal_eval(normalize)
+    normalize = {} if normalize is True else (normalize or None)
+    env_kwargs = dict(hyperparams.get("env_kwargs") or {})
+    budget = int(float(hyperparams.get("n_timesteps", 1e5)))
+    model_kwargs = {key: value for key, value in hyperparams.items() if key not in ZOO_ONLY_KEYS}
+    if isinstance(model_kwargs.get("policy_kwargs"), str):
+        # rl_zoo3 evaluates this string too; the same names are available here.
+        model_kwargs["policy_kwargs"] = eval(model_kwargs["policy_kwargs"], {"dict": dict, "nn": th.nn})
+    return model_kwargs, env_kwargs, budget, normalize
+
+
+def default_config(algo: str) -> str:
+    """
+    :param algo: Algorithm name
+    :return: Path of this package's rl-zoo hyperparameter file for it
+    """
+    try:
+        folder = importlib.resources.files("sb3_silri.zoo_configs")
+    except ModuleNotFoundError:
+        # A source checkout ahead of the installed package on sys.path (run from the repository root):
+        # there the configs sit beside the package, where pyproject.toml maps them from.
+        folder = pathlib.Path(__file__).resolve().parents[2] / "zoo_configs"
+    return str(folder / f"{algo}.yml")
+
+
+def config_callbacks(conf_file: str | None, env_id: str) -> list[Any]:
+    """
+    :param conf_file: The zoo YAML the run uses (None: none given)
+    :param env_id: Its entry
+    :return: The entry's callback list as rl_zoo3 reads it (a single callback becomes a list of one)
+    """
+    import yaml
+
+    if conf_file is None or not os.path.exists(conf_file) or not conf_file.endswith((".yml", ".yaml")):
+        return []
+    with open(conf_file) as file:
+        config = yaml.safe_load(file) or {}
+    entry = config.get(env_id) or {}
+    if env_id in config and "n_timesteps" not in entry:
+        # rl_zoo3 needs the key even when -n gives the budget, and would stop with a bare KeyError.
+        raise SystemExit(
+            f"sb3-silri-zoo: {conf_file}'s entry {env_id} has no n_timesteps: add e.g. `n_timesteps: !!float 2e4`"
+        )
+    callbacks = entry.get("callback") or []
+    return list(callbacks) if isinstance(callbacks, list) else [callbacks]

@@ -1,0 +1,67 @@
+"""``sb3-silri-zoo``: rl_zoo3's own commands with this package's algorithms and tasks."""
+
+import os
+import pathlib
+import runpy
+import sys
+import time
+
+from sb3_silri.zoo.arguments import option_value, pop_option, prepare_arguments
+from sb3_silri.zoo.search import register_algorithms
+
+COMMANDS = {"train": "rl_zoo3.train", "enjoy": "rl_zoo3.enjoy", "record_video": "rl_zoo3.record_video"}
+
+
+def _report_outputs(argv: list[str], started: float) -> None:
+    """Plot this run's HIL metrics and say where the model, the TensorBoard logs and the plots are."""
+    from sb3_silri.plots import plot_run, read_run
+
+    log_folder = option_value(argv, "--log-folder", "-f") or "logs"
+    print(f"sb3-silri-zoo: model and config under {os.path.abspath(log_folder)}")
+    tensorboard = option_value(argv, "--tensorboard-log", "-tb")
+    if tensorboard is None:
+        return
+    fresh = [path for path in pathlib.Path(tensorboard).rglob("hil_metrics.csv") if path.stat().st_mtime >= started]
+    print(f"sb3-silri-zoo: TensorBoard logs in {os.path.abspath(tensorboard)} (tensorboard --logdir {tensorboard})")
+    for path in fresh:
+        png = plot_run(read_run(path), path.parent.name, path.with_suffix(".png"))
+        print(f"sb3-silri-zoo: per-episode metrics {os.path.abspath(path)}, plots {os.path.abspath(png)}")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """
+    :param argv: ``[command, *rl_zoo3 arguments]``; ``sys.argv[1:]`` when None
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    usage = (
+        f"usage: sb3-silri-zoo {{{','.join(COMMANDS)}}} [rl_zoo3 options]\n"
+        "  rl_zoo3's own options: sb3-silri-zoo train --help\n"
+        "  ours (train): --checkpoint-dir DIR  checkpoint model, buffers and schedule atomically into DIR\n"
+        "                --checkpoint-freq N  every N env steps (default 10000)\n"
+        "                --resume             continue from the latest checkpoint in DIR to the same budget\n"
+        "  ours (all):   --traceback          the whole trace of an error instead of its one line"
+    )
+    if argv and argv[0] in ("-h", "--help"):
+        print(usage)
+        raise SystemExit(0)
+    if not argv or argv[0] not in COMMANDS:
+        print(usage, file=sys.stderr)
+        raise SystemExit(2)
+    command, rest = argv[0], argv[1:]
+    show_traceback = pop_option(rest, "--traceback", has_value=False) is not None
+    import silri_envs  # noqa: F401  (registers the silri/ ids)
+
+    register_algorithms()
+    sys.argv = [f"sb3-silri-zoo {command}", *prepare_arguments(command, rest)]
+    started = time.time()
+    try:
+        # train and enjoy are functions; record_video is a script: run it as its own __main__.
+        runpy.run_module(COMMANDS[command], run_name="__main__")
+        if command == "train":
+            _report_outputs(sys.argv[1:], started)
+    except Exception as error:
+        if show_traceback:
+            raise
+        message = str(error).strip().splitlines()[0] if str(error).strip() else ""
+        print(f"sb3-silri-zoo {command}: {type(error).__name__}: {message} (add --traceback for details)", file=sys.stderr)
+        raise SystemExit(1) from None
