@@ -134,10 +134,13 @@ def test_sigkill_then_resume_loses_nothing_checkpointed(tmp_path):
     # ... and D_I holds exactly the human steps of the completed episodes, plus those of the unfinished one.
     human_steps = sum(row["intervention_steps"] for row in history)
     # --checkpoint-dir keeps the config's callbacks: the 20 initial demonstrations are in D_I too (issue 14).
-    demonstrations = state["counters"]["n_demonstration_transitions"]
+    # The model's counters are in its own part of the checkpoint (model_state.json), beside the run's state.json.
+    with open(tmp_path / "ckpt" / final["checkpoint"] / "model_state.json") as file:
+        counters = json.load(file)["counters"]
+    demonstrations = counters["n_demonstration_transitions"]
     assert demonstrations >= 20
     assert human_steps + demonstrations <= interventions_size <= human_steps + demonstrations + 50
-    assert state["counters"]["n_critic_updates"] == 2 * state["counters"]["n_actor_updates"] > 0  # 2 critic steps each
+    assert counters["n_critic_updates"] == 2 * counters["n_actor_updates"] > 0  # 2 critic steps each
 
     # The killed run's CSV and the resumed one's sit side by side in tb/: the plots see one run, to the full budget.
     from sb3_silri.plots import find_runs, read_run

@@ -2,7 +2,6 @@
 
 import csv
 import os
-import pickle
 import time
 from typing import Any
 
@@ -10,7 +9,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
-from sb3_silri.common.buffers import read_buffer_npz, save_buffer_npz, writes_as_npz
+from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
 from sb3_silri.info_keys import EPISODE_STATS, IS_SUCCESS
 
 #: Key of the per-episode statistics that ``silri_envs.wrappers.InterventionWrapper`` puts in the final info.
@@ -62,16 +61,16 @@ class HILMetricsCallback(BaseCallback):
     def _on_step(self) -> bool:
         for info, done in zip(self.locals["infos"], self.locals["dones"], strict=True):
             if done and EPISODE_STATS in info:
-                self._record_episode(info[EPISODE_STATS])
+                self.record_episode(info[EPISODE_STATS])
             elif done and "episode" in info:
                 # No intervention wrapper (a pure-RL reference run): every step is the robot's.
                 success = bool(info.get(IS_SUCCESS, False))
                 steps = int(info["episode"]["l"])
                 stats = dict(success=success, intervention_ratio=0.0, intervention_steps=0, steps=steps)
-                self._record_episode({"autonomous_success": success, **stats})
+                self.record_episode({"autonomous_success": success, **stats})
         return True
 
-    def _record_episode(self, stats: dict[str, Any]) -> None:
+    def record_episode(self, stats: dict[str, Any]) -> None:
         lambda_mean = getattr(self.model, "last_train_stats", {}).get("lambda_mean", float("nan"))
         row = {
             "episode": len(self.history) + 1,
@@ -159,8 +158,12 @@ class HILCheckpointCallback(HILMetricsCallback):
     def _on_rollout_end(self) -> None:
         # Not in _on_step: SB3 stores a step's transition after the step callbacks, so a checkpoint taken
         # there would miss it.
-        if self.model.num_timesteps - self._last_saved >= self.save_freq:
+        if self.checkpoint_due():
             self.save_checkpoint()
+
+    def checkpoint_due(self) -> bool:
+        """:return: Whether ``save_freq`` env steps have passed since the last checkpoint"""
+        return self.model.num_timesteps - self._last_saved >= self.save_freq
 
     def latest_checkpoint(self) -> str | None:
         """:return: Folder of the latest complete checkpoint, or None"""
@@ -190,22 +193,9 @@ class HILCheckpointCallback(HILMetricsCallback):
         partial = final + ".partial"
         shutil.rmtree(partial, ignore_errors=True)
         os.makedirs(partial)
-        model.save(os.path.join(partial, "model.zip"))
-        if writes_as_npz(model.replay_buffer):
-            # The filled rows only, without pickle: SB3's pickle holds the whole capacity (524 MB for FetchPickAndPlace).
-            save_buffer_npz(model.replay_buffer, os.path.join(partial, "replay_buffer.npz"))
-        else:
-            model.save_replay_buffer(os.path.join(partial, "replay_buffer.pkl"))
-        if hasattr(model, "save_intervention_buffer"):
-            model.save_intervention_buffer(os.path.join(partial, "intervention_buffer.npz"))
-        vec_normalize = model.get_vec_normalize_env()
-        if vec_normalize is not None:
-            # Without its running statistics a resumed run would see differently scaled observations.
-            vec_normalize.save(os.path.join(partial, "vecnormalize.pkl"))
-        counters = model.resumed_counters() if hasattr(model, "resumed_counters") else {}
+        save_model_checkpoint(model, partial)
         state = {
             "num_timesteps": model.num_timesteps,
-            "counters": counters,
             "history": self.history,
             # The simulated human's SOP memory (episodes, failures in a row, deviation places) and randomness: without
             # it a resumed run's human would start over with full demonstrations.
@@ -237,31 +227,9 @@ class HILCheckpointCallback(HILMetricsCallback):
                 print(f"no checkpoint in {self.checkpoint_dir}: starting afresh")
             return
         model = self._off_policy_model()
-        model.set_parameters(os.path.join(folder, "model.zip"), exact_match=True, device=model.device)
-        if os.path.exists(os.path.join(folder, "replay_buffer.npz")):
-            read_buffer_npz(os.path.join(folder, "replay_buffer.npz"), model.replay_buffer, "replay buffer", "buffer_size")
-        else:
-            # An earlier checkpoint, or a buffer class without an .npz form: SB3's pickle, which this run wrote itself.
-            model.load_replay_buffer(os.path.join(folder, "replay_buffer.pkl"))
-        if hasattr(model, "load_intervention_buffer"):
-            model.load_intervention_buffer(os.path.join(folder, "intervention_buffer.npz"))
-        vec_normalize = model.get_vec_normalize_env()
-        statistics = os.path.join(folder, "vecnormalize.pkl")
-        if vec_normalize is not None and not os.path.exists(statistics):
-            # Fresh statistics would feed the trained networks differently scaled observations, silently.
-            raise FileNotFoundError(
-                f"{folder} has no vecnormalize.pkl but this run normalises observations: resuming would continue on "
-                f"fresh statistics; restore the file, or resume from another checkpoint"
-            )
-        if vec_normalize is not None:
-            with open(statistics, "rb") as file:
-                saved = pickle.load(file)
-            vec_normalize.obs_rms, vec_normalize.ret_rms = saved.obs_rms, saved.ret_rms
+        load_model_checkpoint(model, folder)
         with open(os.path.join(folder, "state.json")) as file:
             state = json.load(file)
-        model.num_timesteps = state["num_timesteps"]
-        for name, value in state["counters"].items():
-            setattr(model, name, value)
         self.history = state["history"]
         copilots = state.get("copilots")
         if copilots is not None and self.training_env.has_attr("copilot_state"):

@@ -28,6 +28,7 @@ from sb3_silri.common.buffers import (
     save_buffer_npz,
     select_env_row,
 )
+from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
 from sb3_silri.common.datasets import minari_episodes
 from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
 from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
@@ -206,6 +207,21 @@ class InterventionMixin:
     def resumed_counters(self) -> dict[str, Any]:
         """:return: The counters a resumed run continues from (:data:`RESUMED_COUNTERS`), those this model has"""
         return {name: getattr(self, name) for name in self.RESUMED_COUNTERS if hasattr(self, name)}
+
+    def save_checkpoint(self, folder: str) -> None:
+        """
+        Write what this model needs to continue a run (:mod:`sb3_silri.common.checkpoints`: networks and optimizers,
+        both buffers, VecNormalize's statistics, the counters of :meth:`resumed_counters`).
+
+        :param folder: An existing, empty folder
+        """
+        save_model_checkpoint(self, folder)  # type: ignore[arg-type]
+
+    def load_checkpoint(self, folder: str) -> None:
+        """
+        :param folder: A folder written by :meth:`save_checkpoint` of a model built the same way
+        """
+        load_model_checkpoint(self, folder)  # type: ignore[arg-type]
 
     @property
     def update_counts(self) -> dict[str, float]:

@@ -156,7 +156,7 @@ class Learner:
                 chunk = self._inbox.popleft()
             self._store(chunk)
             self.model.delivered_chunks[chunk.actor_id] = chunk.sequence
-        if self.model.num_timesteps - self.callback._last_saved >= self.checkpoint_every:
+        if self.callback.checkpoint_due():
             self._checkpoint()
 
     def _store(self, chunk: TransitionChunk) -> None:
@@ -181,7 +181,7 @@ class Learner:
         self.callback.num_timesteps = model.num_timesteps
         if chunk.episode_stats is not None:
             model._episode_num += 1
-            self.callback._record_episode(chunk.episode_stats)
+            self.callback.record_episode(chunk.episode_stats)
             model.logger.dump(model.num_timesteps)
 
     def _checkpoint(self) -> None:
