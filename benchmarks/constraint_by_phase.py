@@ -38,7 +38,8 @@ def main() -> None:
                 f"  {phase:>9}: {stats['states']:4d} states, σ̄β {stats['behavior_std_mean']:.3f}, λ {stats['lagrange']:.3f}, "
                 f"distance {stats['bc_distance']:.3f}, slack {stats['constraint_slack']:+.3f}, "
                 f"violated in {stats['violated_fraction']:.0%}, λ violated / satisfied "
-                f"{stats['lagrange_where_violated'] or nan:.3f} / {stats['lagrange_where_satisfied'] or nan:.3f}"
+                f"{stats['lagrange_where_violated'] or nan:.3f} / {stats['lagrange_where_satisfied'] or nan:.3f}, "
+                f"imitation weight {stats['imitation_weight']:.3f}"
             )
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

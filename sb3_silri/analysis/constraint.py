@@ -49,6 +49,9 @@ class VisitedStates:
     lagrange: np.ndarray  # λ(s)
     distance: np.ndarray  # the run's constraint distance between π(s) and μβ(s)
     slack: np.ndarray  # distance − the run's tolerance
+    # mean_i σβ_i(s)⁻² over the dims where β still spreads (σ > 1e-3): what the standardized distance weights each dim
+    # by. A dim the human never varies (Fetch's gripper on FetchPush) sits at β's floor, 1e-5, and would swamp it.
+    behavior_precision_mean: np.ndarray
 
 
 @th.no_grad()
@@ -79,7 +82,9 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
             distance = constraint_distance(actions, mean, model.constraint_distance, std)
             std_mean = std.mean(dim=1, keepdim=True)
             slack = distance - model._constraint_tolerance(std_mean)
-            rows.append((float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack)))
+            spread = std[std > 1e-3]
+            precision = float((spread**-2).mean()) if spread.numel() else float("nan")
+            rows.append((float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack), precision))
             phases.append(copilot.human.phase(obs))
             for key, value in normalized.items():
                 observations[key].append(np.asarray(value, dtype=np.float32))
@@ -105,6 +110,7 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
     """
     visited = visit_states(run, episodes, seed)
     summary = {}
+    standardized = visited.model.constraint_distance == "standardized"
     # "all" is every visited state: issue 15's criterion compares λ over violated and satisfied states there.
     for phase in [*dict.fromkeys(visited.phases), "all"]:
         here = np.ones_like(visited.slack, dtype=bool) if phase == "all" else visited.phases == phase
@@ -119,5 +125,11 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
             "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
             "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,
             "lagrange_max": float(visited.lagrange[here].max()),
+            # The actor's pull towards μβ per unit of displacement (median over the phase's states): λ for the squared distance, λ·σβ⁻² per dim for the
+            # standardized one (its gradient is 2λ(π − μβ)/σβ²): where this is high, π is held to the human.
+            # The median: a few states where β is very sure make the mean heavy-tailed.
+            "imitation_weight": float(
+                np.median(visited.lagrange[here] * (visited.behavior_precision_mean[here] if standardized else 1.0))
+            ),
         }
     return summary
