@@ -125,9 +125,9 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
             "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
             "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,
             "lagrange_max": float(visited.lagrange[here].max()),
-            # The actor's pull towards μβ per unit of displacement (median over the phase's states): λ for the squared distance, λ·σβ⁻² per dim for the
-            # standardized one (its gradient is 2λ(π − μβ)/σβ²): where this is high, π is held to the human.
-            # The median: a few states where β is very sure make the mean heavy-tailed.
+            # The actor's pull towards μβ per unit of displacement, median over the phase's states (a few states where
+            # β is very sure make the mean heavy-tailed): λ for the squared distance, λ·σβ⁻² per dim for the
+            # standardized one (its gradient is 2λ(π − μβ)/σβ²). Where this is high, π is held to the human.
             "imitation_weight": float(
                 np.median(visited.lagrange[here] * (visited.behavior_precision_mean[here] if standardized else 1.0))
             ),
