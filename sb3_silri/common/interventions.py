@@ -31,6 +31,7 @@ from sb3_silri.common.buffers import (
 from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
 from sb3_silri.common.datasets import minari_episodes
 from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
+from sb3_silri.common.vision import augment_observations, image_keys
 from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
 
 #: Parts of an info key that suggest a takeover reported under a convention we do not read.
@@ -161,11 +162,20 @@ class InterventionMixin:
     n_actor_updates: int = 0
     n_pretrain_updates: int = 0
     learner_seconds: float = 0.0
+    #: DrQ's random shift of the learner batch's camera images, in pixels (0: off).
+    image_augmentation_pad: int = 0
+    _image_keys: list[str] = []  # noqa: RUF012  (replaced at setup)
     #: The means of the last learner step's statistics (losses, λ, slack, ...), as logged under ``train/``.
     last_train_stats: dict[str, float] = {}  # noqa: RUF012  (replaced, never mutated)
 
     def _setup_intervention_buffer(self) -> None:
         assert isinstance(self.action_space, spaces.Box)
+        self._image_keys = image_keys(self.observation_space)
+        if self.image_augmentation_pad < 0:
+            pad = self.image_augmentation_pad
+            raise ValueError(f"image_augmentation_pad must be >= 0 pixels (0 switches it off), got {pad}")
+        if self.image_augmentation_pad > 0 and not self._image_keys:
+            raise ValueError("image_augmentation_pad shifts camera images, and these observations have none: leave it at 0")
         self.intervention_buffer = make_intervention_buffer(
             self.intervention_buffer_size,
             self.observation_space,
@@ -533,7 +543,15 @@ class InterventionMixin:
             for buffer, size in ((replay_buffer, batch_size), (self.intervention_buffer, self.intervention_batch_size))
             if buffer is not None and buffer.size() > 0
         ]
-        return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
+        batch = parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
+        if self.image_augmentation_pad > 0:
+            # DrQ: observations and next observations shifted independently, for the critic and the actor alike.
+            pad = self.image_augmentation_pad
+            batch = batch._replace(
+                observations=augment_observations(batch.observations, self._image_keys, pad),
+                next_observations=augment_observations(batch.next_observations, self._image_keys, pad),
+            )
+        return batch
 
     def _critic_step(self, data: Samples) -> float:
         """One critic update on ``data``; each algorithm has its own TD target. :return: The critic loss"""

@@ -135,6 +135,9 @@ class HILSERL(InterventionMixin, SAC):
         (``is_intervention``, ``teleop_action``)
     :param expect_interventions: Whether the env has a copilot that takes over: a warning is given once if no takeover
         arrives within the first 1,000 env steps (keys unknown to the model are named whether or not this is set)
+    :param image_augmentation_pad: DrQ's random shift of the learner batch's camera images by up to this many pixels
+        (observations and next observations, for critic and actor); 0 switches it off, and state-only observations
+        refuse any other value
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
@@ -178,6 +181,7 @@ class HILSERL(InterventionMixin, SAC):
         demonstrations: str | None = None,
         intervention_info_keys: tuple[str, str] | None = None,
         expect_interventions: bool = False,
+        image_augmentation_pad: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
         policy_kwargs: dict[str, Any] | None = None,
@@ -227,6 +231,7 @@ class HILSERL(InterventionMixin, SAC):
         self.demonstrations = demonstrations
         self.intervention_info_keys = validate_info_keys(intervention_info_keys)
         self.expect_interventions = expect_interventions
+        self.image_augmentation_pad = image_augmentation_pad
         self.n_online_interventions = 0
         self.n_demonstration_transitions = 0
         if _init_setup_model:

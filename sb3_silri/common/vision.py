@@ -1,0 +1,283 @@
+"""Learning from cameras as HIL-SERL does: a pretrained ResNet backbone, frozen by default, a small trainable pooling
+head per camera, proprioception concatenated; and DrQ's random shift on the learner's image batches.
+
+The backbones are torchvision's ResNet layout written out here (``conv1``, ``bn1``, ``layer1`` … ``layer4``), so a
+torchvision ``resnet18`` state dict loads as it is: ``torch.save(torchvision.models.resnet18(weights="DEFAULT")
+.state_dict(), "resnet18.pth")`` on a machine with torchvision and network access, then
+``backbone_weights="resnet18.pth"``. ResNet-10 is HIL-SERL's encoder: one basic block per stage and GroupNorm; its
+published weights are a JAX pickle, so they load only after conversion into this layout.
+"""
+
+import math
+import pathlib
+from typing import Any
+
+import torch as th
+from gymnasium import spaces
+from stable_baselines3.common.preprocessing import is_image_space
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+from torch.nn import functional as F
+
+#: Blocks per stage of each backbone (torchvision's resnet18; HIL-SERL's ResNet-10).
+BACKBONE_STAGES = {"resnet18": (2, 2, 2, 2), "resnet10": (1, 1, 1, 1)}
+#: Each backbone's normalisation layers, as published: torchvision trains resnet18 with BatchNorm, HIL-SERL's
+#: ResNet-10 uses GroupNorm.
+BACKBONE_NORMS = {"resnet18": "batch", "resnet10": "group"}
+#: ImageNet's channel statistics, which every ImageNet-pretrained backbone expects its inputs standardised with.
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+POOLINGS = ("spatial_learned_embeddings", "spatial_softmax")
+
+
+def _norm(kind: str, channels: int) -> nn.Module:
+    # GroupNorm with 4 groups, as HIL-SERL's ResNet-10 (its parameters keep BatchNorm's names: weight, bias).
+    return nn.BatchNorm2d(channels) if kind == "batch" else nn.GroupNorm(4, channels)
+
+
+class BasicBlock(nn.Module):
+    """ResNet's basic block (two 3×3 convolutions and a skip), torchvision's parameter names."""
+
+    def __init__(self, in_channels: int, channels: int, stride: int, norm: str):
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, channels, 3, stride, 1, bias=False)
+        self.bn1 = _norm(norm, channels)
+        self.conv2 = nn.Conv2d(channels, channels, 3, 1, 1, bias=False)
+        self.bn2 = _norm(norm, channels)
+        self.downsample: nn.Module | None = None
+        if stride != 1 or in_channels != channels:
+            self.downsample = nn.Sequential(nn.Conv2d(in_channels, channels, 1, stride, bias=False), _norm(norm, channels))
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        out = F.relu(self.bn1(self.conv1(x)))
+        out = self.bn2(self.conv2(out))
+        return F.relu(out + (x if self.downsample is None else self.downsample(x)))
+
+
+class ResNetBackbone(nn.Module):
+    """
+    A ResNet up to its last stage (no global pooling, no classifier): images in, a feature map out.
+
+    :param architecture: One of :data:`BACKBONE_STAGES`
+    """
+
+    def __init__(self, architecture: str = "resnet10"):
+        super().__init__()
+        if architecture not in BACKBONE_STAGES:
+            raise ValueError(f"backbone must be one of {sorted(BACKBONE_STAGES)}, got {architecture!r}")
+        norm = BACKBONE_NORMS[architecture]
+        self.architecture = architecture
+        self.conv1 = nn.Conv2d(3, 64, 7, 2, 3, bias=False)
+        self.bn1 = _norm(norm, 64)
+        stages, in_channels = [], 64
+        for index, blocks in enumerate(BACKBONE_STAGES[architecture]):
+            channels = 64 * 2**index
+            stage = [BasicBlock(in_channels, channels, 1 if index == 0 else 2, norm)]
+            stage += [BasicBlock(channels, channels, 1, norm) for _ in range(blocks - 1)]
+            stages.append(nn.Sequential(*stage))
+            in_channels = channels
+        self.layer1, self.layer2, self.layer3, self.layer4 = stages
+        self.out_channels = in_channels
+        self.register_buffer("mean", th.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", th.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+
+    def forward(self, images: th.Tensor) -> th.Tensor:
+        """
+        :param images: RGB images in [0, 1], shape (batch, 3, H, W)
+        :return: The last stage's feature map, (batch, out_channels, ⌈H/32⌉, ⌈W/32⌉)
+        """
+        x = (images - self.mean) / self.std
+        x = F.max_pool2d(F.relu(self.bn1(self.conv1(x))), 3, 2, 1)
+        return self.layer4(self.layer3(self.layer2(self.layer1(x))))
+
+
+def load_backbone_weights(backbone: ResNetBackbone, path: str | pathlib.Path) -> None:
+    """
+    Load a torchvision-layout state dict (a classifier's ``fc.*`` entries are ignored).
+
+    :param backbone: The backbone to fill
+    :param path: A ``.pth`` file of ``torch.save(state_dict)``
+    :raises FileNotFoundError: If there is no such file
+    :raises ValueError: If the file's parameters do not fit the backbone (named, with the fix)
+    """
+    path = pathlib.Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"backbone weights {path} do not exist: give the .pth file of a {backbone.architecture} state dict"
+        )
+    state = th.load(path, map_location="cpu", weights_only=True)
+    state = {key: value for key, value in state.items() if not key.startswith("fc.")}
+    expected = backbone.state_dict()
+    missing, unexpected = sorted(set(expected) - set(state)), sorted(set(state) - set(expected))
+    wrong_shape = sorted(key for key in set(expected) & set(state) if expected[key].shape != state[key].shape)
+    if missing or unexpected or wrong_shape:
+        raise ValueError(
+            f"{path} is not a {backbone.architecture} state dict in torchvision's layout: missing {missing[:3]}, "
+            f"unexpected {unexpected[:3]}, wrong shape {wrong_shape[:3]}; pass the weights of the same architecture"
+        )
+    backbone.load_state_dict(state)
+
+
+class SpatialLearnedEmbeddings(nn.Module):
+    """
+    HIL-SERL's pooling: ``num_features`` learned spatial maps per channel, each summed against the feature map, so
+    the head keeps where things are (global average pooling would not).
+
+    :param channels: Channels of the feature map
+    :param height: Its height
+    :param width: Its width
+    :param num_features: Learned maps per channel
+    """
+
+    def __init__(self, channels: int, height: int, width: int, num_features: int = 8):
+        super().__init__()
+        self.kernel = nn.Parameter(th.randn(channels, height, width, num_features) / math.sqrt(channels * height * width))
+        self.out_features = channels * num_features
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        return th.einsum("bchw,chwf->bcf", features, self.kernel).flatten(1)
+
+
+class SpatialSoftmax(nn.Module):
+    """Each channel's expected (x, y) position under a softmax over its map: two keypoint coordinates per channel."""
+
+    def __init__(self, channels: int, height: int, width: int):
+        super().__init__()
+        ys, xs = th.meshgrid(th.linspace(-1, 1, height), th.linspace(-1, 1, width), indexing="ij")
+        self.register_buffer("grid", th.stack([xs.flatten(), ys.flatten()], dim=1), persistent=False)
+        self.out_features = 2 * channels
+
+    def forward(self, features: th.Tensor) -> th.Tensor:
+        attention = th.softmax(features.flatten(2), dim=-1)
+        return (attention @ self.grid).flatten(1)
+
+
+class PretrainedImageExtractor(BaseFeaturesExtractor):
+    """
+    Features of dict observations: each camera key through a ResNet backbone (one shared by all cameras, or one per
+    camera) and a trainable head (pooling → linear → LayerNorm → tanh, as HIL-SERL's encoder), every other key
+    flattened and concatenated (proprioception). For ``policy_kwargs=dict(features_extractor_class=
+    PretrainedImageExtractor, features_extractor_kwargs=dict(...))``.
+
+    Frozen (the default), the backbone has no gradient and no optimizer state and stays in eval mode (its BatchNorm
+    statistics do not move when the policy trains); the heads train.
+
+    :param observation_space: A Dict space with at least one image key (uint8, channels first)
+    :param backbone: One of :data:`BACKBONE_STAGES`
+    :param backbone_weights: A torchvision-layout ``.pth`` state dict of the backbone; None keeps the random
+        initialisation (this machine cannot download ImageNet weights; see the module's docstring)
+    :param freeze_backbone: Whether the backbone stays as loaded
+    :param share_backbone: One backbone for every camera (else one each)
+    :param pooling: One of :data:`POOLINGS`
+    :param bottleneck_dim: Features per camera after the head
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        backbone: str = "resnet10",
+        backbone_weights: str | None = None,
+        freeze_backbone: bool = True,
+        share_backbone: bool = True,
+        pooling: str = "spatial_learned_embeddings",
+        bottleneck_dim: int = 256,
+    ):
+        if not isinstance(observation_space, spaces.Dict):
+            raise ValueError("PretrainedImageExtractor needs Dict observations (camera keys and proprioception)")
+        if pooling not in POOLINGS:
+            raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
+        image_keys = [key for key, space in observation_space.spaces.items() if is_image_space(space)]
+        if not image_keys:
+            raise ValueError("PretrainedImageExtractor found no image key (uint8, 3 channels first) in the observations")
+        state_keys = [key for key in observation_space.spaces if key not in image_keys]
+        state_dim = sum(int(math.prod(observation_space[key].shape)) for key in state_keys)
+        super().__init__(observation_space, features_dim=len(image_keys) * bottleneck_dim + state_dim)
+        self.image_keys, self.state_keys = image_keys, state_keys
+        self.freeze_backbone = freeze_backbone
+        names = ["shared"] if share_backbone else image_keys
+        self.backbones = nn.ModuleDict({name: ResNetBackbone(backbone) for name in names})
+        for module in self.backbones.values():
+            # Eval mode from the start: the shape probe below must not move BatchNorm's statistics either.
+            module.eval()
+            if backbone_weights is not None:
+                load_backbone_weights(module, backbone_weights)
+            if freeze_backbone:
+                module.requires_grad_(False)
+        heads = {}
+        for key in image_keys:
+            _, height, width = observation_space[key].shape
+            with th.no_grad():
+                feature_map = self._backbone(key)(th.zeros(1, 3, height, width))
+            _, channels, map_height, map_width = feature_map.shape
+            pool = (
+                SpatialLearnedEmbeddings(channels, map_height, map_width)
+                if pooling == "spatial_learned_embeddings"
+                else SpatialSoftmax(channels, map_height, map_width)
+            )
+            heads[key] = nn.Sequential(
+                pool, nn.Linear(pool.out_features, bottleneck_dim), nn.LayerNorm(bottleneck_dim), nn.Tanh()
+            )
+        self.heads = nn.ModuleDict(heads)
+        self.train(True)
+
+    def _backbone(self, key: str) -> ResNetBackbone:
+        return self.backbones["shared" if "shared" in self.backbones else key]  # type: ignore[return-value]
+
+    def train(self, mode: bool = True) -> "PretrainedImageExtractor":
+        super().train(mode)
+        if self.freeze_backbone:
+            # A frozen backbone is the loaded one: its BatchNorm statistics must not follow the robot's images.
+            self.backbones.eval()
+        return self
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        parts = []
+        for key in self.image_keys:
+            # SB3 has already scaled uint8 images to [0, 1] (normalize_images).
+            if self.freeze_backbone:
+                with th.no_grad():
+                    feature_map = self._backbone(key)(observations[key])
+            else:
+                feature_map = self._backbone(key)(observations[key])
+            parts.append(self.heads[key](feature_map))
+        parts += [observations[key].flatten(1) for key in self.state_keys]
+        return th.cat(parts, dim=1)
+
+
+def random_shift(images: th.Tensor, pad: int = 4) -> th.Tensor:
+    """
+    DrQ's augmentation (also HIL-SERL's): pad each image by ``pad`` pixels, repeating its border, and crop it back at
+    a random offset per image, i.e. shift it by up to ``pad`` pixels in each direction.
+
+    :param images: Images, shape (batch, channels, H, W), any dtype
+    :param pad: Largest shift in pixels
+    :return: Shifted images of the same shape and dtype
+    """
+    batch, _, height, width = images.shape
+    padded = F.pad(images.float(), (pad, pad, pad, pad), mode="replicate")
+    offsets = th.randint(0, 2 * pad + 1, (batch, 2), device=images.device)
+    rows = (th.arange(height, device=images.device)[None, :] + offsets[:, :1])[:, None, :, None]
+    columns = (th.arange(width, device=images.device)[None, :] + offsets[:, 1:])[:, None, None, :]
+    batch_index = th.arange(batch, device=images.device)[:, None, None, None]
+    channel_index = th.arange(images.shape[1], device=images.device)[None, :, None, None]
+    shifted = padded[batch_index, channel_index, rows, columns]
+    return shifted.to(images.dtype)
+
+
+def image_keys(observation_space: spaces.Space) -> list[str]:
+    """:return: The camera keys of a Dict space, ``[""]`` for an image Box space, ``[]`` without images"""
+    if isinstance(observation_space, spaces.Dict):
+        return [key for key, space in observation_space.spaces.items() if is_image_space(space)]
+    return [""] if is_image_space(observation_space) else []
+
+
+def augment_observations(observations: Any, image_keys: list[str], pad: int) -> Any:
+    """
+    :param observations: A learner batch's observations (a tensor, or a dict of tensors)
+    :param image_keys: The keys to shift (a Box image observation is shifted as a whole when the list holds ``""``)
+    :param pad: Largest shift in pixels
+    :return: The observations with each image key shifted independently per sample
+    """
+    if isinstance(observations, dict):
+        return {key: random_shift(value, pad) if key in image_keys else value for key, value in observations.items()}
+    return random_shift(observations, pad) if "" in image_keys else observations
