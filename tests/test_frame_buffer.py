@@ -1,0 +1,134 @@
+"""The frame-once dict buffer returns exactly what SB3's DictReplayBuffer returns, over random episode boundaries,
+truncations, several envs and wrap-around, with each camera frame stored once."""
+
+import numpy as np
+import pytest
+import torch as th
+from gymnasium import spaces
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from stable_baselines3.common.buffers import DictReplayBuffer
+
+from sb3_silri.common.frame_buffer import FrameOnceDictReplayBuffer
+
+SPACE = spaces.Dict(
+    {
+        "camera": spaces.Box(0, 255, (3, 4, 4), dtype=np.uint8),
+        "state": spaces.Box(-np.inf, np.inf, (2,), dtype=np.float32),
+    }
+)
+ACTIONS = spaces.Box(-1, 1, (1,), dtype=np.float32)
+
+
+def frame(stamp: int) -> dict[str, np.ndarray]:
+    """An observation that names its origin: every pixel and the state hold the stamp."""
+    return {"camera": np.full((3, 4, 4), stamp % 251, np.uint8), "state": np.array([stamp, -stamp], np.float32)}
+
+
+def stack(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    return {key: np.stack([obs[key] for obs in observations]) for key in SPACE.spaces}
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n_envs=st.integers(1, 2),
+    capacity=st.integers(2, 9),
+    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
+)
+def test_samples_equal_a_plain_dict_buffers_over_episode_ends_truncations_and_wrap_around(n_envs, capacity, ends):
+    plain = DictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    once = FrameOnceDictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    stamp = 1
+    current = [frame(stamp + env) for env in range(n_envs)]
+    stamp += n_envs
+    for step, flags in enumerate(ends):
+        done = np.array(flags[:n_envs])
+        truncated = np.array(flags[2 : 2 + n_envs]) & done
+        next_obs, following, infos = [], [], []
+        for env in range(n_envs):
+            # The step's own next observation (the terminal one at an episode's end), then, after an end, a reset.
+            next_obs.append(frame(stamp))
+            stamp += 1
+            if done[env]:
+                following.append(frame(stamp + 1000))
+                stamp += 1
+            else:
+                following.append(next_obs[-1])
+            infos.append({"TimeLimit.truncated": bool(truncated[env])})
+        args = (stack(current), stack(next_obs), np.full((n_envs, 1), step, np.float32), np.full(n_envs, step, np.float32))
+        plain.add(*args, done, infos)
+        once.add(*args, done, infos)
+        current = following
+    rows = np.arange(plain.size())
+    for env in range(n_envs):
+        np.random.seed(env)
+        expected = plain._get_samples(rows)
+        np.random.seed(env)
+        got = once._get_samples(rows)
+        for key in SPACE.spaces:
+            assert th.equal(expected.observations[key], got.observations[key]), key
+            assert th.equal(expected.next_observations[key], got.next_observations[key]), key
+        for name in ("actions", "rewards", "dones"):
+            assert th.equal(getattr(expected, name), getattr(got, name)), name
+    # Frames are not stored twice; at most one terminal frame is kept per stored episode end.
+    assert "camera" not in once.next_observations
+    assert len(once.terminal_frames) <= int(np.sum(once.dones[: once.size()]))
+
+
+def test_bytes_per_transition_fall_to_about_one_observation():
+    space = spaces.Dict(
+        {
+            "front": spaces.Box(0, 255, (3, 128, 128), dtype=np.uint8),
+            "wrist": spaces.Box(0, 255, (3, 128, 128), dtype=np.uint8),
+            "state": spaces.Box(-np.inf, np.inf, (19,), dtype=np.float32),
+        }
+    )
+    observation_bytes = 2 * 3 * 128 * 128 + 19 * 4
+    plain = DictReplayBuffer(1_000, space, ACTIONS, "cpu")
+    once = FrameOnceDictReplayBuffer(1_000, space, ACTIONS, "cpu")
+    plain_bytes = sum(a.nbytes for a in [*plain.observations.values(), *plain.next_observations.values()]) / 1_000
+    assert plain_bytes / observation_bytes == pytest.approx(2.0, rel=1e-3)
+    assert once.nbytes() / 1_000 / observation_bytes <= 1.05
+
+
+def test_state_only_observations_are_refused():
+    with pytest.raises(ValueError, match="saves memory on camera images"):
+        FrameOnceDictReplayBuffer(10, spaces.Dict({"state": SPACE["state"]}), ACTIONS, "cpu")
+
+
+def test_silri_learns_from_cameras_on_the_frame_once_buffer_and_its_checkpoint_resumes(tmp_path):
+    import gymnasium as gym
+
+    import silri_envs  # noqa: F401
+    from sb3_silri import SiLRI
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    def make():
+        return gym.make("silri/FetchReachImage-v0", image_size=48, copilot_profile="unskilled", gating="sop", time_limit=10)
+
+    kwargs = dict(
+        replay_buffer_class=FrameOnceDictReplayBuffer,
+        buffer_size=200,
+        intervention_buffer_size=200,
+        learning_starts=10,
+        batch_size=8,
+        intervention_batch_size=8,
+        behavior_pretrain_steps=2,
+        actor_pretrain_steps=2,
+        policy_kwargs=dict(net_arch=[16]),
+    )
+    model = SiLRI("MultiInputPolicy", make(), seed=0, **kwargs)
+    model.learn(40, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=40))
+    assert isinstance(model.replay_buffer, FrameOnceDictReplayBuffer) and model.replay_buffer.size() == 40
+    assert model.n_critic_updates > 0
+    resumed = SiLRI("MultiInputPolicy", make(), seed=1, **kwargs)
+    restore = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1_000, resume=True)
+    restore.init_callback(resumed)
+    restore._restore_latest()
+    assert isinstance(resumed.replay_buffer, FrameOnceDictReplayBuffer)
+    np.random.seed(0)
+    expected = model.replay_buffer._get_samples(np.arange(40))
+    np.random.seed(0)
+    got = resumed.replay_buffer._get_samples(np.arange(40))
+    for key in expected.next_observations:
+        assert th.equal(expected.next_observations[key], got.next_observations[key]), key
