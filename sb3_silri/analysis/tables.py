@@ -15,6 +15,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from sb3_silri.analysis import metrics
+from sb3_silri.analysis.grid import Run
 from sb3_silri.analysis.metrics import TARGET, WINDOW, censored_median, sliding_mean
 
 
@@ -48,7 +49,15 @@ def reached_cell(values: list[float | None], digits: int = 0) -> str:
 
 
 def load(folder: pathlib.Path) -> list[dict]:
-    return [json.loads(path.read_text()) for path in sorted(folder.glob("*.json"))]
+    """:return: The run results in ``folder``: the JSON files named as grid runs (other JSON beside them is skipped)"""
+    results = []
+    for path in sorted(folder.glob("*.json")):
+        try:
+            Run.parse(path.stem)
+        except ValueError:
+            continue
+        results.append(json.loads(path.read_text()))
+    return results
 
 
 def group(results: list[dict]) -> dict[tuple[str, str, str], list[dict]]:
