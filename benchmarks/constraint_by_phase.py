@@ -1,11 +1,6 @@
 """Where SiLRI's constraint binds: β's σ, λ(s) and the slack of Eq. (3) per task phase, for trained runs.
 
-For each SiLRI run of the grid (its zoo log folder holds the model and VecNormalize's statistics), the
-run's own simulated human (its copilot profile) drives ``--episodes`` episodes of the run's task; at every state it visits the
-script records the phase of the human's task (the scripted expert's phase), and, from the trained model,
-β's mean standard deviation σ̄β(s), λ(s), the constraint distance d(π(s), μβ(s)) of the run's own setting (squared,
-norm or standardized) and the slack d − tolerance (κσ̄β + c, or χ²_k(q) for the standardized constraint). A state
-with positive slack is one where the constraint is violated and Eq. (11) raises λ(s).
+The command line of :mod:`sb3_silri.analysis.constraint` (what it measures is described there).
 
     python benchmarks/constraint_by_phase.py benchmarks/results/grid/runs/silri__FetchPush__unskilled__seed* \\
         --output benchmarks/results/constraint_by_phase.json

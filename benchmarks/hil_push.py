@@ -1,15 +1,6 @@
 """End to end on FetchPush: 20 unskilled demonstrations, then SiLRI with SOP-gated unskilled interventions.
 
-The run uses the shipped ``zoo_configs/silri.yml`` entry for the task (hyperparameters, VecNormalize on
-the observations) and reports, side by side:
-
-- **demonstrations alone**: the policy fitted to the 20 demonstrations (``--offline-steps`` learner steps
-  on D_I, no env step), its copilot-free success on ``--eval-episodes`` fixed episodes;
-- **human in the loop**: the copilot-free success of the same fixed episodes every ``--eval-every`` env
-  steps of training, and the training episodes' autonomous success (episodes without any human step).
-
-The normaliser starts from the demonstrations' observation statistics, so that the demonstrations-alone
-policy sees the same scale as the one trained online.
+The command line of :mod:`sb3_silri.analysis.hil_push` (what it measures is described there).
 
     python benchmarks/hil_push.py --budget 20000 --output benchmarks/results/hil_push.json
 """
