@@ -94,7 +94,7 @@ def test_quick_grid_runs_resumes_and_summarises(tmp_path):
         assert set(result["robustness"]) == {"without_disturbance", "with_disturbance"}
     again = subprocess.run(command, check=True, env=env, capture_output=True, text=True, timeout=300)
     assert again.stdout.count("skip ") == 3
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "tables.py"), str(output)], check=True, timeout=300)
+    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "summarize_grid.py"), str(output)], check=True, timeout=300)
     summary = (output / "summary.md").read_text()
     assert "| FetchReach | silri | 1 |" in summary and "### RQ2" in summary
     assert all((output / f"{name}_FetchReach.png").stat().st_size > 10_000 for name in ("rq1", "rq3", "rq4"))
