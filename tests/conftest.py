@@ -1,4 +1,5 @@
 import os
+from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -8,6 +9,7 @@ import pytest
 import torch as th
 
 import silri_envs  # noqa: F401  (registers the Fetch ids)
+from sb3_silri import SiLRI
 from silri_envs.copilots import Copilot
 
 # Two cores: one torch thread per test process keeps timings steady and leaves a core for MuJoCo.
@@ -67,3 +69,11 @@ def train_with_unskilled_human(algorithm: type, steps: int, seed: int, **kwargs)
     model.add_demonstrations(record_demonstrations(demo_env, n_episodes=20, seed=seed))
     model.learn(steps)
     return success_rate(model, gym.make(task, copilot_profile=None), 30, seed=10_000, normalize_obs=env.normalize_obs)
+
+
+def pendulum_silri_after_40_steps(**kwargs: Any) -> SiLRI:
+    """SiLRI on Pendulum with one 20-step demonstration, after 40 env steps: for tests that compare settings' weights."""
+    model = SiLRI("MlpPolicy", gym.make("Pendulum-v1", max_episode_steps=20), learning_starts=10, seed=0, **kwargs)
+    model.add_demonstration(np.zeros((21, 3), np.float32), np.full((20, 1), 0.5, np.float32), np.zeros(20), np.zeros(20, bool))
+    model.learn(40)
+    return model

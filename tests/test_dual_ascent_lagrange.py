@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch as th
 
+from conftest import pendulum_silri_after_40_steps
 from sb3_silri import SiLRI
 from sb3_silri.silri.silri import dual_ascent_lagrange_loss, lagrange_loss, softplus_inverse
 
@@ -104,15 +105,8 @@ def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied()
 
 
 def test_the_papers_update_is_unchanged_by_the_dual_ascent_settings():
-    def trained(**kwargs):
-        model = SiLRI("MlpPolicy", gym.make("Pendulum-v1", max_episode_steps=20), learning_starts=10, seed=0, **kwargs)
-        model.add_demonstration(
-            np.zeros((21, 3), np.float32), np.full((20, 1), 0.5, np.float32), np.zeros(20), np.zeros(20, bool)
-        )
-        model.learn(40)
-        return model
-
-    default, other = trained(), trained(lagrange_step_size=0.5, lagrange_floor=0.1, lagrange_ceiling=2.0)
+    default = pendulum_silri_after_40_steps()
+    other = pendulum_silri_after_40_steps(lagrange_step_size=0.5, lagrange_floor=0.1, lagrange_ceiling=2.0)
     assert default.lagrange_update == "gradient"
     for name, parameter in default.policy.state_dict().items():
         assert th.equal(parameter, other.policy.state_dict()[name]), name

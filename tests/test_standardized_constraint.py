@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 import torch as th
 
+from conftest import pendulum_silri_after_40_steps
 from sb3_silri import SiLRI
 from sb3_silri.silri.silri import (
     actor_loss,
@@ -98,15 +99,7 @@ def test_same_distance_different_verdicts_the_standardized_constraint_follows_be
 
 
 def test_the_papers_formulation_is_unchanged_by_the_new_flags():
-    def trained(**kwargs):
-        model = SiLRI("MlpPolicy", gym.make("Pendulum-v1", max_episode_steps=20), learning_starts=10, seed=0, **kwargs)
-        model.add_demonstration(
-            np.zeros((21, 3), np.float32), np.full((20, 1), 0.5, np.float32), np.zeros(20), np.zeros(20, bool)
-        )
-        model.learn(40)
-        return model
-
-    default, other_quantile = trained(), trained(constraint_quantile=0.5)
+    default, other_quantile = pendulum_silri_after_40_steps(), pendulum_silri_after_40_steps(constraint_quantile=0.5)
     assert default.constraint_distance == "norm"
     for name, parameter in default.policy.state_dict().items():
         assert th.equal(parameter, other_quantile.policy.state_dict()[name]), name

@@ -186,15 +186,15 @@ class PretrainedImageExtractor(BaseFeaturesExtractor):
             raise ValueError("PretrainedImageExtractor needs Dict observations (camera keys and proprioception)")
         if pooling not in POOLINGS:
             raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
-        image_keys = [key for key, space in observation_space.spaces.items() if is_image_space(space)]
-        if not image_keys:
+        camera_keys = image_keys(observation_space)
+        if not camera_keys:
             raise ValueError("PretrainedImageExtractor found no image key (uint8, 3 channels first) in the observations")
-        state_keys = [key for key in observation_space.spaces if key not in image_keys]
+        state_keys = [key for key in observation_space.spaces if key not in camera_keys]
         state_dim = sum(int(math.prod(observation_space[key].shape)) for key in state_keys)
-        super().__init__(observation_space, features_dim=len(image_keys) * bottleneck_dim + state_dim)
-        self.image_keys, self.state_keys = image_keys, state_keys
+        super().__init__(observation_space, features_dim=len(camera_keys) * bottleneck_dim + state_dim)
+        self.image_keys, self.state_keys = camera_keys, state_keys
         self.freeze_backbone = freeze_backbone
-        names = ["shared"] if share_backbone else image_keys
+        names = ["shared"] if share_backbone else camera_keys
         self.backbones = nn.ModuleDict({name: ResNetBackbone(backbone) for name in names})
         for module in self.backbones.values():
             # Eval mode from the start: the shape probe below must not move BatchNorm's statistics either.
@@ -204,7 +204,7 @@ class PretrainedImageExtractor(BaseFeaturesExtractor):
             if freeze_backbone:
                 module.requires_grad_(False)
         heads = {}
-        for key in image_keys:
+        for key in camera_keys:
             _, height, width = observation_space[key].shape
             with th.no_grad():
                 feature_map = self._backbone(key)(th.zeros(1, 3, height, width))

@@ -735,7 +735,8 @@ class SiLRI(InterventionMixin, TD3):
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
             distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
             std_mean = behavior_std.mean(dim=1, keepdim=True)
-            slack = distance - self._constraint_tolerance(std_mean)
+            tolerance = self._constraint_tolerance(std_mean)
+            slack = distance - tolerance
             violated = slack > 0
         stats = {
             "behavior_std_mean": std_mean.mean().item(),
@@ -744,32 +745,28 @@ class SiLRI(InterventionMixin, TD3):
             # Issue 15's question, batch by batch: is λ higher where the constraint is violated?
             "violated_fraction": violated.float().mean().item(),
         }
-        if self.fixed_lambda is None:
-            with th.no_grad():
-                lagrange_before = self.lagrange(obs)
-            if violated.any():
-                stats["lambda_where_violated"] = lagrange_before[violated].mean().item()
-            if not violated.all():
-                stats["lambda_where_satisfied"] = lagrange_before[~violated].mean().item()
-        if self.fixed_lambda is None and self.lagrange_update == "dual_ascent":
+        if self.fixed_lambda is not None:
+            return stats
+        # One forward of λ's network: its loss's, whose value (before this update) the statistics also read.
+        if self.lagrange_update == "dual_ascent":
+            logit = self.lagrange.logit(obs)
+            lagrange_before = F.softplus(logit.detach())
             loss = dual_ascent_lagrange_loss(
-                self.lagrange.logit(obs),
-                slack,
-                self._constraint_tolerance(std_mean),
-                self.lagrange_step_size,
-                self.lagrange_floor,
-                self.lagrange_ceiling,
+                logit, slack, tolerance, self.lagrange_step_size, self.lagrange_floor, self.lagrange_ceiling
             )
-            self._optimize(loss, self.lagrange.optimizer)
-            stats["lagrange_loss"] = loss.item()
-        elif self.fixed_lambda is None:
+        else:
             lagrange = self.lagrange(obs)
+            lagrange_before = lagrange.detach()
             if self.constraint_distance == "standardized":
                 loss = standardized_lagrange_loss(lagrange, distance, self._chi2_bound)
             else:
                 loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
-            self._optimize(loss, self.lagrange.optimizer)
-            stats["lagrange_loss"] = loss.item()
+        if violated.any():
+            stats["lambda_where_violated"] = lagrange_before[violated].mean().item()
+        if not violated.all():
+            stats["lambda_where_satisfied"] = lagrange_before[~violated].mean().item()
+        self._optimize(loss, self.lagrange.optimizer)
+        stats["lagrange_loss"] = loss.item()
         return stats
 
     @counts_learner_time
