@@ -5,7 +5,8 @@ For each SiLRI run of the grid (its zoo log folder holds the model and VecNormal
 run's own simulated human (its copilot profile) drives ``--episodes`` episodes of the run's task; at every state it visits the
 script records the phase of the human's task (the scripted expert's phase), and, from the trained model,
 β's mean standard deviation σ̄β(s), λ(s), the constraint distance d(π(s), μβ(s)) of the run's own setting (squared,
-norm or standardized) and the slack d − tolerance (κσ̄β + c, or χ²_k(q) for the standardized constraint). A state
+norm, standardized or spread) and the slack d − tolerance (κσ̄β + c, χ²_k(q) for the standardized constraint, β's
+q-spread for the spread one). A state
 with positive slack is one where the constraint is violated and Eq. (11) raises λ(s).
 
     python benchmarks/constraint_by_phase.py benchmarks/results/grid/runs/silri__FetchPush__unskilled__seed* \\
@@ -52,6 +53,7 @@ class VisitedStates:
     # mean_i σβ_i(s)⁻² over the dims where β still spreads (σ > 1e-3): what the standardized distance weights each dim
     # by. A dim the human never varies (Fetch's gripper on FetchPush) sits at β's floor, 1e-5, and would swamp it.
     behavior_precision_mean: np.ndarray
+    tolerance: np.ndarray  # what the distance may reach there: κσ̄β + c, χ²_k(q) or β's q-spread
 
 
 @th.no_grad()
@@ -81,10 +83,13 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
             actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
             distance = constraint_distance(actions, mean, model.constraint_distance, std)
             std_mean = std.mean(dim=1, keepdim=True)
-            slack = distance - model._constraint_tolerance(std_mean)
+            tolerance = model._constraint_tolerance(std)
+            slack = distance - tolerance
             spread = std[std > 1e-3]
             precision = float((spread**-2).mean()) if spread.numel() else float("nan")
-            rows.append((float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack), precision))
+            rows.append(
+                (float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack), precision, float(tolerance))
+            )
             phases.append(copilot.human.phase(obs))
             for key, value in normalized.items():
                 observations[key].append(np.asarray(value, dtype=np.float32))
@@ -121,6 +126,7 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
             "lagrange": float(visited.lagrange[here].mean()),
             "bc_distance": float(visited.distance[here].mean()),
             "constraint_slack": float(visited.slack[here].mean()),
+            "tolerance": float(visited.tolerance[here].mean()),
             "violated_fraction": float(violated.sum() / here.sum()),
             "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
             "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,

@@ -34,6 +34,7 @@ METHODS = (
     "silri_constant_lambda",
     "silri_standardized",
     "silri_standardized_dual_ascent",
+    "silri_spread_dual_ascent",
     "tqc",
     "tqc_small",
 )

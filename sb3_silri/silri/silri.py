@@ -33,8 +33,10 @@ from sb3_silri.silri.policies import (
 )
 
 #: The distance between π(s) and μβ(s) in the constraint: "squared" ‖π − μβ‖², as the paper prints Eq. (3), (10) and
-#: (11), or "norm" ‖π − μβ‖, as the authors' released code computes it in the actor and the λ loss.
-CONSTRAINT_DISTANCES = ("squared", "norm", "standardized")
+#: (11), or "norm" ‖π − μβ‖, as the authors' released code computes it in the actor and the λ loss; two variants of
+#: issue 15 also change the tolerance: "standardized" Σ((π − μβ)/σβ)² against χ²_k(q), and "spread" ‖π − μβ‖² against
+#: the q-quantile of ‖a − μβ(s)‖² for a ~ β(·|s) (:func:`spread_quantile`).
+CONSTRAINT_DISTANCES = ("squared", "norm", "standardized", "spread")
 #: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
 #: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
 TARGET_UPDATES = ("learner_step", "critic_step")
@@ -60,7 +62,8 @@ def constraint_distance(
     """
     The distance of the constraint of Eq. (3): ``‖π(s) − μβ(s)‖²`` (``kind="squared"``, the paper's),
     ``‖π(s) − μβ(s)‖`` (``kind="norm"``, the authors' released code), or ``Σ_i ((π_i(s) − μβ_i(s)) / σβ_i(s))²``
-    (``kind="standardized"``, this package's scale-free variant, issue 15: the distance in β's own units).
+    (``kind="standardized"``, this package's scale-free variant, issue 15: the distance in β's own units);
+    ``kind="spread"`` is the squared distance again (its tolerance differs, :func:`spread_quantile`).
 
     :param actions: π(s) over the continuous action dimensions, shape (batch, n)
     :param behavior_mean: μβ(s), shape (batch, n)
@@ -73,7 +76,7 @@ def constraint_distance(
             raise ValueError("the standardized constraint distance needs β's standard deviation (behavior_std)")
         return (((actions - behavior_mean) / behavior_std) ** 2).sum(dim=1, keepdim=True)
     squared = squared_action_distance(actions, behavior_mean)
-    if kind == "squared":
+    if kind in ("squared", "spread"):
         return squared
     if kind == "norm":
         # sqrt's gradient is infinite at 0; where π = μβ exactly, the subgradient 0 is the norm's own.
@@ -99,9 +102,47 @@ def chi2_quantile(dof: int, quantile: float) -> float:
     return (low + high) / 2.0
 
 
-def standardized_lagrange_loss(lagrange: th.Tensor, standardized_distance: th.Tensor, bound: float) -> th.Tensor:
+def spread_quantile(behavior_std: th.Tensor, quantile: float) -> th.Tensor:
     """
-    Eq. (11) with the scale-free constraint (issue 15): ``mean_s[−λ(s)·(Σ_i ((π_i − μβ_i)/σβ_i)² − χ²_k(q))]``.
+    The tolerance of the "spread" constraint (issue 15, third variant): the q-quantile of ``‖a − μβ(s)‖²`` for
+    ``a ~ β(·|s)``, per state, in squared action units.
+
+    ``‖a − μβ‖² = Σ_i σβ_i²·z_i²`` is a weighted sum of χ²₁ variables. Its quantile has no closed form, so it is
+    approximated by a scaled χ² with the same mean and variance (Welch–Satterthwaite: g·χ²_h with
+    g = Σσ⁴/Σσ², h = (Σσ²)²/Σσ⁴, h between 1 and k), whose quantile is found by bisection on the regularised
+    incomplete gamma function for every state at once; it is within 6 % of a Monte-Carlo quantile (k ≤ 7,
+    q from 0.5 to 0.99) (``tests/test_spread_constraint.py``), and exact, σ²·χ²_k(q), where all σ are equal. No gradient flows
+    through it: Eq. (10) and (11) hold the tolerance fixed.
+
+    Why this tolerance: the standardized constraint (Σ((π − μβ)/σβ)² ≤ χ²_k(q)) puts β's precision into the distance,
+    so the actor's imitation weight is λ·σβ⁻² and λ itself need not differ between states (issue 15's second variant
+    measured λ 1.8× higher where violated, while λ·σβ⁻² was 3.5–5.9× higher where the human is consistent). Here the
+    distance stays the paper's ‖π − μβ‖², so λ(s) is the imitation weight itself, and the human's consistency is in the
+    bound: a consistent human (small σβ) gives a tight constraint in action units, an inconsistent one a loose one.
+    A dimension the human never moves (σβ at its floor) adds nothing to the bound and a weight of 1 to the distance,
+    where the standardized distance weights it by σβ⁻² ≈ 10¹⁰.
+
+    :param behavior_std: σβ(s), shape (batch, n)
+    :param quantile: q in (0, 1)
+    :return: The bound per state, shape (batch, 1)
+    """
+    variance = behavior_std.detach().double() ** 2
+    first = variance.sum(dim=1, keepdim=True)
+    second = (variance**2).sum(dim=1, keepdim=True).clamp_min(1e-300)
+    dof = first**2 / second
+    # χ²_h(q) for each state's (non-integer) h: bisection on the CDF P(h/2, x/2), all states at once.
+    low, high = th.zeros_like(dof), 10.0 * dof + 100.0
+    for _ in range(60):
+        middle = (low + high) / 2.0
+        below = th.special.gammainc(dof / 2.0, middle / 2.0) < quantile
+        low, high = th.where(below, middle, low), th.where(below, high, middle)
+    return (second / first.clamp_min(1e-300) * (low + high) / 2.0).to(behavior_std.dtype)
+
+
+def standardized_lagrange_loss(lagrange: th.Tensor, standardized_distance: th.Tensor, bound: th.Tensor | float) -> th.Tensor:
+    """
+    Eq. (11) with the scale-free constraint (issue 15): ``mean_s[−λ(s)·(Σ_i ((π_i − μβ_i)/σβ_i)² − χ²_k(q))]``; with
+    the "spread" constraint the same form takes ‖π − μβ‖² and :func:`spread_quantile`'s per-state bound.
 
     If π(s) were a draw from β(·|s), the standardized distance would be χ²-distributed with k degrees of freedom,
     so the constraint holds exactly where π(s) lies inside β's q-region: a consistent human (small σβ) means a
@@ -111,7 +152,7 @@ def standardized_lagrange_loss(lagrange: th.Tensor, standardized_distance: th.Te
 
     :param lagrange: λ(s), shape (batch, 1)
     :param standardized_distance: ``constraint_distance(..., kind="standardized")``, shape (batch, 1)
-    :param bound: χ²_k(q), see :func:`chi2_quantile`
+    :param bound: χ²_k(q), see :func:`chi2_quantile` (or the spread bound, shape (batch, 1))
     :return: The scalar loss
     """
     return (-lagrange * (standardized_distance - bound).detach()).mean()
@@ -326,8 +367,10 @@ class SiLRI(InterventionMixin, TD3):
     :param constraint_distance: The distance in Eq. (10) and (11), one of :data:`CONSTRAINT_DISTANCES`:
         ``"squared"`` ‖π − μβ‖² as the paper prints it, ``"norm"`` ‖π − μβ‖ as the released code computes it, or
         ``"standardized"`` Σ((π − μβ)/σβ)² against the χ² bound of ``constraint_quantile`` instead of κ·σ̄β + c
-        (this package's scale-free variant, :func:`standardized_lagrange_loss`; κ and c are then unused)
-    :param constraint_quantile: q of the standardized constraint: it holds where π(s) lies inside β's q-region
+        (this package's scale-free variant, :func:`standardized_lagrange_loss`; κ and c are then unused), or
+        ``"spread"`` ‖π − μβ‖² against the q-quantile of ‖a − μβ‖² under β (:func:`spread_quantile`; κ, c unused)
+    :param constraint_quantile: q of the standardized and spread constraints: they hold where π(s) lies inside β's
+        q-region
     :param lagrange_update: How λ(s) is trained, one of :data:`LAGRANGE_UPDATES`: ``"gradient"`` minimises Eq. (11)
         with λ's optimizer (the paper's); ``"dual_ascent"`` regresses λ's network onto its projected dual-ascent iterate
         (:func:`dual_ascent_lagrange_loss`; give λ a learning rate that lets it follow, e.g. the actor's)
@@ -715,11 +758,17 @@ class SiLRI(InterventionMixin, TD3):
         self.n_actor_updates += 1
         return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
 
-    def _constraint_tolerance(self, behavior_std_mean: th.Tensor) -> th.Tensor | float:
-        """:return: What the constraint distance may reach: χ²_k(q) (standardized) or κ·σ̄β(s) + c (Eq. 11)"""
+    def _constraint_tolerance(self, behavior_std: th.Tensor) -> th.Tensor | float:
+        """
+        :param behavior_std: σβ(s), shape (batch, n)
+        :return: What the constraint distance may reach: χ²_k(q) (standardized), β's q-spread (spread,
+            :func:`spread_quantile`) or κ·σ̄β(s) + c (Eq. 11)
+        """
         if self.constraint_distance == "standardized":
             return self._chi2_bound
-        return self.kappa_value * behavior_std_mean + self.constraint_relaxation
+        if self.constraint_distance == "spread":
+            return spread_quantile(behavior_std, self.constraint_quantile)
+        return self.kappa_value * behavior_std.mean(dim=1, keepdim=True) + self.constraint_relaxation
 
     def _lagrange_step(self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> dict[str, float]:
         """
@@ -735,7 +784,7 @@ class SiLRI(InterventionMixin, TD3):
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
             distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
             std_mean = behavior_std.mean(dim=1, keepdim=True)
-            tolerance = self._constraint_tolerance(std_mean)
+            tolerance = self._constraint_tolerance(behavior_std)
             slack = distance - tolerance
             violated = slack > 0
         stats = {
@@ -757,8 +806,8 @@ class SiLRI(InterventionMixin, TD3):
         else:
             lagrange = self.lagrange(obs)
             lagrange_before = lagrange.detach()
-            if self.constraint_distance == "standardized":
-                loss = standardized_lagrange_loss(lagrange, distance, self._chi2_bound)
+            if self.constraint_distance in ("standardized", "spread"):
+                loss = standardized_lagrange_loss(lagrange, distance, tolerance)
             else:
                 loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
         if violated.any():

@@ -17,6 +17,7 @@ ALGORITHMS: dict[str, type[BaseAlgorithm]] = {
     "silri_constant_lambda": SiLRI,
     "silri_standardized": SiLRI,
     "silri_standardized_dual_ascent": SiLRI,
+    "silri_spread_dual_ascent": SiLRI,
     "hg_dagger": HGDAgger,
     "hil_serl": HILSERL,
     "conrft": ConRFT,
