@@ -42,16 +42,16 @@ class GripperByState(gym.Env):
 
 
 def _model(algorithm, env: gym.Env):
+    # SiLRI fits its gripper head on β's schedule; HG-DAgger, which has no β, at every learner step.
+    schedule = dict(behavior_pretrain_steps=50, behavior_update_interval=10, behavior_gradient_steps=20)
     return algorithm(
         "MlpPolicy",
         env,
         learning_starts=16,
         batch_size=32,
-        behavior_pretrain_steps=50,
-        behavior_update_interval=10,
-        behavior_gradient_steps=20,
         policy_kwargs=dict(net_arch=[32, 32], discrete_gripper=True, gripper_commands=(-1.0, 0.0, 1.0)),
         seed=0,
+        **(schedule if algorithm is SiLRI else {}),
     )
 
 

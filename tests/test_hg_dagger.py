@@ -26,15 +26,11 @@ def test_only_the_actor_learns_and_only_from_d_i():
     model = HGDAgger("MlpPolicy", env, learning_starts=1000, seed=0)
     model.learn(40)
     model.set_logger(configure(None, []))
-    networks = {"actor": model.actor, "critic": model.critic, "behavior": model.behavior, "lagrange": model.lagrange}
-    before = {name: [p.detach().clone() for p in net.parameters()] for name, net in networks.items()}
+    # The actor is all HG-DAgger builds (tests/test_class_tree.py); every one of its parameters must move.
+    before = [p.detach().clone() for p in model.policy.parameters()]
     model.train(5, 128)
-    moved = {
-        name
-        for name, net in networks.items()
-        if any(not th.equal(p, q) for p, q in zip(net.parameters(), before[name], strict=True))
-    }
-    assert moved == {"actor"}
+    assert all(not th.equal(p, q) for p, q in zip(model.policy.parameters(), before, strict=True))
+    assert {name.split(".")[0] for name in model.policy.state_dict()} == {"actor"}
     assert model.intervention_buffer.size() == 6 and model.logger.name_to_value["train/bc_loss"] > 0
 
 

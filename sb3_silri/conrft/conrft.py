@@ -10,9 +10,11 @@ from stable_baselines3.common.policies import BasePolicy
 
 from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
+from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
-from sb3_silri.silri.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.silri import SiLRI, squared_action_distance
+from sb3_silri.conrft.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_silri.silri.policies import SiLRIPolicy
+from sb3_silri.silri.silri import squared_action_distance
 
 
 def monte_carlo_returns(rewards: np.ndarray, terminations: np.ndarray, gamma: float) -> np.ndarray:
@@ -73,9 +75,9 @@ def bc_q_actor_loss(
     return bc_weight * bc + q_weight * (-q_values).mean()
 
 
-class ConRFT(SiLRI):
+class ConRFT(InterventionTD3):
     """
-    ConRFT on SiLRI's networks and buffers, state-based. Stage 1 (offline, once, at the first learner step
+    ConRFT on the shared actor, critics and buffers, state-based. Stage 1 (offline, once, at the first learner step
     after demonstrations arrive): ``offline_steps`` of Cal-QL critic learning and pure behavior cloning of the
     actor on D_I. Stage 2 (online, with the human in the loop): TD learning on the D_R + D_I batch and the
     actor loss ``bc_weight·BC + q_weight·(−Q)`` over that batch.
@@ -83,8 +85,7 @@ class ConRFT(SiLRI):
     Simplified from the paper, because the paper's parts do not exist here: no VLA backbone (an MLP or CNN
     actor), and the consistency-policy head is replaced by SiLRI's deterministic tanh actor with Gaussian
     exploration, so the consistency loss becomes the squared-error BC loss; Cal-QL's CQL term is the
-    logsumexp over random and policy actions without importance weights. β and λ exist in the policy (the
-    architectures are shared) but are not trained.
+    logsumexp over random and policy actions without importance weights. It builds no β or λ.
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy)
     :param env: The environment to learn from
@@ -95,10 +96,13 @@ class ConRFT(SiLRI):
     :param offline_q_weight: Q weight of the actor in stage 1
     :param bc_weight: BC weight of the actor online (the SiLRI paper runs ConRFT with 0.5)
     :param q_weight: Q weight of the actor online
-    :param kwargs: Every other argument of :class:`SiLRI`
+    :param kwargs: Every other argument of :class:`~sb3_silri.common.intervention_td3.InterventionTD3`
     """
 
-    RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (*SiLRI.RESUMED_COUNTERS, "_offline_done")
+    RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (*InterventionTD3.RESUMED_COUNTERS, "_offline_done")
+    # ConRFT was a subclass of SiLRI and saved β and λ: such models still load, without them.
+    RETIRED_NETWORKS: ClassVar[tuple[str, ...]] = ("behavior", "lagrange")
+    RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = (SiLRIPolicy,)
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,

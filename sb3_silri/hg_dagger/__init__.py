@@ -1,4 +1,4 @@
 from sb3_silri.hg_dagger.hg_dagger import HGDAgger, behavior_cloning_loss
-from sb3_silri.hg_dagger.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
+from sb3_silri.hg_dagger.policies import CnnPolicy, HGDAggerPolicy, MlpPolicy, MultiInputPolicy
 
-__all__ = ["CnnPolicy", "HGDAgger", "MlpPolicy", "MultiInputPolicy", "behavior_cloning_loss"]
+__all__ = ["CnnPolicy", "HGDAgger", "HGDAggerPolicy", "MlpPolicy", "MultiInputPolicy", "behavior_cloning_loss"]

@@ -4,11 +4,14 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 
+from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
-from sb3_silri.hg_dagger.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.silri import SiLRI, squared_action_distance
+from sb3_silri.hg_dagger.policies import CnnPolicy, HGDAggerPolicy, MlpPolicy, MultiInputPolicy
+from sb3_silri.silri.policies import SiLRIPolicy
+from sb3_silri.silri.silri import squared_action_distance
 
 
 def behavior_cloning_loss(actions: th.Tensor, human_actions: th.Tensor) -> th.Tensor:
@@ -23,17 +26,18 @@ def behavior_cloning_loss(actions: th.Tensor, human_actions: th.Tensor) -> th.Te
     return squared_action_distance(actions, human_actions).mean()
 
 
-class HGDAgger(SiLRI):
+class HGDAgger(InterventionTD3):
     """
-    HG-DAgger with SiLRI's networks, buffers, info contract and hyperparameters: every learner step fits
-    the actor to the human's actions in D_I (demonstrations and intervention segments) and nothing else;
-    no critic, no β, no λ is trained. The robot's own transitions still go to D_R, unused for learning,
+    HG-DAgger with the shared actor, buffers, info contract and hyperparameters: every learner step fits the actor
+    (and the gripper head, if any) to the human's actions in D_I (demonstrations and intervention segments) and
+    nothing else. It builds no critic, β or λ. The robot's own transitions still go to D_R, unused for learning,
     so that runs compare like for like.
 
     :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy)
     :param env: The environment to learn from
-    :param kwargs: Every argument of :class:`SiLRI` (``batch_size`` only sizes D_R's sampling, which is
-        unused; ``intervention_batch_size`` is the behavior-cloning batch)
+    :param kwargs: Every argument of :class:`~sb3_silri.common.intervention_td3.InterventionTD3` (``batch_size`` only
+        sizes D_R's sampling, which is unused; the critic's settings are unused; ``intervention_batch_size`` is the
+        behavior-cloning batch)
     """
 
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
@@ -41,10 +45,31 @@ class HGDAgger(SiLRI):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
+    # HG-DAgger was a subclass of SiLRI and saved its networks: such models still load, without them.
+    RETIRED_NETWORKS: ClassVar[tuple[str, ...]] = ("actor_target", "critic", "critic_target", "behavior", "lagrange")
+    RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = (SiLRIPolicy,)
+    policy: HGDAggerPolicy
 
     def __init__(self, policy: str | type[BasePolicy], env: Any, **kwargs: Any):
         kwargs.setdefault("exploration_noise_std", 0.0)
         super().__init__(policy, env, **kwargs)
+
+    def _setup_model(self) -> None:
+        self._adopt_retired_policy_class()
+        # D_R and the policy, without TD3's aliases of the critics and targets that this policy does not build.
+        OffPolicyAlgorithm._setup_model(self)
+        self._create_aliases()
+        self._setup_human_side()
+
+    def _create_aliases(self) -> None:
+        self.actor = self.policy.actor
+        self.gripper = self.policy.gripper
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts = ["policy", "actor.optimizer"]
+        if self.gripper is not None:
+            state_dicts.append("gripper.optimizer")
+        return state_dicts, []
 
     @counts_learner_time
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:

@@ -6,22 +6,18 @@ from typing import Any, ClassVar
 import numpy as np
 import torch as th
 import torch.nn.functional as F
-from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
-from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
+from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import polyak_update
-from stable_baselines3.td3 import TD3
 
-from sb3_silri.common.buffers import Samples
-from sb3_silri.common.interventions import (
-    InterventionMixin,
-    counts_learner_time,
-    validate_discount,
-    validate_info_keys,
-    validate_max_grad_norm,
+from sb3_silri.common.intervention_td3 import (  # noqa: F401  (TARGET_UPDATES, gripper_bc_loss, td_loss re-exported)
+    TARGET_UPDATES,
+    InterventionTD3,
+    gripper_bc_loss,
+    td_loss,
 )
+from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
     CnnPolicy,
@@ -37,9 +33,6 @@ from sb3_silri.silri.policies import (
 #: issue 15 also change the tolerance: "standardized" Σ((π − μβ)/σβ)² against χ²_k(q), and "spread" ‖π − μβ‖² against
 #: the q-quantile of ‖a − μβ(s)‖² for a ~ β(·|s) (:func:`spread_quantile`).
 CONSTRAINT_DISTANCES = ("squared", "norm", "standardized", "spread")
-#: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
-#: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
-TARGET_UPDATES = ("learner_step", "critic_step")
 #: How λ(s) is trained: "gradient" (Eq. 11 minimised by λ's optimizer, the paper's and the released code's) or
 #: "dual_ascent" (issue 15: per-state projected dual ascent, λ's network regressed onto its own next iterate,
 #: :func:`dual_ascent_lagrange_loss`).
@@ -201,35 +194,6 @@ def dual_ascent_lagrange_loss(
     return F.mse_loss(lagrange_logit, softplus_inverse(target))
 
 
-def td_loss(
-    current_q_values: tuple[th.Tensor, ...],
-    next_q_values: tuple[th.Tensor, ...],
-    rewards: th.Tensor,
-    dones: th.Tensor,
-    discounts: th.Tensor | float,
-) -> th.Tensor:
-    """
-    Temporal-difference loss of the twin critics, Eq. (9) (``eqn:q_loss``):
-    ``Σ_k mean[(r + γ(1 − d)·min_j Q̂_j(s', π̂(s')) − Q_k(s, a))²]``.
-
-    The paper prints the minimum over the online critics inside the square and no ``(1 − d)``; like the
-    public implementations we regress every online critic onto the clipped double-Q target and stop
-    bootstrapping at terminations (successes end the episode).
-
-    :param current_q_values: Q_k(s, a) of each online critic, each of shape (batch, 1)
-    :param next_q_values: Q̂_j(s', π̂(s')) of each target critic, each of shape (batch, 1)
-    :param rewards: Rewards, shape (batch, 1)
-    :param dones: Termination flags (time-limit truncations already masked out), shape (batch, 1)
-    :param discounts: γ, or per-sample discounts of shape (batch, 1) for n-step returns
-    :return: The scalar loss
-    """
-    with th.no_grad():
-        next_q = th.min(th.cat(next_q_values, dim=1), dim=1, keepdim=True).values
-        target = rewards + (1.0 - dones) * discounts * next_q
-    losses = [F.mse_loss(current_q, target) for current_q in current_q_values]
-    return sum(losses[1:], losses[0])
-
-
 def actor_loss(
     q_values: th.Tensor,
     actions: th.Tensor,
@@ -301,20 +265,7 @@ def behavior_nll_loss(mean: th.Tensor, std: th.Tensor, actions: th.Tensor) -> th
     return -th.distributions.Normal(mean, std).log_prob(actions).sum(dim=1).mean()
 
 
-def gripper_bc_loss(logits: th.Tensor, command_index: th.Tensor) -> th.Tensor:
-    """
-    Cross-entropy of the discrete gripper head against the human's gripper commands (spec §1: trained only by
-    behavior cloning on D_I).
-
-    :param logits: Gripper logits, shape (batch, n_commands)
-    :param command_index: Index of the human's command among the head's commands
-        (``GripperNetwork.command_index`` of the last normalised action dimension), shape (batch,)
-    :return: The scalar loss
-    """
-    return F.cross_entropy(logits, command_index)
-
-
-class SiLRI(InterventionMixin, TD3):
+class SiLRI(InterventionTD3):
     """
     SiLRI (Real-world Reinforcement Learning from Suboptimal Interventions): TD3-style actor-critic whose
     actor is held close to a Gaussian model β of the human's interventions wherever the human is consistent
@@ -479,15 +430,11 @@ class SiLRI(InterventionMixin, TD3):
         if not (bc_term or rl_term):
             raise ValueError("bc_term and rl_term cannot both be False: the actor would have no loss")
         for name, value in (
-            ("intervention_batch_size", intervention_batch_size),
             ("behavior_update_interval", behavior_update_interval),
-            ("critic_updates_per_step", critic_updates_per_step),
             ("behavior_batch_size", behavior_batch_size),
         ):
             if value < 1:
                 raise ValueError(f"{name} must be >= 1, got {value}")
-        if target_update not in TARGET_UPDATES:
-            raise ValueError(f"target_update must be one of {TARGET_UPDATES}, got {target_update!r}")
         if constraint_distance not in CONSTRAINT_DISTANCES:
             raise ValueError(f"constraint_distance must be one of {CONSTRAINT_DISTANCES}, got {constraint_distance!r}")
         if actor_pretrain_steps < 0:
@@ -500,8 +447,28 @@ class SiLRI(InterventionMixin, TD3):
             raise ValueError(f"need 0 < lagrange_floor < lagrange_ceiling, got {lagrange_floor} and {lagrange_ceiling}")
         if lagrange_step_size <= 0:
             raise ValueError(f"lagrange_step_size must be > 0, got {lagrange_step_size}")
-        validate_max_grad_norm(max_grad_norm)
-        validate_discount(gamma)
+        # Set before the base builds the model: _setup_model and the demonstrations' β pre-training read them.
+        self.kappa = kappa
+        self.constraint_relaxation = constraint_relaxation
+        self.behavior_pretrain_steps = behavior_pretrain_steps
+        self.behavior_update_interval = behavior_update_interval
+        self.behavior_gradient_steps = behavior_gradient_steps
+        self.actor_pretrain_steps = actor_pretrain_steps
+        self.behavior_batch_size = behavior_batch_size
+        self.constraint_distance = constraint_distance
+        self.constraint_quantile = constraint_quantile
+        self.lagrange_update = lagrange_update
+        self.lagrange_step_size = lagrange_step_size
+        self.lagrange_floor = lagrange_floor
+        self.lagrange_ceiling = lagrange_ceiling
+        self.fixed_lambda = fixed_lambda
+        self.bc_term = bc_term
+        self.rl_term = rl_term
+        # β-schedule state, saved with the model.
+        self.n_behavior_updates = 0
+        self._behavior_rounds_done = 0
+        self._behavior_pretrain_pending = False
+        self._actor_pretrained = False
         super().__init__(
             policy,
             env,
@@ -518,74 +485,38 @@ class SiLRI(InterventionMixin, TD3):
             replay_buffer_kwargs=replay_buffer_kwargs,
             optimize_memory_usage=optimize_memory_usage,
             n_steps=n_steps,
-            policy_delay=1,
             target_policy_noise=target_policy_noise,
-            target_noise_clip=target_noise_clip,  # type: ignore[arg-type]
+            target_noise_clip=target_noise_clip,
+            exploration_noise_std=exploration_noise_std,
+            intervention_buffer_size=intervention_buffer_size,
+            intervention_batch_size=intervention_batch_size,
+            critic_updates_per_step=critic_updates_per_step,
+            target_update=target_update,
+            max_grad_norm=max_grad_norm,
+            demonstrations=demonstrations,
+            intervention_info_keys=intervention_info_keys,
+            expect_interventions=expect_interventions,
+            image_augmentation_pad=image_augmentation_pad,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
             policy_kwargs=policy_kwargs,
             verbose=verbose,
             seed=seed,
             device=device,
-            _init_setup_model=False,
+            _init_setup_model=_init_setup_model,
         )
-        self.exploration_noise_std = exploration_noise_std
-        self.intervention_buffer_size = intervention_buffer_size
-        self.intervention_batch_size = intervention_batch_size
-        self.kappa = kappa
-        self.constraint_relaxation = constraint_relaxation
-        self.behavior_pretrain_steps = behavior_pretrain_steps
-        self.behavior_update_interval = behavior_update_interval
-        self.behavior_gradient_steps = behavior_gradient_steps
-        self.critic_updates_per_step = critic_updates_per_step
-        self.target_update = target_update
-        self.actor_pretrain_steps = actor_pretrain_steps
-        self.max_grad_norm = max_grad_norm
-        self.behavior_batch_size = behavior_batch_size
-        self.constraint_distance = constraint_distance
-        self.constraint_quantile = constraint_quantile
-        self.lagrange_update = lagrange_update
-        self.lagrange_step_size = lagrange_step_size
-        self.lagrange_floor = lagrange_floor
-        self.lagrange_ceiling = lagrange_ceiling
-        self.fixed_lambda = fixed_lambda
-        self.demonstrations = demonstrations
-        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
-        self.expect_interventions = expect_interventions
-        self.image_augmentation_pad = image_augmentation_pad
-        self.bc_term = bc_term
-        self.rl_term = rl_term
-        # β-schedule state, saved with the model.
-        self.n_online_interventions = 0
-        self.n_demonstration_transitions = 0
-        self.n_behavior_updates = 0
-        self._behavior_rounds_done = 0
-        self._behavior_pretrain_pending = False
-        self._actor_pretrained = False
-        if _init_setup_model:
-            self._setup_model()
-            if demonstrations is not None:
-                self.add_minari_dataset(demonstrations)
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        assert isinstance(self.action_space, spaces.Box)
         # Resolved once, as SAC resolves its "auto" entropy coefficient: κ as used in the losses (the number of
         # continuous action dims when kappa="auto"), and χ²_k(q) of the standardized constraint.
         self.kappa_value = float(self.policy.n_continuous_actions if self.kappa == "auto" else self.kappa)
         self._chi2_bound = chi2_quantile(self.policy.n_continuous_actions, self.constraint_quantile)
-        self._setup_intervention_buffer()
-        if self.action_noise is None and self.exploration_noise_std > 0:
-            sigma = np.full(self.action_space.shape, self.exploration_noise_std, dtype=np.float32)
-            if self.policy.discrete_gripper:
-                sigma[-1] = 0.0
-            self.action_noise = NormalActionNoise(np.zeros_like(sigma), sigma)
 
     def _create_aliases(self) -> None:
         super()._create_aliases()
         self.behavior = self.policy.behavior
         self.lagrange = self.policy.lagrange
-        self.gripper = self.policy.gripper
 
     @property
     def imitation_ready(self) -> bool:
@@ -627,18 +558,6 @@ class SiLRI(InterventionMixin, TD3):
         if gripper_losses:
             self.logger.record("train/gripper_loss", np.mean(gripper_losses))
 
-    def _gripper_step(self, data: Samples) -> float:
-        """
-        One cross-entropy step of the discrete gripper head on a D_I batch.
-
-        :param data: Samples of D_I
-        :return: The loss
-        """
-        assert self.gripper is not None
-        loss = gripper_bc_loss(self.gripper(data.observations), self.gripper.command_index(data.actions[:, -1]))
-        self._optimize(loss, self.gripper.optimizer)
-        return loss.item()
-
     def pretrain_actor(self, gradient_steps: int) -> None:
         """
         Behavior cloning of the actor on D_I, ``mean ‖π(s) − a_human‖²``, then the target actor copied from it:
@@ -675,38 +594,6 @@ class SiLRI(InterventionMixin, TD3):
         for _ in range(rounds_due):
             self.train_behavior(self.behavior_gradient_steps)
             self._behavior_rounds_done += 1
-
-    def _critic_td_loss(self, data: Samples) -> tuple[th.Tensor, tuple[th.Tensor, ...]]:
-        """
-        :param data: A learner batch
-        :return: The TD loss of Eq. (9), and the online critics' Q(s, a) it was computed from
-        """
-        discounts = data.discounts if data.discounts is not None else self.gamma
-        with th.no_grad():
-            noise = th.randn_like(data.actions) * self.target_policy_noise
-            if self.target_noise_clip is not None:
-                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
-            next_actions = self.policy.with_gripper_command(
-                self.actor_target(data.next_observations) + noise, data.next_observations
-            )
-            next_q_values = self.critic_target(data.next_observations, next_actions)
-        current_q_values = self.critic(data.observations, data.actions)
-        return td_loss(current_q_values, next_q_values, data.rewards, data.dones, discounts), current_q_values
-
-    def _critic_step(self, data: Samples) -> float:
-        loss, _ = self._critic_td_loss(data)
-        self._optimize(loss, self.critic.optimizer)
-        self.n_critic_updates += 1
-        if self.target_update == "critic_step":
-            self._update_targets()
-        return loss.item()
-
-    def _update_targets(self) -> None:
-        """Polyak-average the target critic and actor (and copy their batch-norm statistics, if any)."""
-        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
-        polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
-        polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
-        polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
 
     def _imitation_targets(self, obs: Any) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
         """
@@ -852,13 +739,11 @@ class SiLRI(InterventionMixin, TD3):
         self._record_train_stats(stats)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "behavior", "lagrange", "gripper", "intervention_buffer"]
+        return [*super()._excluded_save_params(), "behavior", "lagrange"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        state_dicts = ["policy", "actor.optimizer", "critic.optimizer", "behavior.optimizer", "lagrange.optimizer"]
-        if self.gripper is not None:
-            state_dicts.append("gripper.optimizer")
-        return state_dicts, []
+        state_dicts, variables = super()._get_torch_save_params()
+        return [*state_dicts, "behavior.optimizer", "lagrange.optimizer"], variables
 
 
 #: Two complete settings of SiLRI, for ``SiLRI(policy, env, **SILRI_PRESETS[name])`` (and the zoo's ``silri_printed``

@@ -1,0 +1,340 @@
+"""The TD3-style base of SiLRI, ConRFT and HG-DAgger: D_R and D_I, the twin-critic TD step with its target updates,
+the exploration noise and the discrete gripper head. Each algorithm adds only what it trains (SiLRI β and λ, ConRFT
+Cal-QL, HG-DAgger drops the critics), as SB3's DDPG is TD3 with settings and sb3-contrib's TQC sits beside SAC."""
+
+from typing import Any, ClassVar
+
+import numpy as np
+import torch as th
+import torch.nn.functional as F
+from gymnasium import spaces
+from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.save_util import load_from_zip_file
+from stable_baselines3.common.type_aliases import GymEnv, Schedule, TensorDict
+from stable_baselines3.common.utils import polyak_update
+from stable_baselines3.td3 import TD3
+
+from sb3_silri.common.buffers import Samples
+from sb3_silri.common.interventions import (
+    InterventionMixin,
+    validate_discount,
+    validate_info_keys,
+    validate_max_grad_norm,
+)
+from sb3_silri.common.policies import CnnPolicy, GripperNetwork, InterventionTD3Policy, MlpPolicy, MultiInputPolicy
+
+#: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
+#: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
+TARGET_UPDATES = ("learner_step", "critic_step")
+
+
+def td_loss(
+    current_q_values: tuple[th.Tensor, ...],
+    next_q_values: tuple[th.Tensor, ...],
+    rewards: th.Tensor,
+    dones: th.Tensor,
+    discounts: th.Tensor | float,
+) -> th.Tensor:
+    """
+    Temporal-difference loss of the twin critics, Eq. (9) (``eqn:q_loss``):
+    ``Σ_k mean[(r + γ(1 − d)·min_j Q̂_j(s', π̂(s')) − Q_k(s, a))²]``.
+
+    The paper prints the minimum over the online critics inside the square and no ``(1 − d)``; like the
+    public implementations we regress every online critic onto the clipped double-Q target and stop
+    bootstrapping at terminations (successes end the episode).
+
+    :param current_q_values: Q_k(s, a) of each online critic, each of shape (batch, 1)
+    :param next_q_values: Q̂_j(s', π̂(s')) of each target critic, each of shape (batch, 1)
+    :param rewards: Rewards, shape (batch, 1)
+    :param dones: Termination flags (time-limit truncations already masked out), shape (batch, 1)
+    :param discounts: γ, or per-sample discounts of shape (batch, 1) for n-step returns
+    :return: The scalar loss
+    """
+    with th.no_grad():
+        next_q = th.min(th.cat(next_q_values, dim=1), dim=1, keepdim=True).values
+        target = rewards + (1.0 - dones) * discounts * next_q
+    losses = [F.mse_loss(current_q, target) for current_q in current_q_values]
+    return sum(losses[1:], losses[0])
+
+
+def gripper_bc_loss(logits: th.Tensor, command_index: th.Tensor) -> th.Tensor:
+    """
+    Cross-entropy of the discrete gripper head against the human's gripper commands (spec §1: trained only by
+    behavior cloning on D_I).
+
+    :param logits: Gripper logits, shape (batch, n_commands)
+    :param command_index: Index of the human's command among the head's commands
+        (``GripperNetwork.command_index`` of the last normalised action dimension), shape (batch,)
+    :return: The scalar loss
+    """
+    return F.cross_entropy(logits, command_index)
+
+
+class InterventionTD3(InterventionMixin, TD3):
+    """
+    TD3 with a human in the loop: every transition goes to D_R, the human's (demonstrations and takeovers) to D_I as
+    well, and each critic step learns from a D_R + D_I batch; a discrete gripper, if any, is a head of its own trained
+    by behavior cloning on D_I. The actor's loss is each subclass's.
+
+    :param policy: The policy model to use (MlpPolicy, CnnPolicy, MultiInputPolicy, or a subclass of the policy class)
+    :param env: The environment to learn from (if registered in Gym, can be str)
+    :param learning_rate: Learning rate of the actor and critics (a schedule is accepted)
+    :param buffer_size: Capacity of the online buffer D_R
+    :param learning_starts: How many steps of the model to collect transitions for before learning starts
+    :param batch_size: Minibatch size drawn from D_R for each update
+    :param tau: Polyak coefficient of the target actor and critics
+    :param gamma: Discount factor
+    :param train_freq: Update the model every ``train_freq`` steps
+    :param gradient_steps: Learner steps per rollout (-1: as many as env steps)
+    :param action_noise: Exploration noise; None uses Gaussian noise of std ``exploration_noise_std``
+    :param replay_buffer_class: Replay buffer class of D_R (None selects one for the observation space)
+    :param replay_buffer_kwargs: Keyword arguments of the replay buffer
+    :param optimize_memory_usage: Memory-efficient variant of D_R (never used for D_I)
+    :param n_steps: n-step returns for D_R (Box observations only)
+    :param target_policy_noise: Std of the Gaussian noise added to the target actor's action in the TD target
+    :param target_noise_clip: Clip of that noise; None leaves it unclipped, as the public code does
+    :param exploration_noise_std: Std of the Gaussian exploration noise (normalised units) when
+        ``action_noise`` is None; the discrete gripper dimension gets none
+    :param intervention_buffer_size: Capacity of the intervention buffer D_I
+    :param intervention_batch_size: Minibatch size drawn from D_I for each update
+    :param critic_updates_per_step: Critic steps per learner step (the extra ones are critic-only); the SiLRI paper
+        does not say, its authors' released code runs 2 (``utd_ratio``) for SiLRI and HIL-SERL alike
+    :param target_update: When the targets are Polyak-averaged, one of :data:`TARGET_UPDATES`
+    :param max_grad_norm: Global gradient-norm bound of every optimizer step; None does not clip
+    :param demonstrations: Id of a local Minari dataset whose episodes fill D_I when the model is created
+        (not again on ``load``: D_I has its own save/load)
+    :param intervention_info_keys: The (flag, executed action) info keys of a person's takeover; None reads both
+        known conventions, ours / HIL-SERL's (``intervened``, ``intervene_action``) and LeRobot's / gym-hil's
+        (``is_intervention``, ``teleop_action``)
+    :param expect_interventions: Whether the env has a copilot that takes over: a warning is given once if no takeover
+        arrives within the first 1,000 env steps (keys unknown to the model are named whether or not this is set)
+    :param image_augmentation_pad: DrQ's random shift of the learner batch's camera images by up to this many pixels
+        (observations and next observations); 0 switches it off, and state-only observations refuse any other value
+    :param stats_window_size: Window size for the rollout logging
+    :param tensorboard_log: The log location for TensorBoard (if None, no logging)
+    :param policy_kwargs: Additional arguments to be passed to the policy on creation
+    :param verbose: Verbosity level: 0 no output, 1 info, 2 debug
+    :param seed: Seed for the pseudo random generators
+    :param device: Device (cpu, cuda, ...) on which the code should be run
+    :param _init_setup_model: Whether or not to build the network at the creation of the instance
+    """
+
+    policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
+        "MlpPolicy": MlpPolicy,
+        "CnnPolicy": CnnPolicy,
+        "MultiInputPolicy": MultiInputPolicy,
+    }
+    #: Networks that models saved by older versions of this class hold and that it no longer builds: :meth:`set_parameters`
+    #: drops their weights and optimizers, so those models still load.
+    RETIRED_NETWORKS: ClassVar[tuple[str, ...]] = ()
+    #: Policy classes that older saved models of this class name and that it no longer uses (HG-DAgger and ConRFT
+    #: once built SiLRI's): such a model gets this algorithm's policy of the same kind (:attr:`policy_aliases`).
+    RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = ()
+    policy: InterventionTD3Policy
+    gripper: GripperNetwork | None
+    intervention_buffer: ReplayBuffer
+
+    def __init__(
+        self,
+        policy: str | type[InterventionTD3Policy],
+        env: GymEnv | str,
+        learning_rate: float | Schedule = 3e-4,
+        buffer_size: int = 1_000_000,
+        learning_starts: int = 100,
+        batch_size: int = 128,
+        tau: float = 0.005,
+        gamma: float = 0.97,
+        train_freq: int | tuple[int, str] = 1,
+        gradient_steps: int = 1,
+        action_noise: ActionNoise | None = None,
+        replay_buffer_class: type[ReplayBuffer] | None = None,
+        replay_buffer_kwargs: dict[str, Any] | None = None,
+        optimize_memory_usage: bool = False,
+        n_steps: int = 1,
+        target_policy_noise: float = 0.05,
+        target_noise_clip: float | None = None,
+        exploration_noise_std: float = 0.05,
+        intervention_buffer_size: int = 200_000,
+        intervention_batch_size: int = 128,
+        critic_updates_per_step: int = 2,
+        target_update: str = "critic_step",
+        max_grad_norm: float | None = 40.0,
+        demonstrations: str | None = None,
+        intervention_info_keys: tuple[str, str] | None = None,
+        expect_interventions: bool = False,
+        image_augmentation_pad: int = 0,
+        stats_window_size: int = 100,
+        tensorboard_log: str | None = None,
+        policy_kwargs: dict[str, Any] | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: th.device | str = "auto",
+        _init_setup_model: bool = True,
+    ):
+        for name, value in (
+            ("intervention_batch_size", intervention_batch_size),
+            ("critic_updates_per_step", critic_updates_per_step),
+        ):
+            if value < 1:
+                raise ValueError(f"{name} must be >= 1, got {value}")
+        if target_update not in TARGET_UPDATES:
+            raise ValueError(f"target_update must be one of {TARGET_UPDATES}, got {target_update!r}")
+        validate_max_grad_norm(max_grad_norm)
+        validate_discount(gamma)
+        super().__init__(
+            policy,
+            env,
+            learning_rate=learning_rate,
+            buffer_size=buffer_size,
+            learning_starts=learning_starts,
+            batch_size=batch_size,
+            tau=tau,
+            gamma=gamma,
+            train_freq=train_freq,
+            gradient_steps=gradient_steps,
+            action_noise=action_noise,
+            replay_buffer_class=replay_buffer_class,
+            replay_buffer_kwargs=replay_buffer_kwargs,
+            optimize_memory_usage=optimize_memory_usage,
+            n_steps=n_steps,
+            policy_delay=1,
+            target_policy_noise=target_policy_noise,
+            target_noise_clip=target_noise_clip,  # type: ignore[arg-type]
+            stats_window_size=stats_window_size,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs=policy_kwargs,
+            verbose=verbose,
+            seed=seed,
+            device=device,
+            _init_setup_model=False,
+        )
+        self.exploration_noise_std = exploration_noise_std
+        self.intervention_buffer_size = intervention_buffer_size
+        self.intervention_batch_size = intervention_batch_size
+        self.critic_updates_per_step = critic_updates_per_step
+        self.target_update = target_update
+        self.max_grad_norm = max_grad_norm
+        self.demonstrations = demonstrations
+        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
+        self.expect_interventions = expect_interventions
+        self.image_augmentation_pad = image_augmentation_pad
+        self.n_online_interventions = 0
+        self.n_demonstration_transitions = 0
+        if _init_setup_model:
+            self._setup_model()
+            if demonstrations is not None:
+                self.add_minari_dataset(demonstrations)
+
+    # ------------------------------------------------------------------ setup
+
+    def _setup_model(self) -> None:
+        self._adopt_retired_policy_class()
+        super()._setup_model()
+        self._setup_human_side()
+
+    def _setup_human_side(self) -> None:
+        """D_I and, unless ``action_noise`` was given, Gaussian exploration noise off the discrete gripper."""
+        assert isinstance(self.action_space, spaces.Box)
+        self._setup_intervention_buffer()
+        if self.action_noise is None and self.exploration_noise_std > 0:
+            sigma = np.full(self.action_space.shape, self.exploration_noise_std, dtype=np.float32)
+            if self.policy.discrete_gripper:
+                sigma[-1] = 0.0
+            self.action_noise = NormalActionNoise(np.zeros_like(sigma), sigma)
+
+    def _adopt_retired_policy_class(self) -> None:
+        """
+        A model saved when this algorithm still used another algorithm's policy (HG-DAgger and ConRFT once built
+        SiLRI's, with β and λ) names that class: build this algorithm's policy of the same kind instead.
+        """
+        if isinstance(self.policy_class, type) and issubclass(self.policy_class, self.RETIRED_POLICY_BASES):
+            kind = self.policy_class.__name__
+            self.policy_class = self.policy_aliases.get(kind, self.policy_aliases["MlpPolicy"])
+
+    def _create_aliases(self) -> None:
+        super()._create_aliases()
+        self.gripper = self.policy.gripper
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | dict[str, TensorDict],
+        exact_match: bool = True,
+        device: th.device | str = "auto",
+    ) -> None:
+        """
+        SB3's ``set_parameters``, less the :data:`RETIRED_NETWORKS` that an older saved model of this class holds.
+
+        :param load_path_or_dict: A saved model's zip file, or its parameters
+        :param exact_match: Whether every parameter of the model must be given, and no other
+        :param device: Where the parameters are loaded
+        """
+        params = (
+            load_path_or_dict
+            if isinstance(load_path_or_dict, dict)
+            else load_from_zip_file(load_path_or_dict, device=device, load_data=False)[1]
+        )
+        if self.RETIRED_NETWORKS:
+            prefixes = tuple(f"{network}." for network in self.RETIRED_NETWORKS)
+            params = {name: value for name, value in params.items() if not name.startswith(prefixes)}
+            if "policy" in params:
+                params["policy"] = {key: value for key, value in params["policy"].items() if not key.startswith(prefixes)}
+        super().set_parameters(params, exact_match=exact_match, device=device)
+
+    # ------------------------------------------------------------------ learning
+
+    def _gripper_step(self, data: Samples) -> float:
+        """
+        One cross-entropy step of the discrete gripper head on a D_I batch.
+
+        :param data: Samples of D_I
+        :return: The loss
+        """
+        assert self.gripper is not None
+        loss = gripper_bc_loss(self.gripper(data.observations), self.gripper.command_index(data.actions[:, -1]))
+        self._optimize(loss, self.gripper.optimizer)
+        return loss.item()
+
+    def _critic_td_loss(self, data: Samples) -> tuple[th.Tensor, tuple[th.Tensor, ...]]:
+        """
+        :param data: A learner batch
+        :return: The TD loss of Eq. (9), and the online critics' Q(s, a) it was computed from
+        """
+        discounts = data.discounts if data.discounts is not None else self.gamma
+        with th.no_grad():
+            noise = th.randn_like(data.actions) * self.target_policy_noise
+            if self.target_noise_clip is not None:
+                noise = noise.clamp(-self.target_noise_clip, self.target_noise_clip)
+            next_actions = self.policy.with_gripper_command(
+                self.actor_target(data.next_observations) + noise, data.next_observations
+            )
+            next_q_values = self.critic_target(data.next_observations, next_actions)
+        current_q_values = self.critic(data.observations, data.actions)
+        return td_loss(current_q_values, next_q_values, data.rewards, data.dones, discounts), current_q_values
+
+    def _critic_step(self, data: Samples) -> float:
+        loss, _ = self._critic_td_loss(data)
+        self._optimize(loss, self.critic.optimizer)
+        self.n_critic_updates += 1
+        if self.target_update == "critic_step":
+            self._update_targets()
+        return loss.item()
+
+    def _update_targets(self) -> None:
+        """Polyak-average the target critic and actor (and copy their batch-norm statistics, if any)."""
+        polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
+        polyak_update(self.actor.parameters(), self.actor_target.parameters(), self.tau)
+        polyak_update(self.critic_batch_norm_stats, self.critic_batch_norm_stats_target, 1.0)
+        polyak_update(self.actor_batch_norm_stats, self.actor_batch_norm_stats_target, 1.0)
+
+    # ------------------------------------------------------------------ saving
+
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "gripper", "intervention_buffer"]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        state_dicts, variables = super()._get_torch_save_params()
+        if self.gripper is not None:
+            state_dicts = [*state_dicts, "gripper.optimizer"]
+        return state_dicts, variables
