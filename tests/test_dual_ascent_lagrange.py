@@ -87,12 +87,13 @@ def test_dual_ascent_moves_lambda_in_proportion_to_the_violation_where_eq_11_und
     assert gradient_whole[0].item() > 5.0 and gradient_tenth[0].item() > 0.9 * gradient_whole[0].item()
 
 
-def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied():
+@pytest.mark.parametrize("constraint_distance", ["standardized", "spread"])
+def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied(constraint_distance):
     model = SiLRI(
         "MlpPolicy",
         gym.make("Pendulum-v1", max_episode_steps=20),
         learning_starts=10,
-        constraint_distance="standardized",
+        constraint_distance=constraint_distance,
         lagrange_update="dual_ascent",
         seed=0,
     )

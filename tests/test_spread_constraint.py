@@ -74,19 +74,3 @@ def test_lambda_rises_where_the_human_is_consistent_and_falls_where_he_is_not_at
     assert stats["violated_fraction"] == pytest.approx(0.5)
     assert after[0] > before[0] + 0.05 and after[1] < before[1] - 0.05
     assert stats["lambda_where_violated"] > stats["lambda_where_satisfied"]
-
-
-def test_silri_with_the_spread_constraint_learns_on_pendulum_without_non_finite_values():
-    model = SiLRI(
-        "MlpPolicy",
-        gym.make("Pendulum-v1", max_episode_steps=20),
-        learning_starts=10,
-        constraint_distance="spread",
-        lagrange_update="dual_ascent",
-        seed=0,
-    )
-    model.add_demonstration(np.zeros((21, 3), np.float32), np.full((20, 1), 0.5, np.float32), np.zeros(20), np.zeros(20, bool))
-    model.learn(40)
-    logged = model.logger.name_to_value
-    assert 0.0 <= logged["train/violated_fraction"] <= 1.0
-    assert all(th.isfinite(parameter).all() for parameter in model.policy.parameters())
