@@ -8,7 +8,8 @@ import torch as th
 
 import silri_envs  # noqa: F401
 from sb3_silri import HILSERL, SiLRI
-from sb3_silri.common.vision import PretrainedImageExtractor, ResNetBackbone, random_shift
+from sb3_silri.common.vision import CachedFeaturesExtractor, PretrainedImageExtractor, ResNetBackbone, random_shift
+from silri_envs.wrappers.backbone_features import BackboneFeatures
 
 SIZE = 64
 
@@ -142,3 +143,64 @@ def test_the_learner_batch_is_shifted_only_when_asked_and_state_observations_ref
     assert not th.equal(shifted.observations[key], plain.observations[key])
     # Proprioception is never shifted.
     assert th.equal(shifted.observations["observation"], plain.observations["observation"])
+
+
+def test_cached_features_give_the_frozen_extractor_s_output_and_the_learner_never_runs_the_backbone(tmp_path):
+    th.manual_seed(3)
+    th.save(ResNetBackbone("resnet10").state_dict(), tmp_path / "resnet10.pth")
+    weights = str(tmp_path / "resnet10.pth")
+    env = image_env()
+    cached_env = BackboneFeatures(image_env(), backbone_weights=weights, dtype=np.float32)
+    obs, _ = env.reset(seed=5)
+    cached_obs, _ = cached_env.reset(seed=5)
+    # Each camera is now its feature map (512 × 2 × 2 at 64 × 64); the state keys are untouched.
+    assert cached_obs["side_image"].shape == (512, 2, 2) and cached_obs["side_image"].dtype == np.float32
+    np.testing.assert_array_equal(cached_obs["observation"], obs["observation"])
+    frozen = PretrainedImageExtractor(env.observation_space, backbone_weights=weights, bottleneck_dim=32)
+    cached = CachedFeaturesExtractor(cached_env.observation_space, bottleneck_dim=32)
+    cached.heads.load_state_dict(frozen.heads.state_dict())
+    assert cached.features_dim == frozen.features_dim
+
+    def batch(observation):
+        # What SB3's preprocessing hands an extractor: uint8 frames scaled to [0, 1], everything else as float.
+        return {
+            key: th.as_tensor(value[None]).float() / (255.0 if value.dtype == np.uint8 else 1.0)
+            for key, value in observation.items()
+        }
+
+    with th.no_grad():
+        expected = frozen(batch(obs))
+        got = cached(batch(cached_obs))
+    np.testing.assert_allclose(got.numpy(), expected.numpy(), rtol=1e-4, atol=1e-5)
+    # float16 maps (the default) change the features by rounding only.
+    half = BackboneFeatures(image_env(), backbone_weights=weights).reset(seed=5)[0]["side_image"]
+    assert half.dtype == np.float16
+    np.testing.assert_allclose(half.astype(np.float32), cached_obs["side_image"], rtol=1e-2, atol=1e-2)
+    # A SiLRI learner step on cached maps: the heads train, there is no backbone anywhere in the model.
+    model = SiLRI(
+        "MultiInputPolicy",
+        cached_env,
+        learning_starts=0,
+        batch_size=8,
+        intervention_batch_size=8,
+        buffer_size=100,
+        intervention_buffer_size=100,
+        behavior_pretrain_steps=1,
+        actor_pretrain_steps=0,
+        seed=0,
+        policy_kwargs=dict(net_arch=[32], features_extractor_class=CachedFeaturesExtractor),
+    )
+    assert not any(isinstance(module, ResNetBackbone) for module in model.policy.modules())
+    before = [p.detach().clone() for p in model.actor.features_extractor.parameters()]
+    model.learn(12)
+    assert model.n_actor_updates > 0
+    assert any(not th.equal(p, q) for p, q in zip(model.actor.features_extractor.parameters(), before, strict=True))
+
+
+def test_backbone_features_refuses_what_it_cannot_encode():
+    with pytest.raises(ValueError, match="needs Dict observations with camera keys"):
+        BackboneFeatures(gym.make("silri/FetchReach-v0"))
+    with pytest.raises(ValueError, match="dtype must be a float type"):
+        BackboneFeatures(image_env(), dtype=np.uint8)
+    with pytest.raises(ValueError, match="found no feature-map key"):
+        CachedFeaturesExtractor(image_env().observation_space)

@@ -12,6 +12,7 @@ import math
 import pathlib
 from typing import Any
 
+import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.preprocessing import is_image_space
@@ -152,6 +153,35 @@ class SpatialSoftmax(nn.Module):
         return (attention @ self.grid).flatten(1)
 
 
+def camera_head(feature_map_shape: tuple[int, ...], pooling: str, bottleneck_dim: int) -> nn.Sequential:
+    """
+    :param feature_map_shape: (channels, height, width) of the backbone's feature map
+    :param pooling: One of :data:`POOLINGS`
+    :param bottleneck_dim: Features out
+    :return: HIL-SERL's trainable head over a camera's feature map: pooling → linear → LayerNorm → tanh
+    """
+    if pooling not in POOLINGS:
+        raise ValueError(f"pooling must be one of {POOLINGS}, got {pooling!r}")
+    channels, height, width = (int(size) for size in feature_map_shape)
+    pool = (
+        SpatialLearnedEmbeddings(channels, height, width)
+        if pooling == "spatial_learned_embeddings"
+        else SpatialSoftmax(channels, height, width)
+    )
+    return nn.Sequential(pool, nn.Linear(pool.out_features, bottleneck_dim), nn.LayerNorm(bottleneck_dim), nn.Tanh())
+
+
+def feature_map_keys(observation_space: spaces.Space) -> list[str]:
+    """:return: The keys of a Dict space that hold cached feature maps (float, channels × height × width)"""
+    if not isinstance(observation_space, spaces.Dict):
+        return []
+    return [
+        key
+        for key, space in observation_space.spaces.items()
+        if isinstance(space, spaces.Box) and len(space.shape) == 3 and np.issubdtype(space.dtype, np.floating)
+    ]
+
+
 class PretrainedImageExtractor(BaseFeaturesExtractor):
     """
     Features of dict observations: each camera key through a ResNet backbone (one shared by all cameras, or one per
@@ -208,15 +238,7 @@ class PretrainedImageExtractor(BaseFeaturesExtractor):
             _, height, width = observation_space[key].shape
             with th.no_grad():
                 feature_map = self._backbone(key)(th.zeros(1, 3, height, width))
-            _, channels, map_height, map_width = feature_map.shape
-            pool = (
-                SpatialLearnedEmbeddings(channels, map_height, map_width)
-                if pooling == "spatial_learned_embeddings"
-                else SpatialSoftmax(channels, map_height, map_width)
-            )
-            heads[key] = nn.Sequential(
-                pool, nn.Linear(pool.out_features, bottleneck_dim), nn.LayerNorm(bottleneck_dim), nn.Tanh()
-            )
+            heads[key] = camera_head(feature_map.shape[1:], pooling, bottleneck_dim)
         self.heads = nn.ModuleDict(heads)
         self.train(True)
 
@@ -240,6 +262,45 @@ class PretrainedImageExtractor(BaseFeaturesExtractor):
             else:
                 feature_map = self._backbone(key)(observations[key])
             parts.append(self.heads[key](feature_map))
+        parts += [observations[key].flatten(1) for key in self.state_keys]
+        return th.cat(parts, dim=1)
+
+
+class CachedFeaturesExtractor(BaseFeaturesExtractor):
+    """
+    The trainable part of :class:`PretrainedImageExtractor` alone, for observations whose camera keys already hold the
+    frozen backbone's feature maps (``silri_envs.wrappers.BackboneFeatures``): each frame then passes the backbone
+    once, when the env produces it, and never again in the learner, whose networks (actor, critics and their targets,
+    β, λ, each with its own extractor) would otherwise run it several times per batch. The buffers hold the maps
+    (float16: fewer bytes than the uint8 frames for ResNet-10 at 84×84 and 128×128). DrQ's pixel shift cannot apply.
+
+    :param observation_space: A Dict space with at least one feature-map key (:func:`feature_map_keys`)
+    :param pooling: One of :data:`POOLINGS`
+    :param bottleneck_dim: Features per camera after the head
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Dict,
+        pooling: str = "spatial_learned_embeddings",
+        bottleneck_dim: int = 256,
+    ):
+        map_keys = feature_map_keys(observation_space)
+        if not map_keys:
+            raise ValueError(
+                "CachedFeaturesExtractor found no feature-map key (float, channels × height × width): wrap the env in "
+                "silri_envs.wrappers.BackboneFeatures, or use PretrainedImageExtractor on camera images"
+            )
+        state_keys = [key for key in observation_space.spaces if key not in map_keys]
+        state_dim = sum(int(math.prod(observation_space[key].shape)) for key in state_keys)
+        super().__init__(observation_space, features_dim=len(map_keys) * bottleneck_dim + state_dim)
+        self.map_keys, self.state_keys = map_keys, state_keys
+        self.heads = nn.ModuleDict(
+            {key: camera_head(observation_space[key].shape, pooling, bottleneck_dim) for key in map_keys}
+        )
+
+    def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
+        parts = [self.heads[key](observations[key]) for key in self.map_keys]
         parts += [observations[key].flatten(1) for key in self.state_keys]
         return th.cat(parts, dim=1)
 
