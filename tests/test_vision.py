@@ -204,3 +204,19 @@ def test_backbone_features_refuses_what_it_cannot_encode():
         BackboneFeatures(image_env(), dtype=np.uint8)
     with pytest.raises(ValueError, match="found no feature-map key"):
         CachedFeaturesExtractor(image_env().observation_space)
+
+
+def test_the_features_tasks_hold_feature_maps_and_the_zoo_trains_them_with_the_cached_extractor():
+    from sb3_silri.zoo.config import default_config, read_config
+
+    env = gym.make("silri/FetchReachFeatures-v0", image_size=SIZE, copilot_profile="unskilled", gating="sop")
+    space = env.observation_space
+    assert space["side_image"].shape == (512, 2, 2) and space["side_image"].dtype == np.float16
+    assert space["observation"].shape == (10,)
+    obs, _ = env.reset(seed=0)
+    assert obs["wrist_image"].dtype == np.float16 and np.isfinite(obs["wrist_image"]).all()
+    with pytest.raises(ValueError, match="backbone_kwargs configure observation_mode='features' only"):
+        gym.make("silri/FetchReachImage-v0", backbone_kwargs={})
+    for algo in ("silri", "hil_serl"):
+        model_kwargs = read_config(default_config(algo), "silri/FetchReachFeatures-v0")[0]
+        assert model_kwargs["policy_kwargs"]["features_extractor_class"] is CachedFeaturesExtractor

@@ -70,6 +70,22 @@ silri/FetchPickAndPlaceImage-v0:
   <<: *hil-serl-image
   n_timesteps: !!float 3e5
 
+# The camera tasks with each frame through a frozen ResNet-10 once, in the env (silri_envs.wrappers.BackboneFeatures:
+# random weights unless env_kwargs names backbone_kwargs: {backbone_weights: resnet10.pth}), the learner training only
+# HIL-SERL's heads over the cached maps (CachedFeaturesExtractor; rl_zoo3 evaluates this string without our names in
+# scope, hence __import__). No DrQ shift: the pixels are gone by the time a batch is drawn.
+silri/FetchReachFeatures-v0: &hil-serl-image-features
+  <<: *hil-serl-image
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU, features_extractor_class=__import__('sb3_silri.common.vision', fromlist=['_']).CachedFeaturesExtractor)"
+
+silri/FetchPushFeatures-v0:
+  <<: *hil-serl-image-features
+  n_timesteps: !!float 2e5
+
+silri/FetchPickAndPlaceFeatures-v0:
+  <<: *hil-serl-image-features
+  n_timesteps: !!float 3e5
+
 # Real arms (the actor-learner split: sb3-silri-distributed, or synchronous: sb3-silri-zoo train). 6-DoF pose
 # increments + a discrete gripper head (κ = 6 continuous dims), 100 steps at 10 Hz, the person's SpaceMouse as
 # copilot, and no VecNormalize (proprioception is already in metres and radians). hostname 127.0.0.1 is franky-sim;

@@ -16,7 +16,7 @@ TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
 #: The translational workspace of every Fetch task: the table top in front of the robot and 50 cm above it
 #: (FetchPickAndPlace puts goals up to 45 cm above the table).
 FETCH_WORKSPACE = ((1.05, 0.40, 0.41), (1.55, 1.10, 0.90))
-OBSERVATION_MODES = ("state", "image")
+OBSERVATION_MODES = ("state", "image", "features")
 REWARD_MODES = ("sparse", "env", "classifier")
 
 
@@ -38,6 +38,7 @@ def make_task(
     render_mode: str | None = None,
     object_range: float | None = None,
     target_range: float | None = None,
+    backbone_kwargs: dict[str, Any] | None = None,
 ) -> gym.Env:
     """
     Build a human-in-the-loop Fetch task (innermost first): the gymnasium-robotics env with its time limit,
@@ -46,7 +47,8 @@ def make_task(
     :param task: "FetchReach", "FetchPush" or "FetchPickAndPlace"
     :param copilot_profile: "skilled", "unskilled" or "noiseless" simulated human; None for no copilot
     :param gating: When the simulated human takes over: "sop", "always" or "distance"
-    :param observation_mode: "state" (the Fetch dict) or "image" (plus side and wrist cameras)
+    :param observation_mode: "state" (the Fetch dict), "image" (plus side and wrist cameras) or "features" (the
+        cameras as a frozen backbone's feature maps, ``BackboneFeatures``; train with ``CachedFeaturesExtractor``)
     :param reward_mode: "sparse" (+10 on success, which ends the episode, -0.05 per step), "env" (Fetch's
         own -1/0 reward) or "classifier" (a learned success classifier on the camera images; needs
         ``observation_mode="image"`` and ``reward_classifier``)
@@ -65,6 +67,8 @@ def make_task(
     :param object_range: Half-width (m) of the square the block starts in, at least 0.1; None keeps Fetch's
         0.15. The paper's real tasks reset the scene to nearly the same state, far narrower than Fetch's
     :param target_range: Half-width (m) of the goal's sampling box; None keeps Fetch's default
+    :param backbone_kwargs: Keyword arguments of ``BackboneFeatures`` (backbone, weights file, dtype) for
+        ``observation_mode="features"``
     :return: The composed env
     """
     if task not in TASKS:
@@ -73,8 +77,10 @@ def make_task(
         raise ValueError(f"unknown observation_mode {observation_mode!r}; use one of {list(OBSERVATION_MODES)}")
     if reward_mode not in REWARD_MODES:
         raise ValueError(f"unknown reward_mode {reward_mode!r}; use one of {list(REWARD_MODES)}")
-    if reward_mode == "classifier" and (observation_mode != "image" or reward_classifier is None):
-        raise ValueError("reward_mode='classifier' needs observation_mode='image' and a reward_classifier")
+    if reward_mode == "classifier" and (observation_mode == "state" or reward_classifier is None):
+        raise ValueError("reward_mode='classifier' needs camera images (observation_mode='image') and a reward_classifier")
+    if backbone_kwargs is not None and observation_mode != "features":
+        raise ValueError("backbone_kwargs configure observation_mode='features' only")
     kwargs: dict[str, Any] = {"render_mode": render_mode}
     if time_limit is not None:
         kwargs["max_episode_steps"] = time_limit
@@ -91,7 +97,7 @@ def make_task(
         env = ObjectDisturbance(env, seed=copilot_seed)
     if workspace is not None:
         env = WorkspaceClip(env, *workspace)
-    if observation_mode == "image":
+    if observation_mode in ("image", "features"):
         env = CameraObservation(env, cameras=cameras, size=image_size)
     if reward_mode == "sparse":
         env = SparseRewardWrapper(env)
@@ -99,6 +105,11 @@ def make_task(
         from silri_envs.wrappers.classifier_reward import ClassifierReward
 
         env = ClassifierReward(env, reward_classifier, **(reward_classifier_kwargs or {}))
+    if observation_mode == "features":
+        from silri_envs.wrappers.backbone_features import BackboneFeatures
+
+        # After the reward (a success classifier sees the frames), before the copilot (a person sees the arm).
+        env = BackboneFeatures(env, **(backbone_kwargs or {}))
     if copilot is None and copilot_profile is not None:
         copilot = SimulatedCopilot(task, copilot_profile, gating, seed=copilot_seed)
     if copilot is not None:
@@ -107,9 +118,10 @@ def make_task(
 
 
 def register_tasks() -> None:
-    """Register ``silri/<Task>-v0`` (state) and ``silri/<Task>Image-v0`` for every Fetch task."""
+    """Register ``silri/<Task>-v0`` (state), ``silri/<Task>Image-v0`` and ``silri/<Task>Features-v0`` for every Fetch
+    task."""
     for task in TASKS:
-        for suffix, mode in (("", "state"), ("Image", "image")):
+        for suffix, mode in (("", "state"), ("Image", "image"), ("Features", "features")):
             env_id = f"silri/{task}{suffix}-v0"
             if env_id not in gym.registry:
                 gym.register(

@@ -58,8 +58,8 @@ RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
     "squared_distance": {"constraint_distance": "squared", "constraint_relaxation": 0.1},
 }
 METHODS = METHODS + tuple(f"silri_released-{name}" for name in RELEASED_WITHOUT)
-#: silri_envs' Fetch tasks (the object disturbance exists only for them); "PandaPickCube" is gym-hil's (needs the
-#: gym-hil extra).
+#: silri_envs' Fetch tasks (the object disturbance exists only for them, also as <task>Image and <task>Features);
+#: "PandaPickCube" is gym-hil's (needs the gym-hil extra).
 FETCH_TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
 
 
@@ -188,7 +188,7 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
     results: dict[str, float | None] = {"with_disturbance": None}
     # The object disturbance exists for the Fetch tasks; gym-hil's tasks get the undisturbed trials only.
     for label, disturbance in (("without_disturbance", False), ("with_disturbance", True)):
-        if disturbance and run.task not in FETCH_TASKS:
+        if disturbance and run.task.removesuffix("Image").removesuffix("Features") not in FETCH_TASKS:
             continue
         kwargs = {"disturbance": True} if disturbance else {}
         env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, copilot_seed=run.seed, **kwargs)
