@@ -90,7 +90,7 @@ def test_a_persons_label_key_corrects_the_classifier(labelled):
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     pygame = pytest.importorskip("pygame")
-    from silri_envs.copilots.teleop import KeyboardDevice
+    from silri_envs.copilots.devices import KeyboardDevice
     from silri_envs.wrappers.classifier_reward import device_corrections
 
     keyboard = KeyboardDevice()

@@ -181,7 +181,8 @@ def test_the_persons_open_opens_and_close_closes_the_real_gripper(franky_sim):
 
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     pygame = pytest.importorskip("pygame")
-    from silri_envs.copilots.teleop import KeyboardDevice, TeleopCopilot
+    from silri_envs.copilots.devices import KeyboardDevice
+    from silri_envs.copilots.teleop import TeleopCopilot
     from silri_envs.wrappers import InterventionWrapper
 
     pygame.init()

@@ -10,13 +10,8 @@ import pytest
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 pygame = pytest.importorskip("pygame")
 
-from silri_envs.copilots.teleop import (  # noqa: E402
-    GamepadDevice,
-    KeyboardDevice,
-    SpaceMouseDevice,
-    TeleopCopilot,
-    make_teleop_copilot,
-)
+from silri_envs.copilots.devices import GamepadDevice, KeyboardDevice, SpaceMouseDevice  # noqa: E402
+from silri_envs.copilots.teleop import TeleopCopilot, make_teleop_copilot  # noqa: E402
 from silri_envs.wrappers import InterventionWrapper, SparseRewardWrapper  # noqa: E402
 
 

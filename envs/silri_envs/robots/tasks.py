@@ -44,7 +44,8 @@ def make_arm_task(
     else:
         raise ValueError(f"unknown robot {robot!r}; known robots: {list(ROBOTS)}")
     env = gym.wrappers.TimeLimit(env, time_limit)
-    from silri_envs.copilots.teleop import make_teleop_copilot, make_teleop_device
+    from silri_envs.copilots.devices import make_teleop_device
+    from silri_envs.copilots.teleop import make_teleop_copilot
 
     copilot = None
     if copilot_device is not None:
