@@ -6,14 +6,19 @@
    after every episode that brought corrections.
 3. Measure both error rates on ``--test-episodes`` held-out episodes, before and after.
 
-The camera is ``FETCH_TABLE_CAMERA`` (block and goal marker in view beside the gripper), 84 × 84.
+The camera is ``FETCH_TABLE_CAMERA`` (block and goal marker in view beside the gripper), 84 × 84. Each classifier of
+``--classifiers`` goes through the same three steps on the same labelled and held-out frames: the small CNN
+(``cnn``), and a frozen ResNet backbone with HIL-SERL's head (``resnet10``, ``resnet18``; random weights unless
+``--backbone-weights`` names a file).
 
-    python benchmarks/classifier_corrections.py --output benchmarks/results/classifier
+    python benchmarks/classifier_corrections.py --classifiers cnn resnet10 --output benchmarks/results/classifier
 """
 
 import argparse
 import json
 import pathlib
+import time
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np
@@ -40,8 +45,26 @@ def run(args: argparse.Namespace) -> dict:
     test_frames, test_labels = collect_labelled_frames(
         make(reward_mode="env", copilot_seed=2), args.test_episodes, keys, seed=10_000
     )
-    classifier = SuccessClassifier(keys, args.image_size)
+    return {kind: corrected(args, kind, make, keys, frames, labels, test_frames, test_labels) for kind in args.classifiers}
+
+
+def corrected(
+    args: argparse.Namespace,
+    kind: str,
+    make: Callable[..., gym.Env],
+    keys: list[str],
+    frames: dict[str, np.ndarray],
+    labels: np.ndarray,
+    test_frames: dict[str, np.ndarray],
+    test_labels: np.ndarray,
+) -> dict:
+    """:return: One classifier's error rates before and after the online corrections, and what happened between"""
+    th.manual_seed(args.seed)
+    backbone = None if kind == "cnn" else kind
+    classifier = SuccessClassifier(keys, args.image_size, backbone=backbone, backbone_weights=args.backbone_weights)
+    started = time.perf_counter()
     train_classifier(classifier, frames, labels, epochs=args.epochs, seed=args.seed)
+    training_seconds = time.perf_counter() - started
     before = error_rates(classifier, test_frames, test_labels)
 
     buffer = LabelBuffer(keys)
@@ -64,6 +87,8 @@ def run(args: argparse.Namespace) -> dict:
     after = error_rates(classifier, test_frames, test_labels)
     env.close()
     return {
+        "classifier": kind,
+        "first_training_seconds": training_seconds,
         "env_id": args.env_id,
         "image_size": args.image_size,
         "initial_frames": len(labels),
@@ -92,18 +117,23 @@ def main() -> None:
     parser.add_argument("--epochs", type=int, default=40, help="epochs of the first training")
     parser.add_argument("--retrain-epochs", type=int, default=10, help="epochs of each retraining after corrections")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--classifiers", nargs="+", choices=["cnn", "resnet10", "resnet18"], default=["cnn"])
+    parser.add_argument("--backbone-weights", default=None, help="a torchvision-layout .pth for the backbone")
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
-    result = run(args)
-    print(
-        f"{result['env_id']}: before corrections FP {result['before']['false_positive_rate']:.3f} "
-        f"FN {result['before']['false_negative_rate']:.3f}; after {result['corrections']} corrections "
-        f"({result['retrains']} retrains) FP {result['after']['false_positive_rate']:.3f} "
-        f"FN {result['after']['false_negative_rate']:.3f} on {result['test_frames']} held-out frames"
-    )
+    results = run(args)
+    for kind, result in results.items():
+        print(
+            f"{kind} on {result['env_id']}: before corrections FP {result['before']['false_positive_rate']:.3f} "
+            f"FN {result['before']['false_negative_rate']:.3f}; after {result['corrections']} corrections "
+            f"({result['retrains']} retrains) FP {result['after']['false_positive_rate']:.3f} "
+            f"FN {result['after']['false_negative_rate']:.3f} on {result['test_frames']} held-out frames "
+            f"(first training {result['first_training_seconds']:.0f} s)"
+        )
     if args.output is not None:
         args.output.mkdir(parents=True, exist_ok=True)
-        (args.output / "classifier_corrections.json").write_text(json.dumps(result, indent=2))
+        name = "classifier_corrections.json" if list(results) == ["cnn"] else "classifier_corrections_backbone.json"
+        (args.output / name).write_text(json.dumps(results, indent=2))
 
 
 if __name__ == "__main__":

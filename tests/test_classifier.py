@@ -108,3 +108,27 @@ def test_a_persons_label_key_corrects_the_classifier(labelled):
     # No key pressed: the classifier's "success" stands and ends the episode.
     _, reward, terminated, _, info = env.step(np.zeros(4, dtype=np.float32))
     assert "label_correction" not in info and reward == 10.0 and terminated
+
+
+def test_the_classifier_on_a_frozen_backbone_trains_only_its_head_and_round_trips(labelled, tmp_path):
+    from sb3_silri.common.vision import ResNetBackbone
+
+    th.manual_seed(0)
+    frames, labels = labelled
+    th.save(ResNetBackbone("resnet10").state_dict(), tmp_path / "resnet10.pth")
+    classifier = SuccessClassifier(["table_image"], SIZE, backbone="resnet10", backbone_weights=str(tmp_path / "resnet10.pth"))
+    backbone_before = {name: value.clone() for name, value in classifier.backbone.state_dict().items()}
+    untrained = error_rates(classifier, frames, labels)
+    train_classifier(classifier, frames, labels, epochs=60)
+    trained = error_rates(classifier, frames, labels)
+    assert trained["false_positive_rate"] + trained["false_negative_rate"] < 0.5 * (
+        untrained["false_positive_rate"] + untrained["false_negative_rate"]
+    )
+    # Frozen: no gradient ever reached it and its weights are the file's.
+    assert all(not p.requires_grad and p.grad is None for p in classifier.backbone.parameters())
+    for name, value in classifier.backbone.state_dict().items():
+        assert th.equal(value, backbone_before[name]), name
+    classifier.save(tmp_path / "classifier.pt")
+    loaded = SuccessClassifier.load(tmp_path / "classifier.pt")
+    assert loaded.backbone_name == "resnet10"
+    np.testing.assert_array_equal(loaded.success_probability(frames), classifier.success_probability(frames))

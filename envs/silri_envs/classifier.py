@@ -20,32 +20,90 @@ from sb3_silri.info_keys import IS_SUCCESS
 
 class SuccessClassifier(nn.Module):
     """
-    A small CNN: the given uint8 channel-first camera images, stacked along channels, to a success logit.
+    A success logit from the given uint8 channel-first camera images: a small CNN over the cameras stacked along
+    channels (``backbone=None``), or each camera through a frozen ResNet backbone (shared by the cameras) and a
+    trainable HIL-SERL head (spatial learned embeddings → linear → LayerNorm → tanh), the heads' features to the logit.
 
     :param image_keys: Observation keys of the cameras it looks at
     :param image_size: Height and width of the images
     :param threshold: Probability above which a frame counts as success
+    :param backbone: None for the CNN, or one of :data:`sb3_silri.common.vision.BACKBONE_STAGES`
+    :param backbone_weights: A torchvision-layout ``.pth`` state dict of the backbone; None keeps its random
+        initialisation (saved with the classifier either way)
+    :param head_dim: Features per camera after the backbone's head
     """
 
-    def __init__(self, image_keys: Sequence[str], image_size: int, threshold: float = 0.5):
+    def __init__(
+        self,
+        image_keys: Sequence[str],
+        image_size: int,
+        threshold: float = 0.5,
+        backbone: str | None = None,
+        backbone_weights: str | None = None,
+        head_dim: int = 64,
+    ):
         super().__init__()
         self.image_keys = list(image_keys)
         self.image_size = image_size
         self.threshold = threshold
-        channels = 3 * len(self.image_keys)
-        self.net = nn.Sequential(
-            nn.Conv2d(channels, 16, 5, stride=2),
-            nn.ReLU(),
-            nn.Conv2d(16, 32, 3, stride=2),
-            nn.ReLU(),
-            nn.Conv2d(32, 32, 3, stride=2),
-            nn.ReLU(),
-            nn.AdaptiveAvgPool2d(4),
-            nn.Flatten(),
-            nn.Linear(32 * 16, 64),
-            nn.ReLU(),
-            nn.Linear(64, 1),
-        )
+        self.backbone_name = backbone
+        self.head_dim = head_dim
+        if backbone is None:
+            channels = 3 * len(self.image_keys)
+            self.net = nn.Sequential(
+                nn.Conv2d(channels, 16, 5, stride=2),
+                nn.ReLU(),
+                nn.Conv2d(16, 32, 3, stride=2),
+                nn.ReLU(),
+                nn.Conv2d(32, 32, 3, stride=2),
+                nn.ReLU(),
+                nn.AdaptiveAvgPool2d(4),
+                nn.Flatten(),
+                nn.Linear(32 * 16, 64),
+                nn.ReLU(),
+                nn.Linear(64, 1),
+            )
+            return
+        from sb3_silri.common.vision import ResNetBackbone, camera_head, load_backbone_weights
+
+        self.backbone = ResNetBackbone(backbone)
+        if backbone_weights is not None:
+            load_backbone_weights(self.backbone, backbone_weights)
+        self.backbone.eval().requires_grad_(False)
+        with th.no_grad():
+            map_shape = self.backbone(th.zeros(1, 3, image_size, image_size)).shape[1:]
+        self.heads = nn.ModuleList([camera_head(map_shape, "spatial_learned_embeddings", head_dim) for _ in self.image_keys])
+        self.logit = nn.Linear(head_dim * len(self.image_keys), 1)
+
+    def train(self, mode: bool = True) -> "SuccessClassifier":
+        super().train(mode)
+        if self.backbone_name is not None:
+            self.backbone.eval()  # frozen: its BatchNorm statistics stay the loaded ones
+        return self
+
+    @th.no_grad()
+    def encode(self, images: th.Tensor, batch_size: int = 256) -> th.Tensor:
+        """
+        :param images: Stacked frames (batch, 3·cameras, H, W) in [0, 1] (:meth:`stack`)
+        :param batch_size: Frames per backbone pass
+        :return: What the trainable part reads: the frozen backbone's feature maps, one per camera, stacked along a
+            new dimension (batch, cameras, C, h, w); the images themselves for the CNN
+        """
+        if self.backbone_name is None:
+            return images
+        cameras = images.unflatten(1, (len(self.image_keys), 3))
+        maps = [
+            self.backbone(chunk.flatten(0, 1)).unflatten(0, (len(chunk), len(self.image_keys)))
+            for chunk in cameras.split(batch_size)
+        ]
+        return th.cat(maps)
+
+    def head(self, encoded: th.Tensor) -> th.Tensor:
+        """:param encoded: :meth:`encode`'s output; :return: The success logit per frame"""
+        if self.backbone_name is None:
+            return self.net(encoded).squeeze(-1)
+        features = [head(encoded[:, index]) for index, head in enumerate(self.heads)]
+        return self.logit(th.cat(features, dim=1)).squeeze(-1)
 
     def stack(self, frames: dict[str, np.ndarray]) -> th.Tensor:
         """
@@ -57,7 +115,7 @@ class SuccessClassifier(nn.Module):
         return th.as_tensor(stacked, dtype=th.float32) / 255.0
 
     def forward(self, images: th.Tensor) -> th.Tensor:
-        return self.net(images).squeeze(-1)
+        return self.head(self.encode(images))
 
     @th.no_grad()
     def success_probability(self, frames: dict[str, np.ndarray]) -> np.ndarray:
@@ -83,6 +141,8 @@ class SuccessClassifier(nn.Module):
                 "image_keys": self.image_keys,
                 "image_size": self.image_size,
                 "threshold": self.threshold,
+                "backbone": self.backbone_name,
+                "head_dim": self.head_dim,
             },
             path,
         )
@@ -95,7 +155,10 @@ class SuccessClassifier(nn.Module):
         """
         # weights_only: a classifier file cannot run code when it is read (it holds tensors, strings and numbers only).
         data = th.load(path, weights_only=True)
-        classifier = cls(data["image_keys"], data["image_size"], data["threshold"])
+        # Files from before the backbone option hold the CNN.
+        classifier = cls(
+            data["image_keys"], data["image_size"], data["threshold"], data.get("backbone"), head_dim=data.get("head_dim", 64)
+        )
         classifier.load_state_dict(data["state_dict"])
         return classifier
 
@@ -161,7 +224,8 @@ def train_classifier(
 ) -> float:
     """
     Fit the classifier by binary cross-entropy, with the positive class reweighted to balance the rare
-    success frames.
+    success frames. With a frozen backbone each frame passes it once (:meth:`SuccessClassifier.encode`) and the heads
+    train on those maps; there are no pixels left to shift, so ``shift`` applies to the CNN only.
 
     :param classifier: The classifier to train (in place)
     :param frames: key → uint8 images of shape (N, 3, H, W)
@@ -177,10 +241,13 @@ def train_classifier(
     if labels.all() or not labels.any():
         raise ValueError("the classifier needs both success and failure frames to learn from")
     images = classifier.stack(frames)
+    encoded = classifier.encode(images)
+    if classifier.backbone_name is not None:
+        shift = 0
     targets = th.as_tensor(labels, dtype=th.float32)
     positive_weight = th.tensor((~labels).sum() / labels.sum(), dtype=th.float32)
     loss_fn = nn.BCEWithLogitsLoss(pos_weight=positive_weight)
-    optimizer = th.optim.Adam(classifier.parameters(), lr=learning_rate)
+    optimizer = th.optim.Adam([p for p in classifier.parameters() if p.requires_grad], lr=learning_rate)
     generator = th.Generator().manual_seed(seed)
     classifier.train()
     epoch_loss = 0.0
@@ -189,7 +256,7 @@ def train_classifier(
         losses = []
         for start in range(0, len(order), batch_size):
             index = order[start : start + batch_size]
-            loss = loss_fn(classifier(random_shift(images[index], shift, generator)), targets[index])
+            loss = loss_fn(classifier.head(random_shift(encoded[index], shift, generator)), targets[index])
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()
