@@ -29,15 +29,8 @@ def stack(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {key: np.stack([obs[key] for obs in observations]) for key in SPACE.spaces}
 
 
-@settings(max_examples=60, deadline=None)
-@given(
-    n_envs=st.integers(1, 2),
-    capacity=st.integers(2, 9),
-    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
-)
-def test_samples_equal_a_plain_dict_buffers_over_episode_ends_truncations_and_wrap_around(n_envs, capacity, ends):
-    plain = DictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
-    once = FrameOnceDictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+def fill(buffers: list, n_envs: int, ends: list[tuple[bool, bool, bool, bool]]) -> None:
+    """Add the same steps to each buffer: episodes ending (some by truncation) where ``ends`` says, per env."""
     stamp = 1
     current = [frame(stamp + env) for env in range(n_envs)]
     stamp += n_envs
@@ -56,23 +49,67 @@ def test_samples_equal_a_plain_dict_buffers_over_episode_ends_truncations_and_wr
                 following.append(next_obs[-1])
             infos.append({"TimeLimit.truncated": bool(truncated[env])})
         args = (stack(current), stack(next_obs), np.full((n_envs, 1), step, np.float32), np.full(n_envs, step, np.float32))
-        plain.add(*args, done, infos)
-        once.add(*args, done, infos)
+        for buffer in buffers:
+            buffer.add(*args, done, infos)
         current = following
-    rows = np.arange(plain.size())
+
+
+def assert_same_samples(expected_buffer, buffer, n_envs: int) -> None:
+    rows = np.arange(expected_buffer.size())
     for env in range(n_envs):
         np.random.seed(env)
-        expected = plain._get_samples(rows)
+        expected = expected_buffer._get_samples(rows)
         np.random.seed(env)
-        got = once._get_samples(rows)
+        got = buffer._get_samples(rows)
         for key in SPACE.spaces:
             assert th.equal(expected.observations[key], got.observations[key]), key
             assert th.equal(expected.next_observations[key], got.next_observations[key]), key
         for name in ("actions", "rewards", "dones"):
             assert th.equal(getattr(expected, name), getattr(got, name)), name
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    n_envs=st.integers(1, 2),
+    capacity=st.integers(2, 9),
+    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
+)
+def test_samples_equal_a_plain_dict_buffers_over_episode_ends_truncations_and_wrap_around(n_envs, capacity, ends):
+    plain = DictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    once = FrameOnceDictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    fill([plain, once], n_envs, ends)
+    assert_same_samples(plain, once, n_envs)
     # Frames are not stored twice; at most one terminal frame is kept per stored episode end.
     assert "camera" not in once.next_observations
     assert len(once.terminal_frames) <= int(np.sum(once.dones[: once.size()]))
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n_envs=st.integers(1, 2),
+    capacity=st.integers(2, 9),
+    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
+)
+def test_the_npz_form_round_trips_the_kept_and_pending_frames(n_envs, capacity, ends):
+    import tempfile
+
+    from sb3_silri.common.buffers import read_buffer_npz, save_buffer_npz, writes_as_npz
+
+    plain = DictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    once = FrameOnceDictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    fill([plain, once], n_envs, ends)
+    assert writes_as_npz(once)
+    with tempfile.TemporaryDirectory() as folder:
+        save_buffer_npz(once, f"{folder}/d_r.npz")
+        loaded = FrameOnceDictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+        read_buffer_npz(f"{folder}/d_r.npz", loaded, "replay buffer", "buffer_size")
+        # Oldest first from row 0: the rows moved, so compare against the plain buffer read back the same way.
+        save_buffer_npz(plain, f"{folder}/plain.npz")
+        plain_loaded = DictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+        read_buffer_npz(f"{folder}/plain.npz", plain_loaded, "replay buffer", "buffer_size")
+        assert_same_samples(plain_loaded, loaded, n_envs)
+        with pytest.raises(ValueError, match="was written by FrameOnceDictReplayBuffer, the model's is a DictReplayBuffer"):
+            read_buffer_npz(f"{folder}/d_r.npz", plain_loaded, "replay buffer", "buffer_size")
 
 
 def test_bytes_per_transition_fall_to_about_one_observation():

@@ -135,9 +135,11 @@ def writes_as_npz(buffer: ReplayBuffer) -> bool:
     """
     :param buffer: A replay buffer
     :return: Whether :func:`save_buffer_npz` can write it: SB3's plain or dict buffer with its next observations
-        stored (a HER buffer keeps episode bookkeeping these arrays do not hold)
+        stored, or a buffer that writes what else it holds (``npz_extras``, as the frame-once buffer does); a HER
+        buffer keeps episode bookkeeping these arrays do not hold
     """
-    return type(buffer) in (ReplayBuffer, DictReplayBuffer) and not buffer.optimize_memory_usage
+    known = type(buffer) in (ReplayBuffer, DictReplayBuffer) or callable(getattr(buffer, "npz_extras", None))
+    return known and not buffer.optimize_memory_usage
 
 
 def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
@@ -165,10 +167,14 @@ def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
             arrays[f"{prefix}/{key}"] = _chronological(array, pos, full)
     for name in ("actions", "rewards", "dones", "timeouts"):
         arrays[name] = _chronological(getattr(buffer, name), pos, full)
+    extras = getattr(buffer, "npz_extras", None)
+    if extras is not None:
+        arrays.update({f"extra/{name}": array for name, array in extras().items()})
     header = {
         "format": BUFFER_FORMAT,
         "size": buffer.size(),
         "n_envs": buffer.n_envs,
+        "buffer_class": type(buffer).__name__,
         **_space_signature(buffer.observation_space, buffer.action_space),
     }
     arrays["header"] = np.array(json.dumps(header))
@@ -213,6 +219,13 @@ def read_buffer_npz(
             raise ValueError(
                 f"the {name} in {path} has {n_envs} env columns, the model's has {buffer.n_envs}: use {n_envs} envs"
             )
+        if hasattr(buffer, "npz_extras") != any(file.startswith("extra/") for file in data.files):
+            # Files written before the header named the class are SB3's plain or dict buffers.
+            written_by = header.get("buffer_class", "a plain or dict buffer")
+            raise ValueError(
+                f"the {name} in {path} was written by {written_by}, the model's is a {type(buffer).__name__}: "
+                f"build the model with the same replay_buffer_class"
+            )
         size = int(header["size"])
         if size > buffer.buffer_size:
             raise ValueError(
@@ -228,6 +241,8 @@ def read_buffer_npz(
                 target[:size] = data[f"{prefix}/"]
         for field in ("actions", "rewards", "dones", "timeouts"):
             getattr(buffer, field)[:size] = data[field]
+        if hasattr(buffer, "restore_npz_extras"):
+            buffer.restore_npz_extras({name[len("extra/") :]: data[name] for name in data.files if name.startswith("extra/")})
     buffer.pos = size % buffer.buffer_size
     buffer.full = size == buffer.buffer_size
 

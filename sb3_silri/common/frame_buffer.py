@@ -127,6 +127,32 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
             rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
         )
 
+    def npz_extras(self) -> dict[str, np.ndarray]:
+        """
+        :return: What :func:`sb3_silri.common.buffers.save_buffer_npz` writes besides SB3's arrays: the kept terminal
+            frames (their rows renumbered oldest first, as the file's rows are) and each env's pending next frame
+        """
+        kept = sorted(self.terminal_frames)
+        rows = np.array([(row - self.pos) % self.buffer_size if self.full else row for row, _ in kept], dtype=np.int64)
+        arrays = {"terminal/rows": rows, "terminal/envs": np.array([env for _, env in kept], dtype=np.int64)}
+        for key in self.frame_keys:
+            shape = (0, *self.obs_shape[key])
+            frames = [self.terminal_frames[place][key] for place in kept]
+            arrays[f"terminal/{key}"] = np.stack(frames) if frames else np.zeros(shape, self.observations[key].dtype)
+            arrays[f"pending/{key}"] = self.pending_frames[key]
+        return arrays
+
+    def restore_npz_extras(self, data: Any) -> None:
+        """
+        :param data: An open ``.npz`` written from a buffer of this class (rows oldest first, from row 0)
+        """
+        self.terminal_frames = {
+            (int(row), int(env)): {key: np.array(data[f"terminal/{key}"][index]) for key in self.frame_keys}
+            for index, (row, env) in enumerate(zip(data["terminal/rows"], data["terminal/envs"], strict=True))
+        }
+        for key in self.frame_keys:
+            self.pending_frames[key][:] = data[f"pending/{key}"]
+
     def nbytes(self) -> int:
         """:return: The bytes this buffer's arrays hold at capacity (frames kept aside not counted: one per episode)"""
         arrays = [*self.observations.values(), *self.next_observations.values(), self.actions, self.rewards, self.dones]
