@@ -84,6 +84,8 @@ def corrected(
         while not done:
             _, _, terminated, truncated, _ = env.step(idle)
             done = terminated or truncated
+    if env.retrain_due:
+        env.retrain()  # the last episode's corrections (a reset would have trained on them)
     after = error_rates(classifier, test_frames, test_labels)
     env.close()
     return {

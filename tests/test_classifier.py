@@ -73,10 +73,36 @@ def test_ever_correcting_loop_labels_mistakes_and_retrains(labelled):
     while not done:
         _, _, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
         done = terminated or truncated
-    assert env.n_retrains == 1 and env._new_corrections == 0
+    # Not inside the step that ended the episode (a control step on an arm), but at the reset that follows.
+    assert env.n_retrains == 0 and env.retrain_due
+    env.reset(seed=101)
+    assert env.n_retrains == 1 and env._new_corrections == 0 and not env.retrain_due
     assert len(buffer) == len(labels) + buffer.n_corrections  # only corrections were added
     corrected_frames, corrected_labels = buffer.arrays()
     assert error_rates(classifier, corrected_frames, corrected_labels)["false_positive_rate"] < 1.0
+
+
+def test_a_manual_classifier_reward_retrains_only_when_told(labelled):
+    frames, labels = labelled
+    classifier = SuccessClassifier(["table_image"], SIZE)
+    with th.no_grad():
+        classifier.net[-1].bias.fill_(3.0)
+    env = ClassifierReward(
+        _env(reward_mode="env", copilot_seed=1), classifier, corrections=simulated_corrections(0.0), retrain_at="manual"
+    )
+    for index in range(len(labels)):
+        env.label_buffer.add({"table_image": frames["table_image"][index]}, bool(labels[index]))
+    env.reset(seed=100)
+    done = False
+    while not done:
+        _, _, terminated, truncated, _ = env.step(np.zeros(4, dtype=np.float32))
+        done = terminated or truncated
+    env.reset(seed=101)
+    assert env.retrain_due and env.n_retrains == 0
+    env.retrain()
+    assert env.n_retrains == 1
+    with pytest.raises(ValueError, match="retrain_at must be 'reset' or 'manual'"):
+        ClassifierReward(_env(reward_mode="env"), classifier, retrain_at="episode")
 
 
 def test_classifier_needs_its_cameras():

@@ -54,8 +54,10 @@ class ClassifierReward(gym.Wrapper):
     """
     Reward from a success classifier on the camera images: ``success_reward`` (and the end of the episode)
     when it sees success, ``step_reward`` otherwise. A correction source (a person's key on a device, or
-    a simulated person) may overrule a verdict; each correction enters the label buffer, and at the end of
-    every episode that brought new corrections the classifier is retrained on the whole buffer.
+    a simulated person) may overrule a verdict; each correction enters the label buffer, and after every episode that
+    brought new corrections the classifier is retrained on the whole buffer: at the next ``reset`` (while the arm goes
+    home, not inside a control step), or whenever the caller says (``retrain_at="manual"``: call :meth:`retrain`, e.g.
+    from a learner process).
 
     The step's info carries ``classifier_success`` (the verdict used for the reward) and, when a
     correction was made, ``label_correction``. The env's own ``is_success`` is left as it is.
@@ -67,6 +69,7 @@ class ClassifierReward(gym.Wrapper):
     :param success_reward: Reward when the classifier sees success
     :param step_reward: Reward otherwise
     :param retrain_epochs: Epochs of each retraining
+    :param retrain_at: "reset" (the next reset after an episode with new corrections) or "manual"
     """
 
     def __init__(
@@ -78,8 +81,11 @@ class ClassifierReward(gym.Wrapper):
         success_reward: float = 10.0,
         step_reward: float = -0.05,
         retrain_epochs: int = 10,
+        retrain_at: str = "reset",
     ):
         super().__init__(env)
+        if retrain_at not in ("reset", "manual"):
+            raise ValueError(f"retrain_at must be 'reset' or 'manual', got {retrain_at!r}")
         if not isinstance(env.observation_space, gym.spaces.Dict):
             raise ValueError("the success classifier reads image keys of a Dict observation space; this env has none")
         missing = set(classifier.image_keys) - set(env.observation_space.spaces)
@@ -91,8 +97,16 @@ class ClassifierReward(gym.Wrapper):
         self.success_reward = success_reward
         self.step_reward = step_reward
         self.retrain_epochs = retrain_epochs
+        self.retrain_at = retrain_at
         self.n_retrains = 0
         self._new_corrections = 0
+        #: Whether an episode with corrections not yet trained on has ended.
+        self.retrain_due = False
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        if self.retrain_at == "reset" and self.retrain_due:
+            self.retrain()
+        return self.env.reset(**kwargs)
 
     def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
         obs, _, terminated, truncated, info = self.env.step(action)
@@ -110,7 +124,7 @@ class ClassifierReward(gym.Wrapper):
         reward = self.success_reward if verdict else self.step_reward
         terminated = terminated or verdict
         if (terminated or truncated) and self._new_corrections > 0:
-            self.retrain()
+            self.retrain_due = True
         return obs, reward, terminated, truncated, info
 
     def retrain(self) -> None:
@@ -121,3 +135,4 @@ class ClassifierReward(gym.Wrapper):
         train_classifier(self.classifier, frames, labels, epochs=self.retrain_epochs, seed=self.n_retrains)
         self.n_retrains += 1
         self._new_corrections = 0
+        self.retrain_due = False
