@@ -36,6 +36,14 @@ def main() -> None:
                 f"{stats['lagrange_where_violated'] or nan:.3f} / {stats['lagrange_where_satisfied'] or nan:.3f}, "
                 f"imitation weight {stats['imitation_weight']:.3f}"
             )
+        everywhere = results[run.name]["all"]
+        print(
+            "  λ quantiles 10/50/90/99 %: "
+            + " / ".join(f"{everywhere['lagrange_quantiles'][q]:.3f}" for q in ("0.1", "0.5", "0.9", "0.99"))
+            + f", λ > 1 in {everywhere['share_lagrange_above_1']:.0%} of states, rank correlation of λ with the "
+            f"tolerance {everywhere['lagrange_tolerance_rank_correlation']:+.2f} and with the slack "
+            f"{everywhere['lagrange_slack_rank_correlation']:+.2f}"
+        )
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)
         args.output.write_text(json.dumps(results, indent=2))

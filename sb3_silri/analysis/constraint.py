@@ -105,13 +105,23 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
     )
 
 
+def rank_correlation(first: np.ndarray, second: np.ndarray) -> float:
+    """:return: Spearman's rank correlation of two samples (ranks by sorting; ties are rare among float λ and bounds)"""
+    ranks = [np.argsort(np.argsort(values)).astype(float) for values in (first, second)]
+    if min(rank.std() for rank in ranks) == 0:
+        return float("nan")
+    return float(np.corrcoef(*ranks)[0, 1])
+
+
 def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str, dict[str, float]]:
     """
     :param run: A grid run folder of SiLRI
     :param episodes: Episodes the human drives
     :param seed: Seed of the human and of the first reset
     :return: Per phase: states, mean σ̄β, λ, the constraint distance, slack, the fraction of states with positive
-        slack, the mean λ over those states and over the others, and the largest λ
+        slack, the mean λ over those states and over the others, and the largest λ; over all states also λ's quantiles,
+        the share of states with λ > 1, and the rank correlations of λ with the tolerance (negative: λ is high where
+        the human's bound is tight) and with the slack
     """
     visited = visit_states(run, episodes, seed)
     summary = {}
@@ -138,4 +148,13 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
                 np.median(visited.lagrange[here] * (visited.behavior_precision_mean[here] if standardized else 1.0))
             ),
         }
+    lagrange = visited.lagrange
+    summary["all"].update(
+        {
+            "lagrange_quantiles": {str(q): float(np.quantile(lagrange, q)) for q in (0.1, 0.25, 0.5, 0.75, 0.9, 0.99)},
+            "share_lagrange_above_1": float((lagrange > 1).mean()),
+            "lagrange_tolerance_rank_correlation": rank_correlation(lagrange, visited.tolerance),
+            "lagrange_slack_rank_correlation": rank_correlation(lagrange, visited.slack),
+        }
+    )
     return summary
