@@ -107,9 +107,9 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
 
 def rank_correlation(first: np.ndarray, second: np.ndarray) -> float:
     """:return: Spearman's rank correlation of two samples (ranks by sorting; ties are rare among float λ and bounds)"""
+    if np.ptp(first) == 0 or np.ptp(second) == 0:
+        return float("nan")  # a constant (the standardized constraint's χ² bound) has no order
     ranks = [np.argsort(np.argsort(values)).astype(float) for values in (first, second)]
-    if min(rank.std() for rank in ranks) == 0:
-        return float("nan")
     return float(np.corrcoef(*ranks)[0, 1])
 
 
