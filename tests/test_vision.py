@@ -220,3 +220,22 @@ def test_the_features_tasks_hold_feature_maps_and_the_zoo_trains_them_with_the_c
     for algo in ("silri", "hil_serl"):
         model_kwargs = read_config(default_config(algo), "silri/FetchReachFeatures-v0")[0]
         assert model_kwargs["policy_kwargs"]["features_extractor_class"] is CachedFeaturesExtractor
+
+
+def test_hg_dagger_clones_from_shifted_images_when_asked():
+    from sb3_silri import HGDAgger
+
+    def actor_after_one_update(pad: int) -> list[th.Tensor]:
+        model = HGDAgger(
+            "MultiInputPolicy", image_env(), learning_starts=1000, buffer_size=100, image_augmentation_pad=pad, seed=0
+        )
+        model.learn(12)  # the SOP human fills D_I
+        np.random.seed(0)
+        th.manual_seed(0)
+        model.train(1, batch_size=8)
+        return [p.detach().clone() for p in model.actor.parameters()]
+
+    # HG-DAgger's update draws nothing from torch's RNG: only the shift can make the two differ.
+    plain, again, shifted = actor_after_one_update(0), actor_after_one_update(0), actor_after_one_update(4)
+    assert all(th.equal(p, q) for p, q in zip(plain, again, strict=True))
+    assert any(not th.equal(p, q) for p, q in zip(plain, shifted, strict=True))

@@ -544,14 +544,21 @@ class InterventionMixin:
             if buffer is not None and buffer.size() > 0
         ]
         batch = parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
-        if self.image_augmentation_pad > 0:
-            # DrQ: observations and next observations shifted independently, for the critic and the actor alike.
-            pad = self.image_augmentation_pad
-            batch = batch._replace(
-                observations=augment_observations(batch.observations, self._image_keys, pad),
-                next_observations=augment_observations(batch.next_observations, self._image_keys, pad),
-            )
-        return batch
+        return self._augmented(batch)
+
+    def _augmented(self, batch: Any) -> Any:
+        """
+        :param batch: Samples of D_R and/or D_I
+        :return: Them with DrQ's random shift of the camera images when ``image_augmentation_pad`` > 0: observations
+            and next observations shifted independently (the critic, the actor and HG-DAgger's cloning all see them)
+        """
+        if self.image_augmentation_pad <= 0:
+            return batch
+        pad = self.image_augmentation_pad
+        return batch._replace(
+            observations=augment_observations(batch.observations, self._image_keys, pad),
+            next_observations=augment_observations(batch.next_observations, self._image_keys, pad),
+        )
 
     def _critic_step(self, data: Samples) -> float:
         """One critic update on ``data``; each algorithm has its own TD target. :return: The critic loss"""

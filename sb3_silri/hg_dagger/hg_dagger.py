@@ -81,7 +81,7 @@ class HGDAgger(InterventionTD3):
         losses, gripper_losses = [], []
         for _ in range(gradient_steps):
             self._n_updates += 1
-            data = self.intervention_buffer.sample(self.intervention_batch_size, env=self._vec_normalize_env)
+            data = self._augmented(self.intervention_buffer.sample(self.intervention_batch_size, env=self._vec_normalize_env))
             loss = behavior_cloning_loss(self.actor(data.observations)[:, :n_continuous], data.actions[:, :n_continuous])
             self._optimize(loss, self.actor.optimizer)
             self.n_actor_updates += 1
