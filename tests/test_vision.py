@@ -1,6 +1,8 @@
 """Learning from cameras: the pretrained-backbone features extractor (frozen or trained), its weights file, and DrQ's
 random shift of the learner batch."""
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -8,7 +10,13 @@ import torch as th
 
 import silri_envs  # noqa: F401
 from sb3_silri import HILSERL, SiLRI
-from sb3_silri.common.vision import CachedFeaturesExtractor, PretrainedImageExtractor, ResNetBackbone, random_shift
+from sb3_silri.common.vision import (
+    CachedFeaturesExtractor,
+    PretrainedImageExtractor,
+    ResNetBackbone,
+    load_backbone_weights,
+    random_shift,
+)
 from silri_envs.wrappers.backbone_features import BackboneFeatures
 
 SIZE = 64
@@ -239,3 +247,95 @@ def test_hg_dagger_clones_from_shifted_images_when_asked():
     plain, again, shifted = actor_after_one_update(0), actor_after_one_update(0), actor_after_one_update(4)
     assert all(th.equal(p, q) for p, q in zip(plain, again, strict=True))
     assert any(not th.equal(p, q) for p, q in zip(plain, shifted, strict=True))
+
+
+def _hil_serl_resnet10_params(rng: np.random.Generator) -> dict:
+    """A Flax parameter tree with the names and shapes of HIL-SERL's resnetv1-10 (random values)."""
+
+    def conv(k, cin, cout):
+        return {"kernel": rng.normal(0, math.sqrt(2 / (k * k * cin)), (k, k, cin, cout)).astype(np.float32)}
+
+    def norm(c):
+        return {"scale": rng.uniform(0.5, 1.5, c).astype(np.float32), "bias": rng.normal(0, 0.1, c).astype(np.float32)}
+
+    tree = {"conv_init": conv(7, 3, 64), "norm_init": norm(64)}
+    for index, (cin, cout) in enumerate([(64, 64), (64, 128), (128, 256), (256, 512)]):
+        block = {
+            "Conv_0": conv(3, cin, cout),
+            "MyGroupNorm_0": norm(cout),
+            "Conv_1": conv(3, cout, cout),
+            "MyGroupNorm_1": norm(cout),
+        }
+        if cin != cout:
+            block |= {"conv_proj": conv(1, cin, cout), "norm_proj": norm(cout)}
+        tree[f"ResNetBlock_{index}"] = block
+    return {"params": tree}
+
+
+def _flax_resnet10(images_nhwc: np.ndarray, tree: dict) -> np.ndarray:
+    """HIL-SERL's forward written from its Flax definition, channels last, independently of ResNetBackbone."""
+    x = th.as_tensor(images_nhwc, dtype=th.float64) / 255.0
+    x = (x - th.tensor([0.485, 0.456, 0.406], dtype=th.float64)) / th.tensor([0.229, 0.224, 0.225], dtype=th.float64)
+
+    def pad_same(x, k, s, value=0.0):
+        pads = []
+        for size in (x.shape[1], x.shape[2]):
+            total = max((math.ceil(size / s) - 1) * s + k - size, 0)
+            pads.append((total // 2, total - total // 2))
+        return th.nn.functional.pad(x, (0, 0, *pads[1], *pads[0]), value=value)
+
+    def conv(x, node, s, explicit=None):
+        kernel = th.as_tensor(node["kernel"], dtype=th.float64)
+        k = kernel.shape[0]
+        x = th.nn.functional.pad(x, (0, 0, explicit, explicit, explicit, explicit)) if explicit else pad_same(x, k, s)
+        height, width = (x.shape[1] - k) // s + 1, (x.shape[2] - k) // s + 1
+        out = 0
+        for i in range(k):
+            for j in range(k):
+                window = x[:, i : i + s * (height - 1) + 1 : s, j : j + s * (width - 1) + 1 : s, :]
+                out = out + th.einsum("byxc,co->byxo", window, kernel[i, j])
+        return out
+
+    def group_norm(x, node, groups=4):
+        b, h, w, c = x.shape
+        grouped = x.reshape(b, h, w, groups, c // groups)
+        mean = grouped.mean(dim=(1, 2, 4), keepdim=True)
+        var = grouped.var(dim=(1, 2, 4), keepdim=True, unbiased=False)
+        x = ((grouped - mean) / th.sqrt(var + 1e-5)).reshape(b, h, w, c)
+        return x * th.as_tensor(node["scale"], dtype=th.float64) + th.as_tensor(node["bias"], dtype=th.float64)
+
+    params = tree["params"]
+    x = th.relu(group_norm(conv(x, params["conv_init"], 2, explicit=3), params["norm_init"]))
+    x = pad_same(x, 3, 2, value=-math.inf).unfold(1, 3, 2).unfold(2, 3, 2).amax(dim=(-1, -2))
+    for index in range(4):
+        block, stride = params[f"ResNetBlock_{index}"], 1 if index == 0 else 2
+        y = th.relu(group_norm(conv(x, block["Conv_0"], stride), block["MyGroupNorm_0"]))
+        y = group_norm(conv(y, block["Conv_1"], 1), block["MyGroupNorm_1"])
+        if "conv_proj" in block:
+            x = group_norm(conv(x, block["conv_proj"], stride), block["norm_proj"])
+        x = th.relu(x + y)
+    return x.numpy()
+
+
+def test_hil_serl_resnet10_weights_convert_and_compute_what_hil_serls_encoder_computes(tmp_path):
+    import pickle
+
+    from sb3_silri.common.vision import convert_hil_serl_resnet10, main
+
+    rng = np.random.default_rng(0)
+    tree = _hil_serl_resnet10_params(rng)
+    with open(tmp_path / "resnet10_params.pkl", "wb") as file:
+        pickle.dump(tree, file)
+    main([str(tmp_path / "resnet10_params.pkl"), str(tmp_path / "resnet10.pth")])
+    backbone = ResNetBackbone("resnet10")
+    load_backbone_weights(backbone, tmp_path / "resnet10.pth")
+    # An odd and an even size: Flax's "SAME" puts the odd padding row after the image, where PyTorch would centre it.
+    for size in (36, 41):
+        images = rng.integers(0, 256, (2, size, size, 3)).astype(np.float32)
+        expected = _flax_resnet10(images, tree)
+        with th.no_grad():
+            got = backbone(th.as_tensor(images).permute(0, 3, 1, 2) / 255.0).permute(0, 2, 3, 1).numpy()
+        assert got.shape == expected.shape
+        np.testing.assert_allclose(got, expected, rtol=1e-3, atol=1e-4)
+    with pytest.raises(ValueError, match="no 'conv_init'"):
+        convert_hil_serl_resnet10({"encoder": {}})

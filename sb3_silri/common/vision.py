@@ -4,8 +4,11 @@ head per camera, proprioception concatenated; and DrQ's random shift on the lear
 The backbones are torchvision's ResNet layout written out here (``conv1``, ``bn1``, ``layer1`` … ``layer4``), so a
 torchvision ``resnet18`` state dict loads as it is: ``torch.save(torchvision.models.resnet18(weights="DEFAULT")
 .state_dict(), "resnet18.pth")`` on a machine with torchvision and network access, then
-``backbone_weights="resnet18.pth"``. ResNet-10 is HIL-SERL's encoder: one basic block per stage and GroupNorm; its
-published weights are a JAX pickle, so they load only after conversion into this layout.
+``backbone_weights="resnet18.pth"``. ResNet-10 is HIL-SERL's encoder: one basic block per stage, GroupNorm with 4
+groups, and Flax's "SAME" padding where a 3×3 convolution or the max pool has stride 2 (one row and column of padding
+after the image, none before, where PyTorch pads one on each side). Its published weights are a Flax parameter pickle
+(``resnet10_params.pkl`` of HIL-SERL's release): :func:`convert_hil_serl_resnet10` writes them into this layout,
+``python -m sb3_silri.common.vision resnet10_params.pkl resnet10.pth`` on the command line.
 """
 
 import math
@@ -31,6 +34,45 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 POOLINGS = ("spatial_learned_embeddings", "spatial_softmax")
 
 
+#: How each backbone pads its strided 3×3 convolutions and its max pool: PyTorch's symmetric padding (torchvision's
+#: resnet18) or Flax's "SAME" (HIL-SERL's ResNet-10), which the published weights were trained with.
+BACKBONE_PADDING = {"resnet18": "symmetric", "resnet10": "same"}
+
+
+def same_padding(x: th.Tensor, kernel: int, stride: int, value: float = 0.0) -> th.Tensor:
+    """
+    TensorFlow's and Flax's "SAME" padding: the output has ⌈size / stride⌉ rows and columns, and the odd row or column
+    of padding goes after the image.
+
+    :param x: Feature maps (batch, channels, H, W)
+    :param kernel: The window's size
+    :param stride: Its stride
+    :param value: What pads (−inf before a max pool)
+    :return: The padded maps
+    """
+    pads = []
+    for size in (x.shape[-1], x.shape[-2]):
+        total = max((math.ceil(size / stride) - 1) * stride + kernel - size, 0)
+        pads += [total // 2, total - total // 2]
+    return F.pad(x, pads, value=value)
+
+
+class SameConv2d(nn.Conv2d):
+    """A bias-free convolution with Flax's "SAME" padding (:func:`same_padding`); torchvision's parameter names."""
+
+    def __init__(self, in_channels: int, out_channels: int, kernel: int, stride: int):
+        super().__init__(in_channels, out_channels, kernel, stride, 0, bias=False)
+
+    def forward(self, x: th.Tensor) -> th.Tensor:
+        return super().forward(same_padding(x, self.kernel_size[0], self.stride[0]))
+
+
+def _conv3x3(in_channels: int, channels: int, stride: int, padding: str) -> nn.Conv2d:
+    if padding == "same":
+        return SameConv2d(in_channels, channels, 3, stride)
+    return nn.Conv2d(in_channels, channels, 3, stride, 1, bias=False)
+
+
 def _norm(kind: str, channels: int) -> nn.Module:
     # GroupNorm with 4 groups, as HIL-SERL's ResNet-10 (its parameters keep BatchNorm's names: weight, bias).
     return nn.BatchNorm2d(channels) if kind == "batch" else nn.GroupNorm(4, channels)
@@ -39,11 +81,11 @@ def _norm(kind: str, channels: int) -> nn.Module:
 class BasicBlock(nn.Module):
     """ResNet's basic block (two 3×3 convolutions and a skip), torchvision's parameter names."""
 
-    def __init__(self, in_channels: int, channels: int, stride: int, norm: str):
+    def __init__(self, in_channels: int, channels: int, stride: int, norm: str, padding: str = "symmetric"):
         super().__init__()
-        self.conv1 = nn.Conv2d(in_channels, channels, 3, stride, 1, bias=False)
+        self.conv1 = _conv3x3(in_channels, channels, stride, padding)
         self.bn1 = _norm(norm, channels)
-        self.conv2 = nn.Conv2d(channels, channels, 3, 1, 1, bias=False)
+        self.conv2 = _conv3x3(channels, channels, 1, padding)
         self.bn2 = _norm(norm, channels)
         self.downsample: nn.Module | None = None
         if stride != 1 or in_channels != channels:
@@ -66,15 +108,16 @@ class ResNetBackbone(nn.Module):
         super().__init__()
         if architecture not in BACKBONE_STAGES:
             raise ValueError(f"backbone must be one of {sorted(BACKBONE_STAGES)}, got {architecture!r}")
-        norm = BACKBONE_NORMS[architecture]
+        norm, padding = BACKBONE_NORMS[architecture], BACKBONE_PADDING[architecture]
         self.architecture = architecture
+        self.padding = padding
         self.conv1 = nn.Conv2d(3, 64, 7, 2, 3, bias=False)
         self.bn1 = _norm(norm, 64)
         stages, in_channels = [], 64
         for index, blocks in enumerate(BACKBONE_STAGES[architecture]):
             channels = 64 * 2**index
-            stage = [BasicBlock(in_channels, channels, 1 if index == 0 else 2, norm)]
-            stage += [BasicBlock(channels, channels, 1, norm) for _ in range(blocks - 1)]
+            stage = [BasicBlock(in_channels, channels, 1 if index == 0 else 2, norm, padding)]
+            stage += [BasicBlock(channels, channels, 1, norm, padding) for _ in range(blocks - 1)]
             stages.append(nn.Sequential(*stage))
             in_channels = channels
         self.layer1, self.layer2, self.layer3, self.layer4 = stages
@@ -87,8 +130,9 @@ class ResNetBackbone(nn.Module):
         :param images: RGB images in [0, 1], shape (batch, 3, H, W)
         :return: The last stage's feature map, (batch, out_channels, ⌈H/32⌉, ⌈W/32⌉)
         """
-        x = (images - self.mean) / self.std
-        x = F.max_pool2d(F.relu(self.bn1(self.conv1(x))), 3, 2, 1)
+        x = F.relu(self.bn1(self.conv1((images - self.mean) / self.std)))
+        same = self.padding == "same"
+        x = F.max_pool2d(same_padding(x, 3, 2, value=-math.inf), 3, 2) if same else F.max_pool2d(x, 3, 2, 1)
         return self.layer4(self.layer3(self.layer2(self.layer1(x))))
 
 
@@ -117,6 +161,45 @@ def load_backbone_weights(backbone: ResNetBackbone, path: str | pathlib.Path) ->
             f"unexpected {unexpected[:3]}, wrong shape {wrong_shape[:3]}; pass the weights of the same architecture"
         )
     backbone.load_state_dict(state)
+
+
+def convert_hil_serl_resnet10(params: dict[str, Any]) -> dict[str, th.Tensor]:
+    """
+    HIL-SERL's ResNet-10 parameters (the Flax tree of ``resnetv1-10``: ``conv_init``, ``norm_init``,
+    ``ResNetBlock_0`` … ``ResNetBlock_3`` with ``Conv_0``, ``MyGroupNorm_0``, ``Conv_1``, ``MyGroupNorm_1`` and, where
+    the width changes, ``conv_proj`` and ``norm_proj``) as a state dict of ``ResNetBackbone("resnet10")``.
+    Flax stores a convolution's kernel as (H, W, in, out), PyTorch as (out, in, H, W); GroupNorm's ``scale`` is
+    PyTorch's ``weight``.
+
+    :param params: The tree (nested dicts of arrays), the encoder's subtree or one holding it under ``params``
+    :return: The state dict, for ``torch.save`` and then ``backbone_weights=``
+    :raises ValueError: If the tree is not a ResNet-10's (named, with what was found)
+    """
+    tree = params.get("params", params)
+    if "conv_init" not in tree:
+        found = sorted(tree)[:6]
+        raise ValueError(f"not HIL-SERL's ResNet-10 parameters: no 'conv_init' among {found}; pass its encoder's tree")
+
+    def kernel(node: dict[str, Any]) -> th.Tensor:
+        return th.as_tensor(np.asarray(node["kernel"], dtype=np.float32)).permute(3, 2, 0, 1).contiguous()
+
+    def norm(prefix: str, node: dict[str, Any]) -> dict[str, th.Tensor]:
+        return {
+            f"{prefix}.weight": th.as_tensor(np.asarray(node["scale"], dtype=np.float32)),
+            f"{prefix}.bias": th.as_tensor(np.asarray(node["bias"], dtype=np.float32)),
+        }
+
+    state = {"conv1.weight": kernel(tree["conv_init"]), **norm("bn1", tree["norm_init"])}
+    for index in range(4):
+        block, prefix = tree[f"ResNetBlock_{index}"], f"layer{index + 1}.0"
+        state[f"{prefix}.conv1.weight"] = kernel(block["Conv_0"])
+        state.update(norm(f"{prefix}.bn1", block["MyGroupNorm_0"]))
+        state[f"{prefix}.conv2.weight"] = kernel(block["Conv_1"])
+        state.update(norm(f"{prefix}.bn2", block["MyGroupNorm_1"]))
+        if "conv_proj" in block:
+            state[f"{prefix}.downsample.0.weight"] = kernel(block["conv_proj"])
+            state.update(norm(f"{prefix}.downsample.1", block["norm_proj"]))
+    return state
 
 
 class SpatialLearnedEmbeddings(nn.Module):
@@ -342,3 +425,29 @@ def augment_observations(observations: Any, image_keys: list[str], pad: int) -> 
     if isinstance(observations, dict):
         return {key: random_shift(value, pad) if key in image_keys else value for key, value in observations.items()}
     return random_shift(observations, pad) if "" in image_keys else observations
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Convert HIL-SERL's published ResNet-10 weights: ``python -m sb3_silri.common.vision <params.pkl> <out.pth>``."""
+    import argparse
+    import pickle
+
+    parser = argparse.ArgumentParser(description="Convert HIL-SERL's ResNet-10 Flax parameters into a .pth state dict.")
+    parser.add_argument(
+        "params",
+        type=pathlib.Path,
+        help="resnet10_params.pkl of HIL-SERL's release (a pickle: only a file from that release, which unpickling trusts)",
+    )
+    parser.add_argument("output", type=pathlib.Path)
+    args = parser.parse_args(argv)
+    with open(args.params, "rb") as file:
+        params = pickle.load(file)
+    state = convert_hil_serl_resnet10(params)
+    backbone = ResNetBackbone("resnet10")
+    backbone.load_state_dict(state)
+    th.save(state, args.output)
+    print(f"{len(state)} tensors from {args.params} written to {args.output}: backbone_weights={str(args.output)!r}")
+
+
+if __name__ == "__main__":
+    main()
