@@ -122,5 +122,5 @@ def test_invalid_settings_are_refused():
         SiLRI("MlpPolicy", env, fixed_lambda=-1.0)
     with pytest.raises(ValueError, match="kappa must be 'auto'"):
         SiLRI("MlpPolicy", env, kappa="big")
-    with pytest.raises(ValueError, match="own features extractors"):
+    with pytest.raises(ValueError, match="has its own features extractor"):
         SiLRI("MlpPolicy", env, policy_kwargs=dict(share_features_extractor=True))
