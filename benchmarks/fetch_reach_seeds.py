@@ -1,6 +1,6 @@
 """SiLRI on FetchReach from 20 scripted demonstrations, across seeds: success every 1,000 env steps.
 
-The setting of tests/test_learning.py (paper hyperparameters, sparse reward, no interventions,
+The setting of tests/sb3-silri/test_learning.py (paper hyperparameters, sparse reward, no interventions,
 FetchReachExpert at gain 0.15), for other seeds and for any SiLRI argument override.
 
     python benchmarks/fetch_reach_seeds.py --seeds 0 1 2 --budget 6000 --output benchmarks/results/fetch_reach_seeds.json

@@ -51,7 +51,7 @@ def hg_dagger(seed: int) -> float:
 
 
 def silri(seed: int) -> float:
-    """The setting of ``tests/test_learning.py``: the best of the evaluations at 2k, 3k, ..., 6k env steps."""
+    """The setting of ``tests/sb3-silri/test_learning.py``: the best of the evaluations at 2k, 3k, ..., 6k env steps."""
     from conftest import make_fetch_reach
     from sb3_silri import SiLRI
     from silri_envs.evaluation import success_rate
@@ -71,7 +71,10 @@ def silri(seed: int) -> float:
 
 
 def end_to_end_push(seed: int) -> dict[str, float]:
-    """The setting of ``tests/test_end_to_end_push.py``: demonstrations alone, the last 100 episodes, the final trials."""
+    """
+    The setting of ``tests/sb3-silri/test_end_to_end_push.py``: demonstrations alone, the last 100 episodes, the final
+    trials.
+    """
     import numpy as np
 
     from sb3_silri.analysis import hil_push

@@ -104,8 +104,8 @@ def spread_quantile(behavior_std: th.Tensor, quantile: float) -> th.Tensor:
     approximated by a scaled χ² with the same mean and variance (Welch–Satterthwaite: g·χ²_h with
     g = Σσ⁴/Σσ², h = (Σσ²)²/Σσ⁴, h between 1 and k), whose quantile is found by bisection on the regularised
     incomplete gamma function for every state at once; it is within 6 % of a Monte-Carlo quantile (k ≤ 7,
-    q from 0.5 to 0.99) (``tests/test_spread_constraint.py``), and exact, σ²·χ²_k(q), where all σ are equal. No gradient flows
-    through it: Eq. (10) and (11) hold the tolerance fixed.
+    q from 0.5 to 0.99; ``tests/sb3-silri/test_spread_constraint.py``), and exact, σ²·χ²_k(q), where all σ are
+    equal. No gradient flows through it: Eq. (10) and (11) hold the tolerance fixed.
 
     Why this tolerance: the standardized constraint (Σ((π − μβ)/σβ)² ≤ χ²_k(q)) puts β's precision into the distance,
     so the actor's imitation weight is λ·σβ⁻² and λ itself need not differ between states (issue 15's second variant
@@ -171,7 +171,7 @@ def dual_ascent_lagrange_loss(
 
     Why not Eq. (11)'s gradient: λ's network is trained by Adam, whose step follows the sign of the gradient and not its
     size, so Eq. (11) moves λ(s) at a rate set by the learning rate alone, the same for a violation of 0.1 as of 1 and
-    with no bound (``tests/test_dual_ascent_lagrange.py``). At the paper's rate (3e-6) that is too slow to come back:
+    with no bound (``tests/sb3-silri/test_dual_ascent_lagrange.py``). At the paper's rate (3e-6) that is too slow to come back:
     in issue 15's design runs λ fell from 0.5 to 0.01 in the first ~2,000 updates, while the actor's behavior-cloning
     warm start made every state satisfied, and stayed there although a third of the visited states violated the
     constraint at the end (``benchmarks/constraint_by_phase.py``); at a rate fast enough to come back it overshoots.

@@ -99,7 +99,7 @@ def test_the_info_keys_are_spelled_once_in_the_code():
 
     from sb3_silri import info_keys
 
-    root = pathlib.Path(__file__).resolve().parents[1]
+    root = pathlib.Path(__file__).resolve().parents[2]
     keys = {info_keys.INTERVENED, info_keys.INTERVENE_ACTION, info_keys.EPISODE_STATS, info_keys.IS_SUCCESS}
     keys |= {info_keys.OPERATOR_LABEL, *(key for pair in info_keys.INTERVENTION_INFO_KEYS.values() for key in pair)}
     spelled = []

@@ -26,7 +26,7 @@ def test_only_the_actor_learns_and_only_from_d_i():
     model = HGDAgger("MlpPolicy", env, learning_starts=1000, seed=0)
     model.learn(40)
     model.set_logger(configure(None, []))
-    # The actor is all HG-DAgger builds (tests/test_class_tree.py); every one of its parameters must move.
+    # The actor is all HG-DAgger builds (tests/sb3-silri/test_class_tree.py); every one of its parameters must move.
     before = [p.detach().clone() for p in model.policy.parameters()]
     model.train(5, 128)
     assert all(not th.equal(p, q) for p, q in zip(model.policy.parameters(), before, strict=True))

@@ -1,7 +1,7 @@
 """How hg_dagger_as_silri_subclass.zip and conrft_as_silri_subclass.zip were made, at commit 0ea9543, when HGDAgger and
-ConRFT derived from SiLRI and saved β and λ; tests/test_class_tree.py loads them with today's classes.
+ConRFT derived from SiLRI and saved β and λ; tests/sb3-silri/test_class_tree.py loads them with today's classes.
 
-    cd tests && python -m data.make_old_format_models data   # at that commit; tests/ on the path for conftest
+    cd tests && PYTHONPATH=. python sb3-silri/data/make_old_format_models.py sb3-silri/data   # at that commit
 """
 
 import sys

@@ -48,7 +48,7 @@ def test_hil_serl_is_beside_the_td3_base_not_under_it():
     [(HGDAgger, "hg_dagger_as_silri_subclass.zip", {}), (ConRFT, "conrft_as_silri_subclass.zip", {})],
 )
 def test_a_model_saved_as_a_silri_subclass_loads_without_beta_and_lambda_and_acts_the_same(algorithm, file, kwargs, tmp_path):
-    # Saved by tests/data/make_old_format_models.py at 0ea9543, when HGDAgger and ConRFT derived from SiLRI.
+    # Saved by tests/sb3-silri/data/make_old_format_models.py at 0ea9543, when HGDAgger and ConRFT derived from SiLRI.
     old = algorithm.load(DATA / file, device="cpu", **kwargs)
     assert "behavior" not in networks(old) and "lagrange" not in networks(old)
     assert not isinstance(old.policy, SiLRIPolicy)
