@@ -254,6 +254,12 @@ def camera_head(feature_map_shape: tuple[int, ...], pooling: str, bottleneck_dim
     return nn.Sequential(pool, nn.Linear(pool.out_features, bottleneck_dim), nn.LayerNorm(bottleneck_dim), nn.Tanh())
 
 
+def proprioception(observation_space: spaces.Dict, camera_keys: list[str]) -> tuple[list[str], int]:
+    """:return: The keys that are not cameras (flattened and concatenated by the extractors), and their total size"""
+    keys = [key for key in observation_space.spaces if key not in camera_keys]
+    return keys, sum(int(math.prod(observation_space[key].shape)) for key in keys)
+
+
 def feature_map_keys(observation_space: spaces.Space) -> list[str]:
     """:return: The keys of a Dict space that hold cached feature maps (float, channels × height × width)"""
     if not isinstance(observation_space, spaces.Dict):
@@ -302,8 +308,7 @@ class PretrainedImageExtractor(BaseFeaturesExtractor):
         camera_keys = image_keys(observation_space)
         if not camera_keys:
             raise ValueError("PretrainedImageExtractor found no image key (uint8, 3 channels first) in the observations")
-        state_keys = [key for key in observation_space.spaces if key not in camera_keys]
-        state_dim = sum(int(math.prod(observation_space[key].shape)) for key in state_keys)
+        state_keys, state_dim = proprioception(observation_space, camera_keys)
         super().__init__(observation_space, features_dim=len(camera_keys) * bottleneck_dim + state_dim)
         self.image_keys, self.state_keys = camera_keys, state_keys
         self.freeze_backbone = freeze_backbone
@@ -374,8 +379,7 @@ class CachedFeaturesExtractor(BaseFeaturesExtractor):
                 "CachedFeaturesExtractor found no feature-map key (float, channels × height × width): wrap the env in "
                 "silri_envs.wrappers.BackboneFeatures, or use PretrainedImageExtractor on camera images"
             )
-        state_keys = [key for key in observation_space.spaces if key not in map_keys]
-        state_dim = sum(int(math.prod(observation_space[key].shape)) for key in state_keys)
+        state_keys, state_dim = proprioception(observation_space, map_keys)
         super().__init__(observation_space, features_dim=len(map_keys) * bottleneck_dim + state_dim)
         self.map_keys, self.state_keys = map_keys, state_keys
         self.heads = nn.ModuleDict(

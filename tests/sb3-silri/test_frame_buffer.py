@@ -29,6 +29,15 @@ def stack(observations: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
     return {key: np.stack([obs[key] for obs in observations]) for key in SPACE.spaces}
 
 
+#: Random buffers: 1 or 2 env columns, a capacity of 2-9 rows each, and per step whether each env's episode ends
+#: (flags 0-1) and whether that end is a time-limit truncation (flags 2-3).
+EPISODES = dict(
+    n_envs=st.integers(1, 2),
+    capacity=st.integers(2, 9),
+    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
+)
+
+
 def fill(buffers: list, n_envs: int, ends: list[tuple[bool, bool, bool, bool]]) -> None:
     """Add the same steps to each buffer: episodes ending (some by truncation) where ``ends`` says, per env."""
     stamp = 1
@@ -69,11 +78,7 @@ def assert_same_samples(expected_buffer, buffer, n_envs: int) -> None:
 
 
 @settings(max_examples=60, deadline=None)
-@given(
-    n_envs=st.integers(1, 2),
-    capacity=st.integers(2, 9),
-    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
-)
+@given(**EPISODES)
 def test_samples_equal_a_plain_dict_buffers_over_episode_ends_truncations_and_wrap_around(n_envs, capacity, ends):
     plain = DictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
     once = FrameOnceDictReplayBuffer(capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
@@ -85,11 +90,7 @@ def test_samples_equal_a_plain_dict_buffers_over_episode_ends_truncations_and_wr
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    n_envs=st.integers(1, 2),
-    capacity=st.integers(2, 9),
-    ends=st.lists(st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans()), min_size=1, max_size=30),
-)
+@given(**EPISODES)
 def test_the_npz_form_round_trips_the_kept_and_pending_frames(n_envs, capacity, ends):
     import tempfile
 
