@@ -20,7 +20,6 @@ from sb3_silri.common.buffers import Samples
 from sb3_silri.common.interventions import (
     InterventionMixin,
     validate_discount,
-    validate_info_keys,
     validate_max_grad_norm,
 )
 from sb3_silri.common.policies import CnnPolicy, GripperNetwork, InterventionTD3Policy, MlpPolicy, MultiInputPolicy
@@ -211,21 +210,18 @@ class InterventionTD3(InterventionMixin, TD3):
             _init_setup_model=False,
         )
         self.exploration_noise_std = exploration_noise_std
-        self.intervention_buffer_size = intervention_buffer_size
-        self.intervention_batch_size = intervention_batch_size
         self.critic_updates_per_step = critic_updates_per_step
         self.target_update = target_update
-        self.max_grad_norm = max_grad_norm
-        self.demonstrations = demonstrations
-        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
-        self.expect_interventions = expect_interventions
-        self.image_augmentation_pad = image_augmentation_pad
-        self.n_online_interventions = 0
-        self.n_demonstration_transitions = 0
-        if _init_setup_model:
-            self._setup_model()
-            if demonstrations is not None:
-                self.add_minari_dataset(demonstrations)
+        self._set_human_side(
+            intervention_buffer_size,
+            intervention_batch_size,
+            max_grad_norm,
+            demonstrations,
+            intervention_info_keys,
+            expect_interventions,
+            image_augmentation_pad,
+        )
+        self._finish_init(_init_setup_model)
 
     # ------------------------------------------------------------------ setup
 

@@ -146,6 +146,7 @@ class InterventionMixin:
     intervention_buffer: ReplayBuffer
     intervention_buffer_size: int
     intervention_batch_size: int
+    demonstrations: str | None = None
     n_online_interventions: int = 0
     n_demonstration_transitions: int = 0
     #: Global gradient-norm bound applied to every optimizer step (None: no clipping).
@@ -167,6 +168,37 @@ class InterventionMixin:
     _image_keys: list[str] = []  # noqa: RUF012  (replaced at setup)
     #: The means of the last learner step's statistics (losses, λ, slack, ...), as logged under ``train/``.
     last_train_stats: dict[str, float] = {}  # noqa: RUF012  (replaced, never mutated)
+
+    def _set_human_side(
+        self,
+        intervention_buffer_size: int,
+        intervention_batch_size: int,
+        max_grad_norm: float | None,
+        demonstrations: str | None,
+        intervention_info_keys: tuple[str, str] | None,
+        expect_interventions: bool,
+        image_augmentation_pad: int,
+    ) -> None:
+        """
+        Keep the host's human-in-the-loop settings (each algorithm's constructor documents them) and zero the counters;
+        called by every host's ``__init__`` after SB3's and before :meth:`_finish_init`.
+        """
+        self.intervention_buffer_size = intervention_buffer_size
+        self.intervention_batch_size = intervention_batch_size
+        self.max_grad_norm = max_grad_norm
+        self.demonstrations = demonstrations
+        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
+        self.expect_interventions = expect_interventions
+        self.image_augmentation_pad = image_augmentation_pad
+        self.n_online_interventions = 0
+        self.n_demonstration_transitions = 0
+
+    def _finish_init(self, init_setup_model: bool) -> None:
+        """Build the model, as SB3's constructors do, and fill D_I with the demonstrations named at construction."""
+        if init_setup_model:
+            self._setup_model()  # type: ignore[attr-defined]
+            if self.demonstrations is not None:
+                self.add_minari_dataset(self.demonstrations)
 
     def _setup_intervention_buffer(self) -> None:
         assert isinstance(self.action_space, spaces.Box)

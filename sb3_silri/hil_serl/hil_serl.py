@@ -20,7 +20,6 @@ from sb3_silri.common.interventions import (
     InterventionMixin,
     counts_learner_time,
     validate_discount,
-    validate_info_keys,
     validate_max_grad_norm,
 )
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
@@ -225,19 +224,16 @@ class HILSERL(InterventionMixin, SAC):
         )
         self.critic_actor_ratio = critic_actor_ratio
         self.actor_critic_reduction = actor_critic_reduction
-        self.max_grad_norm = max_grad_norm
-        self.intervention_buffer_size = intervention_buffer_size
-        self.intervention_batch_size = intervention_batch_size
-        self.demonstrations = demonstrations
-        self.intervention_info_keys = validate_info_keys(intervention_info_keys)
-        self.expect_interventions = expect_interventions
-        self.image_augmentation_pad = image_augmentation_pad
-        self.n_online_interventions = 0
-        self.n_demonstration_transitions = 0
-        if _init_setup_model:
-            self._setup_model()
-            if demonstrations is not None:
-                self.add_minari_dataset(demonstrations)
+        self._set_human_side(
+            intervention_buffer_size,
+            intervention_batch_size,
+            max_grad_norm,
+            demonstrations,
+            intervention_info_keys,
+            expect_interventions,
+            image_augmentation_pad,
+        )
+        self._finish_init(_init_setup_model)
 
     def _setup_model(self) -> None:
         if self.target_entropy == "auto":

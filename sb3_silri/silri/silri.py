@@ -77,22 +77,29 @@ def constraint_distance(
     raise ValueError(f"constraint distance must be one of {CONSTRAINT_DISTANCES}, got {kind!r}")
 
 
+def chi2_quantiles(dof: th.Tensor, quantile: float, iterations: int = 200) -> th.Tensor:
+    """
+    :param dof: Degrees of freedom, any (also non-integer) positive values, float64
+    :param quantile: q in (0, 1)
+    :param iterations: Bisection steps on [0, 10·dof + 100] (60 already reach float64's resolution there)
+    :return: The q-quantile of the χ² distribution for each entry (bisection on its CDF, the regularised lower
+        incomplete gamma function P(k/2, x/2))
+    """
+    low, high = th.zeros_like(dof), 10.0 * dof + 100.0
+    for _ in range(iterations):
+        middle = (low + high) / 2.0
+        below = th.special.gammainc(dof / 2.0, middle / 2.0) < quantile
+        low, high = th.where(below, middle, low), th.where(below, high, middle)
+    return (low + high) / 2.0
+
+
 def chi2_quantile(dof: int, quantile: float) -> float:
     """
     :param dof: Degrees of freedom k (the continuous action dimensions)
     :param quantile: q in (0, 1)
-    :return: The q-quantile of the χ² distribution with k degrees of freedom (bisection on its CDF, the regularised
-        lower incomplete gamma function P(k/2, x/2); exact to 1e-10)
+    :return: The q-quantile of the χ² distribution with k degrees of freedom (:func:`chi2_quantiles`; exact to 1e-10)
     """
-    low, high = 0.0, max(1.0, 10.0 * dof + 100.0)
-    half = th.tensor(dof / 2.0, dtype=th.float64)
-    for _ in range(200):
-        middle = (low + high) / 2.0
-        if th.special.gammainc(half, th.tensor(middle / 2.0, dtype=th.float64)).item() < quantile:
-            low = middle
-        else:
-            high = middle
-    return (low + high) / 2.0
+    return float(chi2_quantiles(th.tensor(float(dof), dtype=th.float64), quantile))
 
 
 def spread_quantile(behavior_std: th.Tensor, quantile: float) -> th.Tensor:
@@ -123,13 +130,8 @@ def spread_quantile(behavior_std: th.Tensor, quantile: float) -> th.Tensor:
     first = variance.sum(dim=1, keepdim=True)
     second = (variance**2).sum(dim=1, keepdim=True).clamp_min(1e-300)
     dof = first**2 / second
-    # χ²_h(q) for each state's (non-integer) h: bisection on the CDF P(h/2, x/2), all states at once.
-    low, high = th.zeros_like(dof), 10.0 * dof + 100.0
-    for _ in range(60):
-        middle = (low + high) / 2.0
-        below = th.special.gammainc(dof / 2.0, middle / 2.0) < quantile
-        low, high = th.where(below, middle, low), th.where(below, high, middle)
-    return (second / first.clamp_min(1e-300) * (low + high) / 2.0).to(behavior_std.dtype)
+    # χ²_h(q) for each state's (non-integer) h, all states at once; 60 steps: this runs at every learner step.
+    return (second / first.clamp_min(1e-300) * chi2_quantiles(dof, quantile, iterations=60)).to(behavior_std.dtype)
 
 
 def standardized_lagrange_loss(lagrange: th.Tensor, standardized_distance: th.Tensor, bound: th.Tensor | float) -> th.Tensor:
