@@ -196,7 +196,7 @@ def _franka_action(action: object) -> None:
 
 
 def cases(yaml_dir: pathlib.Path) -> list[Case]:
-    from silri_envs.tasks import make_task
+    from silri_envs.fetch_tasks import make_task
 
     entry = "silri/FetchReach-v0:\n  policy: MultiInputPolicy\n  n_timesteps: 10\n"
     bad_yaml = _write(yaml_dir / "bad.yml", entry + "  kappa: lots\n")

@@ -20,7 +20,7 @@ import numpy as np
 
 import silri_envs  # noqa: F401
 from silri_envs.copilots.simulated import PRECISION_PHASES, SimulatedCopilot
-from silri_envs.tasks import TASKS
+from silri_envs.fetch_tasks import TASKS
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt

@@ -17,9 +17,9 @@ import torch as th
 
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
+from silri_envs.episodes import record_episodes
 from silri_envs.evaluation import success_rate
 from silri_envs.experts import FetchReachExpert
-from silri_envs.recording import record_episodes
 from silri_envs.wrappers import SparseRewardWrapper
 
 

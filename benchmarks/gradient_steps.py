@@ -21,8 +21,8 @@ from stable_baselines3.common.logger import configure
 
 import silri_envs  # noqa: F401  (registers the Fetch ids)
 from sb3_silri import SiLRI
+from silri_envs.episodes import record_episodes
 from silri_envs.experts import FetchReachExpert
-from silri_envs.recording import record_episodes
 from silri_envs.wrappers import SparseRewardWrapper
 
 

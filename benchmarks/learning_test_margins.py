@@ -40,9 +40,9 @@ def conrft(seed: int) -> float:
 def hg_dagger(seed: int) -> float:
     from conftest import make_fetch_reach
     from sb3_silri import HGDAgger
+    from silri_envs.episodes import record_episodes
     from silri_envs.evaluation import success_rate
     from silri_envs.experts import FetchReachExpert
-    from silri_envs.recording import record_episodes
 
     model = HGDAgger("MultiInputPolicy", make_fetch_reach(), learning_starts=0, seed=seed)
     model.add_demonstrations(record_episodes(make_fetch_reach(), FetchReachExpert(gain=0.15), 20, seed=seed))
@@ -54,9 +54,9 @@ def silri(seed: int) -> float:
     """The setting of ``tests/sb3-silri/test_learning.py``: the best of the evaluations at 2k, 3k, ..., 6k env steps."""
     from conftest import make_fetch_reach
     from sb3_silri import SiLRI
+    from silri_envs.episodes import record_episodes
     from silri_envs.evaluation import success_rate
     from silri_envs.experts import FetchReachExpert
-    from silri_envs.recording import record_episodes
 
     model = SiLRI("MultiInputPolicy", make_fetch_reach(), learning_starts=0, seed=seed)
     model.add_demonstrations(record_episodes(make_fetch_reach(), FetchReachExpert(gain=0.15), 20, seed=seed))

@@ -3,9 +3,9 @@
 import gymnasium as gym
 import gymnasium_robotics
 
+from silri_envs.fetch_tasks import make_task, register_tasks
 from silri_envs.gym_hil_tasks import register_gym_hil_tasks
-from silri_envs.robots.tasks import register_arm_tasks
-from silri_envs.tasks import make_task, register_tasks
+from silri_envs.robots.arm_tasks import register_arm_tasks
 
 # The Fetch ids (FetchReach-v4, ...) live in gymnasium-robotics; registering them here means importing
 # silri_envs is enough to make them, and ours (silri/FetchPush-v0, ...).

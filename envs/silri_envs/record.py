@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 
 from silri_envs.copilots.base import Copilot
-from silri_envs.recording import record_episodes
+from silri_envs.episodes import record_episodes
 
 
 def _refuse_existing_dataset(dataset_id: str) -> None:

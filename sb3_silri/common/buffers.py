@@ -1,6 +1,5 @@
 """Helpers around SB3 replay buffers for the two-buffer (online D_R + intervention D_I) scheme."""
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -13,7 +12,11 @@ Samples = ReplayBufferSamples | DictReplayBufferSamples
 
 
 def make_intervention_buffer(
-    buffer_size: int, observation_space: spaces.Space, action_space: spaces.Box, device: th.device | str
+    buffer_size: int,
+    observation_space: spaces.Space,
+    action_space: spaces.Box,
+    device: th.device | str,
+    frames_from: ReplayBuffer | None = None,
 ) -> ReplayBuffer:
     """
     Create the intervention buffer D_I. It has one env column whatever the number of training envs, since
@@ -24,8 +27,15 @@ def make_intervention_buffer(
     :param observation_space: Observation space (Box or Dict; images stay uint8)
     :param action_space: Action space
     :param device: Device the sampled tensors go to
-    :return: A ``ReplayBuffer`` or ``DictReplayBuffer``
+    :param frames_from: D_R; when it stores each camera frame once (``FrameOnceDictReplayBuffer``), D_I's takeovers
+        refer to its frames instead of copying them (``FrameSharingInterventionBuffer``)
+    :return: A ``ReplayBuffer``, ``DictReplayBuffer`` or ``FrameSharingInterventionBuffer``
     """
+    from sb3_silri.common.frame_buffer import FrameOnceDictReplayBuffer, FrameSharingInterventionBuffer
+
+    if isinstance(frames_from, FrameOnceDictReplayBuffer):
+        assert isinstance(observation_space, spaces.Dict)
+        return FrameSharingInterventionBuffer(buffer_size, observation_space, action_space, frames_from, device=device)
     buffer_class = DictReplayBuffer if isinstance(observation_space, spaces.Dict) else ReplayBuffer
     return buffer_class(
         buffer_size,
@@ -47,36 +57,6 @@ def select_env_row(obs: np.ndarray | dict[str, np.ndarray], index: int) -> np.nd
     if isinstance(obs, dict):
         return {key: value[index : index + 1] for key, value in obs.items()}
     return obs[index : index + 1]
-
-
-class InterventionSplitter:
-    """
-    Stands in for the online buffer during one ``_store_transition`` call: every transition goes to D_R, and the rows
-    of intervened envs go to the model's one D_I writer as well. It receives exactly what SB3 would store (terminal
-    observations restored, VecNormalize undone), so both buffers see the same transition.
-
-    :param online_buffer: D_R
-    :param store_interventions: The model's writer of online D_I rows
-        (:meth:`sb3_silri.common.interventions.InterventionMixin.store_interventions`)
-    :param intervened: One flag per env: whether the human executed this step's action
-    """
-
-    def __init__(self, online_buffer: Any, store_interventions: Callable[..., None], intervened: np.ndarray):
-        self.online_buffer = online_buffer
-        self.store_interventions = store_interventions
-        self.intervened = intervened
-
-    def add(
-        self,
-        obs: np.ndarray | dict[str, np.ndarray],
-        next_obs: np.ndarray | dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        self.online_buffer.add(obs, next_obs, action, reward, done, infos)
-        self.store_interventions(obs, next_obs, action, reward, done, infos, self.intervened)
 
 
 def _cat(first: th.Tensor | dict[str, th.Tensor], second: th.Tensor | dict[str, th.Tensor]):
@@ -101,14 +81,16 @@ def concatenate_samples(first: Samples, second: Samples, gamma: float) -> Sample
         discounts = th.cat(
             [part.discounts if part.discounts is not None else th.full_like(part.rewards, gamma) for part in (first, second)]
         )
-    return type(first)(
-        observations=_cat(first.observations, second.observations),  # type: ignore[arg-type]
-        actions=th.cat([first.actions, second.actions]),
-        next_observations=_cat(first.next_observations, second.next_observations),  # type: ignore[arg-type]
-        dones=th.cat([first.dones, second.dones]),
-        rewards=th.cat([first.rewards, second.rewards]),
-        discounts=discounts,
-    )
+    # The fields of SB3's plain or dict samples, whichever type the two sides are.
+    fields: dict[str, Any] = {
+        "observations": _cat(first.observations, second.observations),
+        "actions": th.cat([first.actions, second.actions]),
+        "next_observations": _cat(first.next_observations, second.next_observations),
+        "dones": th.cat([first.dones, second.dones]),
+        "rewards": th.cat([first.rewards, second.rewards]),
+        "discounts": discounts,
+    }
+    return type(first)(**fields)
 
 
 #: Names the format of a saved intervention buffer (numpy arrays and JSON, no pickle).
@@ -138,11 +120,12 @@ def writes_as_npz(buffer: ReplayBuffer) -> bool:
         stored, or a buffer that writes what else it holds (``npz_extras``, as the frame-once buffer does); a HER
         buffer keeps episode bookkeeping these arrays do not hold
     """
-    known = type(buffer) in (ReplayBuffer, DictReplayBuffer) or callable(getattr(buffer, "npz_extras", None))
+    writes_itself = callable(getattr(buffer, "npz_extras", None)) or callable(getattr(buffer, "frames_in_order", None))
+    known = type(buffer) in (ReplayBuffer, DictReplayBuffer) or writes_itself
     return known and not buffer.optimize_memory_usage
 
 
-def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
+def save_buffer_npz(buffer: ReplayBuffer, path: str, row_columns: dict[str, np.ndarray] | None = None) -> None:
     """
     Write a replay buffer (D_I, or D_R in a checkpoint) as numpy arrays and a JSON header, without pickle: reading it
     back cannot run code. Only the filled rows are written, oldest first, so the file grows with the data, not with
@@ -151,6 +134,8 @@ def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
     :param buffer: A ``ReplayBuffer`` or ``DictReplayBuffer`` that stores next observations
         (``optimize_memory_usage=False``; see :func:`writes_as_npz`)
     :param path: The ``.npz`` file
+    :param row_columns: Per-row columns kept beside the buffer (ConRFT's Monte-Carlo returns of D_I), filled rows
+        oldest first; :func:`read_row_columns` reads them back
     """
     if not writes_as_npz(buffer):
         raise TypeError(
@@ -170,6 +155,14 @@ def save_buffer_npz(buffer: ReplayBuffer, path: str) -> None:
     extras = getattr(buffer, "npz_extras", None)
     if extras is not None:
         arrays.update({f"extra/{name}": array for name, array in extras().items()})
+    frames_in_order = getattr(buffer, "frames_in_order", None)
+    if frames_in_order is not None:
+        # Frames this buffer shares or refers to, written out in the plain buffer's layout.
+        arrays.update(frames_in_order())
+    for name, column in (row_columns or {}).items():
+        if len(column) != buffer.size():
+            raise ValueError(f"the per-row column {name!r} has {len(column)} rows, the buffer {buffer.size()}")
+        arrays[f"row/{name}"] = column
     header = {
         "format": BUFFER_FORMAT,
         "size": buffer.size(),
@@ -241,14 +234,30 @@ def read_buffer_npz(
                 target[:size] = data[f"{prefix}/"]
         for field in ("actions", "rewards", "dones", "timeouts"):
             getattr(buffer, field)[:size] = data[field]
+        if hasattr(buffer, "restore_frames"):
+            buffer.restore_frames(data, size)
         if hasattr(buffer, "restore_npz_extras"):
             buffer.restore_npz_extras({name[len("extra/") :]: data[name] for name in data.files if name.startswith("extra/")})
     buffer.pos = size % buffer.buffer_size
     buffer.full = size == buffer.buffer_size
 
 
+def read_row_columns(path: str) -> dict[str, np.ndarray]:
+    """
+    :param path: A ``.npz`` file written by :func:`save_buffer_npz`
+    :return: The per-row columns it holds beside the buffer's rows (none for files written without them)
+    """
+    with np.load(path, allow_pickle=False) as data:
+        return {name[len("row/") :]: data[name] for name in data.files if name.startswith("row/")}
+
+
 def load_buffer_npz(
-    path: str, observation_space: spaces.Space, action_space: spaces.Box, capacity: int, device: th.device | str
+    path: str,
+    observation_space: spaces.Space,
+    action_space: spaces.Box,
+    capacity: int,
+    device: th.device | str,
+    frames_from: ReplayBuffer | None = None,
 ) -> ReplayBuffer:
     """
     Read an intervention buffer written by :func:`save_buffer_npz` into a new buffer of ``capacity`` rows.
@@ -258,9 +267,10 @@ def load_buffer_npz(
     :param action_space: The model's action space
     :param capacity: The new buffer's capacity
     :param device: Device of the sampled tensors
+    :param frames_from: D_R, as for :func:`make_intervention_buffer`
     :return: The buffer
     :raises ValueError: As :func:`read_buffer_npz`
     """
-    buffer = make_intervention_buffer(capacity, observation_space, action_space, device)
+    buffer = make_intervention_buffer(capacity, observation_space, action_space, device, frames_from)
     read_buffer_npz(path, buffer)
     return buffer

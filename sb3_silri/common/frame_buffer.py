@@ -27,6 +27,41 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_silri.common.vision import image_keys
 
 
+def samples_with_frames(
+    buffer: DictReplayBuffer,
+    batch_inds: np.ndarray,
+    env_indices: np.ndarray,
+    frames: dict[str, np.ndarray],
+    next_frames: dict[str, np.ndarray],
+    env: VecNormalize | None,
+) -> DictReplayBufferSamples:
+    """
+    SB3's ``DictReplayBuffer._get_samples`` for a buffer that holds some frames outside its arrays.
+
+    :param buffer: The buffer
+    :param batch_inds: The rows drawn
+    :param env_indices: The env column of each
+    :param frames: The image keys of the observations that the buffer's arrays lack, one per row drawn
+    :param next_frames: The same for the next observations
+    :param env: The VecNormalize whose statistics normalise the observations, if any
+    :return: The samples, as SB3's buffer would return them
+    """
+    keys = list(buffer.obs_shape)
+    raw = {key: value[batch_inds, env_indices] for key, value in buffer.observations.items()} | frames
+    next_raw = {key: value[batch_inds, env_indices] for key, value in buffer.next_observations.items()} | next_frames
+    obs_ = buffer._normalize_obs({key: raw[key] for key in keys}, env)
+    next_obs_ = buffer._normalize_obs({key: next_raw[key] for key in keys}, env)
+    assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
+    dones = buffer.dones[batch_inds, env_indices] * (1 - buffer.timeouts[batch_inds, env_indices])
+    return DictReplayBufferSamples(
+        observations={key: buffer.to_torch(obs) for key, obs in obs_.items()},
+        actions=buffer.to_torch(buffer.actions[batch_inds, env_indices]),
+        next_observations={key: buffer.to_torch(obs) for key, obs in next_obs_.items()},
+        dones=buffer.to_torch(dones).reshape(-1, 1),
+        rewards=buffer.to_torch(buffer._normalize_reward(buffer.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
+    )
+
+
 class FrameOnceDictReplayBuffer(DictReplayBuffer):
     """
     ``DictReplayBuffer`` with each image key's frames stored once (see the module docstring). For
@@ -112,20 +147,7 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         self, batch_inds: np.ndarray, env: VecNormalize | None = None
     ) -> DictReplayBufferSamples:
         env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        obs_ = self._normalize_obs({key: obs[batch_inds, env_indices, :] for key, obs in self.observations.items()}, env)
-        next_raw = {key: obs[batch_inds, env_indices, :] for key, obs in self.next_observations.items()}
-        next_raw.update(self._next_frames(batch_inds, env_indices))
-        next_obs_ = self._normalize_obs({key: next_raw[key] for key in self.observations}, env)
-        assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
-        return DictReplayBufferSamples(
-            observations={key: self.to_torch(obs) for key, obs in obs_.items()},
-            actions=self.to_torch(self.actions[batch_inds, env_indices]),
-            next_observations={key: self.to_torch(obs) for key, obs in next_obs_.items()},
-            dones=self.to_torch(self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])).reshape(
-                -1, 1
-            ),
-            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
-        )
+        return samples_with_frames(self, batch_inds, env_indices, {}, self._next_frames(batch_inds, env_indices), env)
 
     def npz_extras(self) -> dict[str, np.ndarray]:
         """
@@ -157,3 +179,213 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         """:return: The bytes this buffer's arrays hold at capacity (frames kept aside not counted: one per episode)"""
         arrays = [*self.observations.values(), *self.next_observations.values(), self.actions, self.rewards, self.dones]
         return int(sum(array.nbytes for array in arrays) + self.timeouts.nbytes)
+
+
+class FrameSharingInterventionBuffer(DictReplayBuffer):
+    """
+    D_I for camera observations beside a :class:`FrameOnceDictReplayBuffer` D_R: an online takeover's row refers to
+    its D_R row for the frames instead of copying them, and a demonstration's frames are stored once (a step's next
+    frame is the following row's frame whenever the two are equal, as within an episode). Non-image keys, actions,
+    rewards and flags are stored as SB3's ``DictReplayBuffer`` stores them, and sampling returns exactly what that
+    buffer returns for the same rows (tested).
+
+    A reference lasts as long as its D_R row: before D_R overwrites a row (ring buffer, or a loaded D_R), the frames of
+    the D_I rows that refer to it are copied into D_I (:meth:`release_online_row`). Saved files hold every row's frames,
+    in the plain buffer's format, so a plain D_I loads them and this one loads a plain D_I's.
+
+    :param buffer_size: Capacity (transitions)
+    :param observation_space: The Dict space, with the image keys of ``online``
+    :param action_space: The action space
+    :param online: D_R, whose frames the takeovers' rows refer to
+    :param device: Device of the sampled tensors
+    """
+
+    def __init__(
+        self,
+        buffer_size: int,
+        observation_space: spaces.Dict,
+        action_space: spaces.Space,
+        online: FrameOnceDictReplayBuffer,
+        device: th.device | str = "auto",
+    ):
+        super().__init__(buffer_size, observation_space, action_space, device, n_envs=1, handle_timeout_termination=True)
+        self.online = online
+        self.frame_keys = online.frame_keys
+        for key in self.frame_keys:
+            # Allocated by SB3 (lazily: the pages were never touched), never used here.
+            del self.observations[key], self.next_observations[key]
+        self._clear_frames()
+
+    def _clear_frames(self) -> None:
+        #: D_I row → the (D_R row, env) whose frames it shows.
+        self.references: dict[int, tuple[int, int]] = {}
+        #: (D_R row, env) → the D_I rows that refer to it.
+        self.referrers: dict[tuple[int, int], set[int]] = {}
+        #: D_I row → its own frames; and its own next frames, unless they are the following row's frames.
+        self.own_frames: dict[int, dict[str, np.ndarray]] = {}
+        self.own_next_frames: dict[int, dict[str, np.ndarray]] = {}
+
+    def reset(self) -> None:
+        super().reset()
+        self._clear_frames()
+
+    def _forget_row(self, row: int) -> None:
+        """Row ``row`` is about to be overwritten: whatever it held or referred to goes."""
+        source = self.references.pop(row, None)
+        if source is not None:
+            self.referrers[source].discard(row)
+            if not self.referrers[source]:
+                del self.referrers[source]
+        self.own_frames.pop(row, None)
+        self.own_next_frames.pop(row, None)
+
+    def _write_state(
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> int:
+        """SB3's ``add`` for everything but the frames (it stores only the keys it holds arrays for). :return: the row"""
+        row = self.pos
+        self._forget_row(row)
+        super().add(obs, next_obs, action, reward, done, infos)
+        return row
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """A row with its own frames (a demonstration step); every argument as SB3's, one env."""
+        previous = (self.pos - 1) % self.buffer_size
+        row = self._write_state(obs, next_obs, action, reward, done, infos)
+        frames = {key: np.array(obs[key][0]) for key in self.frame_keys}
+        self.own_frames[row] = frames
+        self.own_next_frames[row] = {key: np.array(next_obs[key][0]) for key in self.frame_keys}
+        kept = self.own_next_frames.get(previous, {}) if previous != row and previous in self.own_frames else {}
+        if kept and all(np.array_equal(kept[key], frames[key]) for key in self.frame_keys):
+            # The previous step's next frame is this step's frame (one episode): stored once, here.
+            del self.own_next_frames[previous]
+
+    def add_reference(
+        self,
+        online_row: int,
+        online_env: int,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        """
+        A takeover's row, whose frames are those of D_R's row ``online_row``, env ``online_env`` (written already).
+
+        :param online_row: The D_R row
+        :param online_env: The D_R env column
+        :param obs: The step's observation, one env (its frames are not read)
+        :param next_obs: Its next observation
+        :param action: The executed action, policy units
+        :param reward: The reward
+        :param done: The done flag
+        :param infos: The step's info
+        """
+        row = self._write_state(obs, next_obs, action, reward, done, infos)
+        self.references[row] = (online_row, online_env)
+        self.referrers.setdefault((online_row, online_env), set()).add(row)
+
+    def release_online_row(self, online_row: int) -> None:
+        """
+        D_R is about to overwrite ``online_row``: the rows that refer to it take a copy of their frames.
+
+        :param online_row: The D_R row
+        """
+        for env in range(self.online.n_envs):
+            rows = self.referrers.pop((online_row, env), set())
+            if not rows:
+                continue
+            frames, next_frames = self._online_frames(online_row, env)
+            for row in rows:
+                del self.references[row]
+                self.own_frames[row] = {key: frames[key].copy() for key in self.frame_keys}
+                self.own_next_frames[row] = {key: next_frames[key].copy() for key in self.frame_keys}
+
+    def release_all(self) -> None:
+        """Copy every referred frame into D_I (before D_R is replaced)."""
+        for online_row in sorted({row for row, _ in self.referrers}):
+            self.release_online_row(online_row)
+
+    def _online_frames(self, online_row: int, env: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        rows, envs = np.array([online_row]), np.array([env])
+        frames = {key: self.online.observations[key][online_row, env] for key in self.frame_keys}
+        return frames, {key: value[0] for key, value in self.online._next_frames(rows, envs).items()}
+
+    def _frames_of(self, row: int) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """:return: Row ``row``'s frames and next frames"""
+        source = self.references.get(row)
+        if source is not None:
+            return self._online_frames(*source)
+        next_frames = self.own_next_frames.get(row)
+        if next_frames is None:
+            next_frames = self.own_frames[(row + 1) % self.buffer_size]
+        return self.own_frames[row], next_frames
+
+    def _stacked_frames(self, rows: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        pairs = [self._frames_of(int(row)) for row in rows]
+        return (
+            {key: np.stack([frames[key] for frames, _ in pairs]) for key in self.frame_keys},
+            {key: np.stack([next_frames[key] for _, next_frames in pairs]) for key in self.frame_keys},
+        )
+
+    def _get_samples(  # type: ignore[override]
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None
+    ) -> DictReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # one env; drawn as SB3 does
+        frames, next_frames = self._stacked_frames(batch_inds)
+        return samples_with_frames(self, batch_inds, env_indices, frames, next_frames, env)
+
+    def frames_in_order(self) -> dict[str, np.ndarray]:
+        """
+        :return: Every filled row's frames and next frames, oldest first, under the names a plain dict buffer's file
+            uses (``obs/<key>``, ``next_obs/<key>``): what :func:`sb3_silri.common.buffers.save_buffer_npz` writes
+        """
+        rows = np.roll(np.arange(self.buffer_size), -self.pos) if self.full else np.arange(self.pos)
+        frames, next_frames = self._stacked_frames(rows) if len(rows) else self._no_frames()
+        # (rows, env column, ...) as SB3's arrays, with the one env column D_I has.
+        return {f"obs/{key}": frames[key][:, None] for key in self.frame_keys} | {
+            f"next_obs/{key}": next_frames[key][:, None] for key in self.frame_keys
+        }
+
+    def _no_frames(self) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        dtypes = {key: self.online.observations[key].dtype for key in self.frame_keys}
+        empty = {key: np.zeros((0, *self.obs_shape[key]), dtype=dtypes[key]) for key in self.frame_keys}
+        return empty, dict(empty)
+
+    def restore_frames(self, data: Any, size: int) -> None:
+        """
+        :param data: An open ``.npz`` of a dict buffer's rows, oldest first (this class's or a plain one's)
+        :param size: Its filled rows, written here from row 0
+        """
+        self._clear_frames()
+        # An npz reads an array from the file at each lookup: once per key.
+        frames = {key: data[f"obs/{key}"][:, 0] for key in self.frame_keys}
+        next_frames = {key: data[f"next_obs/{key}"][:, 0] for key in self.frame_keys}
+        for row in range(size):
+            self.own_frames[row] = {key: frames[key][row].copy() for key in self.frame_keys}
+            shared = row + 1 < size and all(
+                np.array_equal(next_frames[key][row], frames[key][row + 1]) for key in self.frame_keys
+            )
+            if not shared:
+                self.own_next_frames[row] = {key: next_frames[key][row].copy() for key in self.frame_keys}
+
+    def frame_bytes(self) -> int:
+        """:return: The bytes of the frames this buffer holds itself (referred frames are D_R's)"""
+        held = [*self.own_frames.values(), *self.own_next_frames.values()]
+        return int(sum(frame.nbytes for frames in held for frame in frames.values()))

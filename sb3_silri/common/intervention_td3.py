@@ -133,7 +133,6 @@ class InterventionTD3(InterventionMixin, TD3):
     RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = ()
     policy: InterventionTD3Policy
     gripper: GripperNetwork | None
-    intervention_buffer: ReplayBuffer
 
     def __init__(
         self,
@@ -327,7 +326,7 @@ class InterventionTD3(InterventionMixin, TD3):
     # ------------------------------------------------------------------ saving
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "gripper", "intervention_buffer"]
+        return [*super()._excluded_save_params(), "gripper", "intervention_replay"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

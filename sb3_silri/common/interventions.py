@@ -8,36 +8,36 @@ D_I with demonstrations, and draws the symmetric D_R + D_I learner batch.
 import functools
 import pathlib
 import time
-import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from typing import Any, ClassVar, TypeVar
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, ClassVar, TypeVar, cast
 
 import numpy as np
 import torch as th
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
+from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.save_util import load_from_pkl
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from sb3_silri.common.buffers import (
-    InterventionSplitter,
     Samples,
-    concatenate_samples,
     load_buffer_npz,
     make_intervention_buffer,
+    read_row_columns,
     save_buffer_npz,
-    select_env_row,
 )
 from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
 from sb3_silri.common.datasets import minari_episodes
 from sb3_silri.common.demonstrations import Episode, ObservationArray, validate_episode
+from sb3_silri.common.intervention_replay import (  # noqa: F401  (re-exported: their home before the buffer had them)
+    EXPECTED_TAKEOVER_WITHIN,
+    InterventionReplayBuffer,
+    takeover_action,
+    unknown_takeover_keys,
+    validate_info_keys,
+)
 from sb3_silri.common.vision import augment_observations, image_keys
 from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
-
-#: Parts of an info key that suggest a takeover reported under a convention we do not read.
-_TAKEOVER_HINTS = ("interven", "teleop", "takeover", "override", "human")
-#: Env steps without any takeover after which a model that expects interventions says so.
-EXPECTED_TAKEOVER_WITHIN = 1_000
 
 TrainMethod = TypeVar("TrainMethod", bound=Callable[..., None])
 SelfInterventionMixin = TypeVar("SelfInterventionMixin", bound="InterventionMixin")
@@ -58,50 +58,6 @@ def validate_discount(gamma: float) -> None:
     """:raises ValueError: Unless 0 <= γ <= 1 (a larger γ makes every return diverge)"""
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be a discount factor in [0, 1], got {gamma}")
-
-
-def validate_info_keys(keys: Sequence[str] | None) -> tuple[str, str] | None:
-    """
-    :param keys: A user-named (flag, executed action) pair of info keys, or None for the known conventions
-    :return: The pair as a tuple
-    """
-    if keys is None:
-        return None
-    if isinstance(keys, str) or len(keys) != 2 or not all(isinstance(key, str) and key for key in keys):
-        raise ValueError(
-            f"intervention_info_keys must be a (flag key, executed-action key) pair such as "
-            f"('is_intervention', 'teleop_action'), got {keys!r}"
-        )
-    return (keys[0], keys[1])
-
-
-def takeover_action(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> Any | None:
-    """
-    The action a person executed in this step, if ``info`` reports a takeover.
-
-    :param info: One env step's info
-    :param keys: The (flag, action) pair to read; None reads every convention of :data:`INTERVENTION_INFO_KEYS`
-    :return: The executed action as the env reported it (env units), or None when nobody took over
-    """
-    for flag, action_key in [keys] if keys is not None else INTERVENTION_INFO_KEYS.values():
-        if bool(info.get(flag, False)):
-            if action_key not in info:
-                raise KeyError(
-                    f"info[{flag!r}] is True but info[{action_key!r}] is missing: the intervention wrapper must put "
-                    f"the action it executed (env units) under {action_key!r}"
-                )
-            return info[action_key]
-    return None
-
-
-def unknown_takeover_keys(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> list[str]:
-    """:return: Info keys that look like a takeover report but are none of the keys read (``keys`` or the known ones)"""
-    read = set(keys) if keys is not None else {key for pair in INTERVENTION_INFO_KEYS.values() for key in pair}
-    return sorted(
-        key
-        for key in info
-        if isinstance(key, str) and key not in read and any(hint in key.lower() for hint in _TAKEOVER_HINTS)
-    )
 
 
 def counts_learner_time(train: TrainMethod) -> TrainMethod:
@@ -143,11 +99,11 @@ class InterventionMixin:
     gamma: float
     verbose: int
 
-    intervention_buffer: ReplayBuffer
+    #: D_R and D_I behind their one writer (built at setup, kept out of the zip).
+    intervention_replay: InterventionReplayBuffer
     intervention_buffer_size: int
     intervention_batch_size: int
     demonstrations: str | None = None
-    n_online_interventions: int = 0
     n_demonstration_transitions: int = 0
     #: Global gradient-norm bound applied to every optimizer step (None: no clipping).
     max_grad_norm: float | None = None
@@ -155,8 +111,6 @@ class InterventionMixin:
     intervention_info_keys: tuple[str, str] | None = None
     #: Whether the env is expected to report takeovers (a copilot is attached): silence is then said once.
     expect_interventions: bool = False
-    _warned_unknown_keys: bool = False
-    _warned_no_takeover: bool = False
     # The compute a run received, saved with the model (class defaults keep older saved models loadable):
     # critic and actor gradient steps during online learning, steps of any pre-training stage, learner seconds.
     n_critic_updates: int = 0
@@ -190,7 +144,7 @@ class InterventionMixin:
         self.intervention_info_keys = validate_info_keys(intervention_info_keys)
         self.expect_interventions = expect_interventions
         self.image_augmentation_pad = image_augmentation_pad
-        self.n_online_interventions = 0
+        self.n_intervened_transitions = 0
         self.n_demonstration_transitions = 0
 
     def _finish_init(self, init_setup_model: bool) -> None:
@@ -208,12 +162,83 @@ class InterventionMixin:
             raise ValueError(f"image_augmentation_pad must be >= 0 pixels (0 switches it off), got {pad}")
         if self.image_augmentation_pad > 0 and not self._image_keys:
             raise ValueError("image_augmentation_pad shifts camera images, and these observations have none: leave it at 0")
-        self.intervention_buffer = make_intervention_buffer(
-            self.intervention_buffer_size,
-            self.observation_space,
-            self.action_space,
-            self.device,
+        assert self.replay_buffer is not None
+        intervened_so_far = self._pending_intervened_transitions()
+        self.intervention_replay = InterventionReplayBuffer(
+            self.replay_buffer,
+            make_intervention_buffer(
+                self.intervention_buffer_size, self.observation_space, self.action_space, self.device, self.replay_buffer
+            ),
+            self.intervention_batch_size,
+            self.gamma,
+            info_keys=self.intervention_info_keys,
+            expect_interventions=self.expect_interventions,
+            row_extras=self._intervention_row_extras(),
         )
+        self.intervention_replay.n_intervened_transitions = intervened_so_far
+
+    def _intervention_row_extras(self) -> dict[str, float]:
+        """:return: The per-row columns of D_I this algorithm keeps, name → the value of an online takeover's row"""
+        return {}
+
+    def _pending_intervened_transitions(self) -> int:
+        """The count set before D_I's writer existed: by ``__init__``, or read from a zip by SB3's ``load``."""
+        # SB3's load writes the zip's values into __dict__, under this name or (zips before the buffer kept it) the old one.
+        pending = [self.__dict__.pop(name, None) for name in ("n_intervened_transitions", "n_online_interventions")]
+        return int(next((value for value in pending if value is not None), 0))
+
+    @property
+    def intervention_buffer(self) -> ReplayBuffer:
+        """D_I, the intervention buffer: demonstrations and online takeovers."""
+        return self.intervention_replay.interventions
+
+    @property
+    def n_intervened_transitions(self) -> int:
+        """Online transitions a person executed, over the model's life (each is a row written to D_I)."""
+        if "intervention_replay" not in self.__dict__:
+            return int(self.__dict__.get("n_intervened_transitions", 0))
+        return self.intervention_replay.n_intervened_transitions
+
+    @n_intervened_transitions.setter
+    def n_intervened_transitions(self, value: int) -> None:
+        if "intervention_replay" not in self.__dict__:
+            self.__dict__["n_intervened_transitions"] = int(value)
+        else:
+            self.intervention_replay.n_intervened_transitions = int(value)
+
+    @property
+    def n_online_interventions(self) -> int:
+        """The earlier name of :attr:`n_intervened_transitions` (it counts transitions, not takeovers)."""
+        return self.n_intervened_transitions
+
+    @n_online_interventions.setter
+    def n_online_interventions(self, value: int) -> None:
+        self.n_intervened_transitions = value
+
+    def save(self, path: Any, exclude: Iterable[str] | None = None, include: Iterable[str] | None = None) -> None:
+        """
+        SB3's ``save``, with the count of intervened transitions (kept by D_I's writer, which stays out of the zip).
+
+        :param path: Where to write the zip
+        :param exclude: Parameters not to save, besides the defaults
+        :param include: Parameters to save that are excluded by default
+        """
+        self.__dict__["n_intervened_transitions"] = self.n_intervened_transitions
+        try:
+            super().save(path, exclude=exclude, include=include)  # type: ignore[misc]
+        finally:
+            del self.__dict__["n_intervened_transitions"]
+
+    def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
+        """
+        SB3's ``load_replay_buffer`` (D_R); D_I's writer then stores into the loaded buffer.
+
+        :param path: The pickled D_R
+        :param truncate_last_traj: As SB3's (only for ``optimize_memory_usage``)
+        """
+        super().load_replay_buffer(path, truncate_last_traj)  # type: ignore[misc]
+        assert self.replay_buffer is not None
+        self.intervention_replay.replace_online(self.replay_buffer)
 
     def _optimize(self, loss: th.Tensor, optimizer: th.optim.Optimizer) -> None:
         """
@@ -237,7 +262,7 @@ class InterventionMixin:
     RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (
         "_episode_num",
         "_n_updates",
-        "n_online_interventions",
+        "n_intervened_transitions",
         "n_demonstration_transitions",
         "n_critic_updates",
         "n_actor_updates",
@@ -257,13 +282,13 @@ class InterventionMixin:
 
         :param folder: An existing, empty folder
         """
-        save_model_checkpoint(self, folder)  # type: ignore[arg-type]
+        save_model_checkpoint(cast(OffPolicyAlgorithm, self), folder)
 
     def load_checkpoint(self, folder: str) -> None:
         """
         :param folder: A folder written by :meth:`save_checkpoint` of a model built the same way
         """
-        load_model_checkpoint(self, folder)  # type: ignore[arg-type]
+        load_model_checkpoint(cast(OffPolicyAlgorithm, self), folder)
 
     @property
     def update_counts(self) -> dict[str, float]:
@@ -319,55 +344,9 @@ class InterventionMixin:
         infos: list[dict[str, Any]],
     ) -> None:
         self._check_finite(new_obs, reward)
-        human_actions = [takeover_action(info, self.intervention_info_keys) for info in infos]
-        intervened = np.array([action is not None for action in human_actions])
-        if not intervened.all():
-            self._check_takeover_reports(infos)
-        if intervened.any():
-            buffer_action = buffer_action.copy()
-            for env_index in np.flatnonzero(intervened):
-                human_action = self._executed_human_action(human_actions[env_index])
-                buffer_action[env_index] = self.policy.scale_action(human_action)
-            replay_buffer = InterventionSplitter(replay_buffer, self.store_interventions, intervened)  # type: ignore[assignment]
-        super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
-
-    def store_interventions(
-        self,
-        obs: np.ndarray | dict[str, np.ndarray],
-        next_obs: np.ndarray | dict[str, np.ndarray],
-        actions: np.ndarray,
-        rewards: np.ndarray,
-        dones: np.ndarray,
-        infos: list[dict[str, Any]],
-        intervened: np.ndarray,
-    ) -> None:
-        """
-        The one writer of online rows into D_I, for the synchronous loop (through :class:`InterventionSplitter`) and the
-        distributed learner alike: the rows of the intervened envs, each with the human's executed action.
-
-        :param obs: Observations, env index first (array or dict of arrays), as D_R stores them
-        :param next_obs: Next observations (terminal observations restored)
-        :param actions: Actions in the policy's [-1, 1] units, the human's where intervened
-        :param rewards: Rewards, one per env
-        :param dones: Done flags, one per env
-        :param infos: Infos, one per env
-        :param intervened: One flag per env
-        """
-        for env_index in np.flatnonzero(intervened):
-            row = self.intervention_buffer.pos
-            self.intervention_buffer.add(
-                select_env_row(obs, env_index),  # type: ignore[arg-type]
-                select_env_row(next_obs, env_index),  # type: ignore[arg-type]
-                actions[env_index : env_index + 1],
-                rewards[env_index : env_index + 1],
-                dones[env_index : env_index + 1],
-                [infos[env_index]],
-            )
-            self.n_online_interventions += 1
-            self._on_online_intervention_row(row)
-
-    def _on_online_intervention_row(self, row: int) -> None:
-        """Called for each online row written into D_I; an algorithm with per-row data of its own updates it here."""
+        # SB3 restores terminal observations and undoes VecNormalize, then hands the step to D_I's writer, which
+        # stores it in D_R (the human's action where he took over) and the takeovers in D_I.
+        super()._store_transition(self.intervention_replay, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
 
     def _check_finite(self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray) -> None:
         """
@@ -388,50 +367,6 @@ class InterventionMixin:
                     f"the env returned a non-finite {key!r} at env step {num_timesteps}: nothing was stored; "
                     f"fix the sensor or env that produced it"
                 )
-
-    def _check_takeover_reports(self, infos: list[dict[str, Any]]) -> None:
-        """Say once, loudly, when takeovers seem to be reported under unknown keys, or expected and never reported."""
-        if not self._warned_unknown_keys:
-            unknown = sorted({key for info in infos for key in unknown_takeover_keys(info, self.intervention_info_keys)})
-            if unknown:
-                self._warned_unknown_keys = True
-                warnings.warn(
-                    f"the env's info has {unknown} but none of the takeover keys this model reads "
-                    f"({self._read_keys_text()}): takeovers reported there never reach D_I. Name them with "
-                    f"intervention_info_keys=(flag key, executed-action key)",
-                    UserWarning,
-                    stacklevel=2,
-                )
-        num_timesteps = self.num_timesteps
-        if (
-            self.expect_interventions
-            and not self._warned_no_takeover
-            and self.n_online_interventions == 0
-            and num_timesteps >= EXPECTED_TAKEOVER_WITHIN
-        ):
-            self._warned_no_takeover = True
-            warnings.warn(
-                f"no takeover in {num_timesteps} env steps although expect_interventions=True: the env reports none "
-                f"under {self._read_keys_text()}; D_I holds only the demonstrations. Check the copilot, or name the "
-                f"env's keys with intervention_info_keys=(flag key, executed-action key)",
-                UserWarning,
-                stacklevel=2,
-            )
-
-    def _read_keys_text(self) -> str:
-        pairs = [self.intervention_info_keys] if self.intervention_info_keys else list(INTERVENTION_INFO_KEYS.values())
-        return " or ".join(f"{flag!r} + {action!r}" for flag, action in pairs)
-
-    def _executed_human_action(self, reported: Any) -> np.ndarray:
-        """
-        :param reported: The executed action as the env reported it (a sequence, array or CPU tensor, env units)
-        :return: It as a float32 array inside the action space
-        """
-        action_space = self.action_space
-        action = np.asarray(reported, dtype=np.float32).reshape(-1)
-        if action.shape != action_space.shape or not np.all(np.isfinite(action)):
-            raise ValueError(f"the takeover's executed action must be finite and of shape {action_space.shape}, got {action}")
-        return np.clip(action, action_space.low, action_space.high)
 
     # ------------------------------------------------------------------ demonstrations
 
@@ -489,17 +424,19 @@ class InterventionMixin:
         :param episode: A validated episode
         :return: The number of transitions written to D_I
         """
-        scaled_actions = self.policy.scale_action(episode.actions)
-        for step in range(len(episode.actions)):
-            self.intervention_buffer.add(
-                select_env_row(episode.observations, step),  # type: ignore[arg-type]
-                select_env_row(episode.observations, step + 1),  # type: ignore[arg-type]
-                scaled_actions[step : step + 1],
-                episode.rewards[step : step + 1],
-                episode.terminations[step : step + 1],
-                [{"TimeLimit.truncated": bool(episode.truncations[step])}],
-            )
+        self.intervention_replay.add_episode(
+            episode.observations,
+            self.policy.scale_action(episode.actions),
+            episode.rewards,
+            episode.terminations,
+            episode.truncations,
+            extras=self._episode_row_extras(episode),
+        )
         return len(episode.actions)
+
+    def _episode_row_extras(self, episode: Episode) -> dict[str, np.ndarray]:
+        """:return: A demonstration's values of the per-row columns of :meth:`_intervention_row_extras`"""
+        return {}
 
     def add_minari_dataset(self, dataset: Any) -> int:
         """
@@ -517,7 +454,7 @@ class InterventionMixin:
 
         :param path: Path of the file (a ``.npz`` suffix is added when missing)
         """
-        save_buffer_npz(self.intervention_buffer, _npz_path(path))
+        save_buffer_npz(self.intervention_buffer, _npz_path(path), row_columns=self.intervention_replay.extras_in_order())
 
     def load_intervention_buffer(self, path: str | pathlib.Path, allow_pickle: bool = False) -> None:
         """
@@ -544,6 +481,7 @@ class InterventionMixin:
                     f"{action_space}: load it into a model built for the same env"
                 )
             buffer.device = self.device
+            row_columns = {}
         else:
             buffer = load_buffer_npz(
                 _npz_path(path),
@@ -551,8 +489,10 @@ class InterventionMixin:
                 action_space,
                 self.intervention_buffer_size,
                 self.device,
+                frames_from=self.replay_buffer,
             )
-        self.intervention_buffer = buffer
+            row_columns = read_row_columns(_npz_path(path))
+        self.intervention_replay.replace_interventions(buffer, row_columns)
         self._on_intervention_buffer_loaded()
 
     def _on_intervention_buffer_loaded(self) -> None:
@@ -562,21 +502,12 @@ class InterventionMixin:
 
     def _sample_learner_batch(self, batch_size: int) -> Samples:
         """
-        The symmetric batch: ``batch_size`` transitions of D_R followed by ``intervention_batch_size`` of D_I
-        (either side alone while the other is empty).
+        The symmetric batch of :meth:`InterventionReplayBuffer.sample`, its camera images shifted when asked.
 
         :param batch_size: How many transitions to draw from D_R
         :return: The concatenated samples
         """
-        vec_normalize_env = self._vec_normalize_env
-        replay_buffer = self.replay_buffer
-        parts = [
-            buffer.sample(size, env=vec_normalize_env)
-            for buffer, size in ((replay_buffer, batch_size), (self.intervention_buffer, self.intervention_batch_size))
-            if buffer is not None and buffer.size() > 0
-        ]
-        batch = parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)
-        return self._augmented(batch)
+        return self._augmented(self.intervention_replay.sample(batch_size, env=self._vec_normalize_env))
 
     def _augmented(self, batch: Any) -> Any:
         """

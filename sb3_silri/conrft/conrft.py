@@ -16,6 +16,9 @@ from sb3_silri.conrft.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.policies import SiLRIPolicy
 from sb3_silri.silri.silri import squared_action_distance
 
+#: The name of D_I's per-row column that holds Cal-QL's Monte-Carlo return.
+MC_RETURN = "mc_return"
+
 
 def monte_carlo_returns(rewards: np.ndarray, terminations: np.ndarray, gamma: float) -> np.ndarray:
     """
@@ -137,28 +140,26 @@ class ConRFT(InterventionTD3):
         self._offline_done = False
         super().__init__(policy, env, **kwargs)
 
-    def _setup_model(self) -> None:
-        super()._setup_model()
-        # Cal-QL's lower bound for each row of D_I; −inf for online interventions, whose return is unknown.
-        self.mc_returns = np.full(self.intervention_buffer_size, -np.inf, dtype=np.float32)
-
     # ------------------------------------------------------------------ data
 
-    def _add_episode(self, episode: Episode) -> int:
-        start = self.intervention_buffer.pos
-        n_added = super()._add_episode(episode)
-        rows = (start + np.arange(n_added)) % self.intervention_buffer_size
-        self.mc_returns[rows] = monte_carlo_returns(episode.rewards, episode.terminations, self.gamma)
-        return n_added
+    def _intervention_row_extras(self) -> dict[str, float]:
+        # Cal-QL's lower bound for each row of D_I. An online takeover is no part of a complete demonstration
+        # episode: its return is unknown, so its bound is −inf (no bound).
+        return {MC_RETURN: -np.inf}
 
-    def _on_online_intervention_row(self, row: int) -> None:
-        # An online takeover is no part of a complete demonstration episode: it has no Monte-Carlo return.
-        self.mc_returns[row] = -np.inf
+    def _episode_row_extras(self, episode: Episode) -> dict[str, np.ndarray]:
+        return {MC_RETURN: monte_carlo_returns(episode.rewards, episode.terminations, self.gamma)}
+
+    @property
+    def mc_returns(self) -> np.ndarray:
+        """Cal-QL's Monte-Carlo return of each row of D_I (−inf for online takeovers and rows never written)."""
+        return self.intervention_replay.extras[MC_RETURN]
 
     def _sample_demonstrations(self) -> tuple[Samples, th.Tensor]:
-        indices = np.random.randint(0, self.intervention_buffer.size(), size=self.intervention_batch_size)
-        data = self.intervention_buffer._get_samples(indices, env=self._vec_normalize_env)
-        return data, th.as_tensor(self.mc_returns[indices], device=self.device).reshape(-1, 1)
+        data, columns = self.intervention_replay.sample_interventions(
+            self.intervention_batch_size, env=self._vec_normalize_env, device=self.device
+        )
+        return data, columns[MC_RETURN]
 
     # ------------------------------------------------------------------ learning
 

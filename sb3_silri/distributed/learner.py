@@ -14,6 +14,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_silri.common.callbacks import HILCheckpointCallback
 from sb3_silri.distributed.chunks import Observation, TransitionChunk, pack_statistics
+from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
 
 
 class SpacesEnv(gym.Env):
@@ -165,10 +166,14 @@ class Learner:
         for step in range(len(chunk)):
             obs, next_obs = _stack_row(chunk.observations[step]), _stack_row(chunk.next_observations[step])
             done = np.array([chunk.terminations[step] or chunk.truncations[step]])
-            infos = [{"TimeLimit.truncated": chunk.truncations[step] and not chunk.terminations[step]}]
-            args = (obs, next_obs, scaled[step : step + 1], np.array([chunk.rewards[step]]), done, infos)
-            model.replay_buffer.add(*args)
-            model.store_interventions(*args, np.array([chunk.intervened[step]]))
+            info: dict[str, Any] = {"TimeLimit.truncated": chunk.truncations[step] and not chunk.terminations[step]}
+            if chunk.intervened[step]:
+                # The info contract as the actor's env reported it: the executed action was the person's.
+                info.update({INTERVENED: True, INTERVENE_ACTION: chunk.actions[step]})
+            # The same writer as the synchronous loop's: D_R, and D_I for a takeover.
+            model.intervention_replay.add(
+                obs, next_obs, scaled[step : step + 1], np.array([chunk.rewards[step]]), done, [info]
+            )
             model.num_timesteps += 1
         normalizer = model.get_vec_normalize_env()
         if normalizer is not None and normalizer.norm_obs:
@@ -285,6 +290,9 @@ class Learner:
             return out
 
     def stop(self) -> None:
-        """Stop training (the checkpoints stay)."""
+        """Stop training (the checkpoints stay); returns once the training thread has ended, so that nothing changes the
+        model, or draws from the random generators, after it."""
         self._running = False
-        self._trainer.join(timeout=30)
+        # No timeout: the thread ends after its current burst (ConRFT's offline stage is one burst; under load it took
+        # more than the 30 s once allowed here, and the thread then went on training beside whatever ran next).
+        self._trainer.join()

@@ -302,4 +302,4 @@ class HILSERL(InterventionMixin, SAC):
         self._record_train_stats(stats)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "intervention_buffer"]
+        return [*super()._excluded_save_params(), "intervention_replay"]

@@ -370,7 +370,6 @@ class SiLRI(InterventionTD3):
     behavior: BehaviorNetwork
     lagrange: LagrangeNetwork
     gripper: GripperNetwork | None
-    intervention_buffer: ReplayBuffer
 
     def __init__(
         self,

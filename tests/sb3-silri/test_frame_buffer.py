@@ -170,3 +170,166 @@ def test_silri_learns_from_cameras_on_the_frame_once_buffer_and_its_checkpoint_r
     got = resumed.replay_buffer._get_samples(np.arange(40))
     for key in expected.next_observations:
         assert th.equal(expected.next_observations[key], got.next_observations[key]), key
+    # D_I's takeovers referred to D_R's frames; the checkpoint holds them, and the resumed D_I samples the same.
+    from sb3_silri.common.frame_buffer import FrameSharingInterventionBuffer
+
+    assert isinstance(model.intervention_buffer, FrameSharingInterventionBuffer) and model.intervention_buffer.references
+    assert isinstance(resumed.intervention_buffer, FrameSharingInterventionBuffer)
+    rows = np.arange(model.intervention_buffer.size())
+    assert not model.intervention_buffer.full and resumed.intervention_buffer.size() == len(rows)
+    np.random.seed(0)
+    expected = model.intervention_buffer._get_samples(rows)
+    np.random.seed(0)
+    got = resumed.intervention_buffer._get_samples(rows)
+    for key in expected.observations:
+        assert th.equal(expected.observations[key], got.observations[key]), key
+        assert th.equal(expected.next_observations[key], got.next_observations[key]), key
+
+
+#: Random runs for D_I: per step whether each env's episode ends, whether it is truncated and whether the person took
+#: over in each env; now and then a demonstration of 1-3 steps; capacities small enough that both buffers wrap.
+RUNS = dict(
+    n_envs=st.integers(1, 2),
+    online_capacity=st.integers(2, 7),
+    intervention_capacity=st.integers(1, 6),
+    steps=st.lists(
+        st.tuples(st.booleans(), st.booleans(), st.booleans(), st.booleans(), st.integers(0, 3), st.integers(0, 8)),
+        min_size=1,
+        max_size=30,
+    ),
+)
+
+
+def _replays(n_envs: int, online_capacity: int, intervention_capacity: int):
+    from sb3_silri.common.buffers import make_intervention_buffer
+    from sb3_silri.common.intervention_replay import InterventionReplayBuffer
+
+    plain_online = DictReplayBuffer(online_capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    once_online = FrameOnceDictReplayBuffer(online_capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
+    return [
+        InterventionReplayBuffer(
+            online, make_intervention_buffer(intervention_capacity, SPACE, ACTIONS, "cpu", online), 4, 0.9
+        )
+        for online in (plain_online, once_online)
+    ]
+
+
+def _run(replays, n_envs: int, steps) -> None:
+    """The same steps into each composite: takeovers where the flags say, a demonstration now and then."""
+    from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
+
+    stamp = 1
+    current = [frame(stamp + env) for env in range(n_envs)]
+    stamp += n_envs
+    for step, (end_0, end_1, truncate, takeover_0, takeover_1, demonstration) in enumerate(steps):
+        done = np.array([end_0, end_1][:n_envs])
+        takeovers = [takeover_0, takeover_1 % 2 == 1][:n_envs]
+        next_obs, following, infos = [], [], []
+        for env in range(n_envs):
+            next_obs.append(frame(stamp))
+            stamp += 1
+            following.append(frame(stamp + 1000) if done[env] else next_obs[-1])
+            stamp += int(done[env])
+            info = {"TimeLimit.truncated": bool(truncate and done[env])}
+            if takeovers[env]:
+                info.update({INTERVENED: True, INTERVENE_ACTION: np.array([0.5], np.float32)})
+            infos.append(info)
+        args = (stack(current), stack(next_obs), np.full((n_envs, 1), -0.1, np.float32), np.full(n_envs, step, np.float32))
+        for replay in replays:
+            replay.add(*args, done, infos)
+        current = following
+        if demonstration <= 3 and demonstration > 0:
+            observations = stack([frame(stamp + 5000 + index) for index in range(demonstration + 1)])
+            stamp += demonstration + 1
+            terminations = np.arange(demonstration) == demonstration - 1
+            for replay in replays:
+                replay.add_episode(
+                    observations,
+                    np.full((demonstration, 1), 0.3, np.float32),
+                    np.ones(demonstration),
+                    terminations,
+                    ~terminations,
+                )
+
+
+@settings(max_examples=60, deadline=None)
+@given(**RUNS)
+def test_d_i_referring_to_d_rs_frames_samples_what_a_copying_d_i_samples(
+    n_envs, online_capacity, intervention_capacity, steps
+):
+    from sb3_silri.common.frame_buffer import FrameSharingInterventionBuffer
+
+    copying, sharing = _replays(n_envs, online_capacity, intervention_capacity)
+    assert isinstance(sharing.interventions, FrameSharingInterventionBuffer)
+    _run([copying, sharing], n_envs, steps)
+    assert sharing.interventions.size() == copying.interventions.size()
+    if copying.interventions.size():
+        assert_same_samples(copying.interventions, sharing.interventions, 1)
+    # A takeover's frames are D_R's as long as its row lives; a demonstration's frame is held once.
+    held = len(sharing.interventions.own_frames) + len(sharing.interventions.own_next_frames)
+    assert held <= 2 * sharing.interventions.size() - len(sharing.interventions.references)
+
+
+@settings(max_examples=30, deadline=None)
+@given(**RUNS)
+def test_d_i_referring_to_frames_saves_every_frame_and_loads_into_either_kind(
+    n_envs, online_capacity, intervention_capacity, steps
+):
+    import tempfile
+
+    from sb3_silri.common.buffers import load_buffer_npz, save_buffer_npz
+
+    copying, sharing = _replays(n_envs, online_capacity, intervention_capacity)
+    _run([copying, sharing], n_envs, steps)
+    if not copying.interventions.size():
+        return
+    with tempfile.TemporaryDirectory() as folder:
+        save_buffer_npz(copying.interventions, f"{folder}/copying.npz")
+        save_buffer_npz(sharing.interventions, f"{folder}/sharing.npz")
+        with np.load(f"{folder}/copying.npz") as first, np.load(f"{folder}/sharing.npz") as second:
+            for name in first.files:
+                if name != "header":
+                    np.testing.assert_array_equal(first[name], second[name], err_msg=name)
+        reference = load_buffer_npz(f"{folder}/copying.npz", SPACE, ACTIONS, intervention_capacity, "cpu")
+        into_sharing = load_buffer_npz(f"{folder}/copying.npz", SPACE, ACTIONS, intervention_capacity, "cpu", sharing.online)
+        into_plain = load_buffer_npz(f"{folder}/sharing.npz", SPACE, ACTIONS, intervention_capacity, "cpu")
+        assert_same_samples(reference, into_sharing, 1)
+        assert_same_samples(reference, into_plain, 1)
+
+
+def test_a_replaced_d_r_leaves_d_is_takeovers_their_frames():
+    copying, sharing = _replays(1, 5, 5)
+    steps = [(False, False, False, True, 0, 0), (False, False, False, False, 0, 0), (True, False, False, True, 0, 0)]
+    _run([copying, sharing], 1, steps)
+    assert len(sharing.interventions.references) == 2
+    sharing.replace_online(FrameOnceDictReplayBuffer(5, SPACE, ACTIONS, "cpu"))
+    assert not sharing.interventions.references and sharing.interventions.online is sharing.online
+    assert_same_samples(copying.interventions, sharing.interventions, 1)
+
+
+def test_a_takeover_in_d_i_holds_no_frame_of_its_own():
+    space = spaces.Dict(
+        {
+            "front": spaces.Box(0, 255, (3, 128, 128), dtype=np.uint8),
+            "wrist": spaces.Box(0, 255, (3, 128, 128), dtype=np.uint8),
+            "state": spaces.Box(-np.inf, np.inf, (19,), dtype=np.float32),
+        }
+    )
+    from sb3_silri.common.buffers import make_intervention_buffer
+    from sb3_silri.common.intervention_replay import InterventionReplayBuffer
+    from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
+
+    online = FrameOnceDictReplayBuffer(100, space, ACTIONS, "cpu")
+    replay = InterventionReplayBuffer(online, make_intervention_buffer(50, space, ACTIONS, "cpu", online), 4, 0.9)
+    obs = {key: np.zeros((1, *value.shape), value.dtype) for key, value in space.spaces.items()}
+    for _ in range(20):
+        replay.add(
+            obs, obs, np.zeros((1, 1), np.float32), np.zeros(1), np.zeros(1), [{INTERVENED: True, INTERVENE_ACTION: [0.0]}]
+        )
+    assert replay.interventions.size() == 20 and replay.interventions.frame_bytes() == 0
+    # Its own arrays are the state, actions and flags: under 1 % of one observation per row.
+    own = sum(
+        array.nbytes
+        for array in [*replay.interventions.observations.values(), *replay.interventions.next_observations.values()]
+    )
+    assert own / 50 < 0.01 * (2 * 3 * 128 * 128)

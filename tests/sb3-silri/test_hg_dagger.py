@@ -9,9 +9,9 @@ from stable_baselines3.common.logger import configure
 from conftest import ScheduledCopilot, make_fetch_reach
 from sb3_silri import HGDAgger
 from sb3_silri.hg_dagger import behavior_cloning_loss
+from silri_envs.episodes import record_episodes
 from silri_envs.evaluation import success_rate
 from silri_envs.experts import FetchReachExpert
-from silri_envs.recording import record_episodes
 from silri_envs.wrappers import InterventionWrapper
 
 

@@ -12,9 +12,9 @@ import pytest
 
 from conftest import make_fetch_reach
 from sb3_silri import SiLRI
+from silri_envs.episodes import record_episodes
 from silri_envs.evaluation import success_rate
 from silri_envs.experts import FetchReachExpert
-from silri_envs.recording import record_episodes
 
 BUDGET = 6_000
 SEED = 1

@@ -6,8 +6,8 @@ import torch as th
 
 from conftest import ScheduledCopilot, make_fetch_reach
 from sb3_silri import SiLRI
+from silri_envs.episodes import record_episodes
 from silri_envs.experts import FetchReachExpert
-from silri_envs.recording import record_episodes
 from silri_envs.wrappers import InterventionWrapper
 
 OPTIMIZERS = ("actor", "critic", "behavior", "lagrange", "gripper")

@@ -117,7 +117,13 @@ def test_the_learner_stores_takeovers_through_the_models_own_writer_and_keeps_co
 
     env = MAKE_ENV()
     make_model = model_factory(
-        ConRFT, policy="MultiInputPolicy", learning_starts=0, buffer_size=500, intervention_buffer_size=8, seed=0
+        ConRFT,
+        policy="MultiInputPolicy",
+        learning_starts=0,
+        buffer_size=500,
+        intervention_buffer_size=8,
+        offline_steps=5,  # what is stored is under test, not the offline stage (2,000 steps by default)
+        seed=0,
     )
     learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
     try:
