@@ -148,3 +148,51 @@ def test_the_learner_stores_takeovers_through_the_models_own_writer_and_keeps_co
         np.testing.assert_allclose(model.intervention_buffer.actions[:2, 0], np.stack([model.policy.scale_action(human)] * 2))
     finally:
         learner.stop()
+
+
+def test_the_learner_stores_camera_takeovers_as_references_to_the_frame_once_buffer(tmp_path):
+    """Through the split, a frame-once D_R makes D_I refer to its frames, and D_I samples what a copying D_I samples."""
+    import gymnasium as gym
+    import torch as th
+
+    from sb3_silri.common.frame_buffer import FrameOnceDictReplayBuffer, FrameSharingInterventionBuffer
+    from sb3_silri.distributed.chunks import TransitionChunk
+    from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
+
+    env = gym.make("silri/FetchReachImage-v0", image_size=48, copilot_profile=None, time_limit=4)
+    common = dict(
+        policy="MultiInputPolicy", buffer_size=20, intervention_buffer_size=10, policy_kwargs=dict(net_arch=[8]), seed=0
+    )
+    learners = [
+        # No update budget: nothing trains, so nothing draws from the random generators beside the sampling below.
+        Learner(make, env.observation_space, env.action_space, str(tmp_path / name), max_updates_per_transition=0.0)
+        for name, make in (
+            ("copying", model_factory(SiLRI, **common)),
+            ("sharing", model_factory(SiLRI, replay_buffer_class=FrameOnceDictReplayBuffer, **common)),
+        )
+    ]
+    try:
+        obs, _ = env.reset(seed=0)
+        chunk = TransitionChunk("actor-0", 1)
+        for step in range(6):
+            action = np.full(env.action_space.shape, 0.2 * (step - 2), np.float32)
+            next_obs, reward, terminated, truncated, _ = env.step(action)
+            info = {INTERVENED: True, INTERVENE_ACTION: action} if step in (0, 2, 3, 5) else {INTERVENED: False}
+            chunk.append(obs, np.zeros_like(action), next_obs, float(reward), terminated, truncated, info)
+            obs = env.reset()[0] if terminated or truncated else next_obs
+        for learner in learners:
+            assert learner.insert(chunk) is True
+            learner.stats()  # stores the queued chunk
+        copying, sharing = (learner.model.intervention_buffer for learner in learners)
+        assert isinstance(sharing, FrameSharingInterventionBuffer) and len(sharing.references) == 4 == copying.size()
+        rows = np.arange(copying.size())
+        np.random.seed(0)
+        expected = copying._get_samples(rows)
+        np.random.seed(0)
+        got = sharing._get_samples(rows)
+        for key in expected.observations:
+            assert th.equal(expected.observations[key], got.observations[key]), key
+            assert th.equal(expected.next_observations[key], got.next_observations[key]), key
+    finally:
+        for learner in learners:
+            learner.stop()
