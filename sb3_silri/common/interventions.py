@@ -1,8 +1,8 @@
-"""The intervention buffer D_I, shared by every algorithm of this package (SiLRI, HG-DAgger, HIL-SERL, ConRFT).
+"""The human-in-the-loop side of every algorithm of this package (SiLRI, HG-DAgger, HIL-SERL, ConRFT).
 
-The mixin goes before the SB3 algorithm in the bases (``class SiLRI(InterventionMixin, TD3)``): it stores the
-human's executed action in place of the policy's, routes the intervened rows to D_I as well as D_R, fills
-D_I with demonstrations, and draws the symmetric D_R + D_I learner batch.
+The mixin goes before the SB3 algorithm in the bases (``class SiLRI(InterventionMixin, TD3)``). It owns D_I's writer
+(:class:`sb3_silri.common.intervention_replay.InterventionReplayBuffer`), to which SB3's ``_store_transition`` hands
+every step; it fills D_I with demonstrations, saves and loads D_I, and draws the symmetric D_R + D_I learner batch.
 """
 
 import functools
