@@ -5,7 +5,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_silri.common.interventions import takeover_action
+from sb3_silri.common.intervention_replay import takeover_action
 from sb3_silri.info_keys import EPISODE_STATS
 
 Observation = np.ndarray | dict[str, np.ndarray]
