@@ -21,12 +21,13 @@ def main() -> None:
     parser.add_argument("runs", nargs="+", type=pathlib.Path, help="grid run folders of SiLRI")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=90_000)
+    parser.add_argument("--neighbours", type=int, default=5, help="nearest states compared for the label agreement")
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
     th.set_num_threads(1)
     results = {}
     for run in args.runs:
-        results[run.name] = constraint_by_phase(run, args.episodes, args.seed)
+        results[run.name] = constraint_by_phase(run, args.episodes, args.seed, args.neighbours)
         print(f"{run.name}")
         for phase, stats in results[run.name].items():
             print(
@@ -34,7 +35,14 @@ def main() -> None:
                 f"distance {stats['bc_distance']:.3f}, slack {stats['constraint_slack']:+.3f}, "
                 f"violated in {stats['violated_fraction']:.0%}, λ violated / satisfied "
                 f"{stats['lagrange_where_violated'] or nan:.3f} / {stats['lagrange_where_satisfied'] or nan:.3f}, "
-                f"imitation weight {stats['imitation_weight']:.3f}"
+                f"imitation weight {stats['imitation_weight']:.3f}, violated label shared by "
+                f"{stats['neighbour_agreement']:.0%} of the nearest states "
+                f"(chance {stats['neighbour_agreement_by_chance']:.0%}); states : λ by slack / tolerance "
+                + ", ".join(
+                    f"[{row['from']:g}, {row['to']:g}) {row['states']} : "
+                    f"{row['lagrange'] if row['lagrange'] is not None else nan:.3f}"
+                    for row in stats["lagrange_by_relative_slack"]
+                )
             )
         everywhere = results[run.name]["all"]
         print(

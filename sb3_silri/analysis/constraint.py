@@ -15,6 +15,7 @@ with positive slack is one where the constraint is violated and Eq. (11) raises 
 
 import collections
 import dataclasses
+import itertools
 import pathlib
 import pickle
 
@@ -113,17 +114,88 @@ def rank_correlation(first: np.ndarray, second: np.ndarray) -> float:
     return float(np.corrcoef(*ranks)[0, 1])
 
 
-def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str, dict[str, float]]:
+#: Edges of the relative slack (slack / tolerance) by which :func:`constraint_by_phase` splits the states: clearly
+#: inactive (the distance is under half its tolerance), near the boundary on either side, and clearly violated.
+RELATIVE_SLACK_EDGES = (-0.5, 0.0, 0.5)
+
+
+def lagrange_by_relative_slack(lagrange: np.ndarray, relative_slack: np.ndarray) -> list[dict[str, float | int | None]]:
+    """
+    λ(s) against how far each state is from its constraint's boundary, in units of its tolerance. Complementary
+    slackness asks λ(s) = 0 where the constraint is inactive (relative slack well below 0) and λ(s) > 0 where it is
+    active or violated; issue 15's criterion (a) splits at 0 only, so it counts the states held on the boundary by a
+    positive λ, half of them a hair inside it, as "satisfied".
+
+    :param lagrange: λ(s) per state
+    :param relative_slack: (distance − tolerance) / tolerance per state
+    :return: One entry per bin of :data:`RELATIVE_SLACK_EDGES`: its edges, the states in it and their mean λ (None if
+        there are none)
+    """
+    edges = (-np.inf, *RELATIVE_SLACK_EDGES, np.inf)
+    rows = []
+    for low, high in itertools.pairwise(edges):
+        inside = (relative_slack >= low) & (relative_slack < high)
+        rows.append(
+            {
+                "from": float(low),
+                "to": float(high),
+                "states": int(inside.sum()),
+                "lagrange": float(lagrange[inside].mean()) if inside.any() else None,
+            }
+        )
+    return rows
+
+
+def separation(lagrange: np.ndarray, violated: np.ndarray, satisfied: np.ndarray) -> float | None:
+    """:return: Mean λ over the violated states / mean λ over the satisfied ones; None where either set is empty"""
+    if not violated.any() or not satisfied.any():
+        return None
+    return float(lagrange[violated].mean() / lagrange[satisfied].mean())
+
+
+def chance_agreement(violated_share: float) -> float:
+    """:return: The share of neighbours with a state's label if labels were drawn independently: p² + (1 − p)²"""
+    return violated_share**2 + (1.0 - violated_share) ** 2
+
+
+def neighbour_label_agreement(features: np.ndarray, labels: np.ndarray, neighbours: int) -> np.ndarray:
+    """
+    How mixed violated and satisfied states lie in state space: for each state, the share of its nearest other states
+    (Euclidean, on the features as the λ network sees them) that carry the same label. A λ(s) that is a smooth function
+    of the state can be high on the violated states and low on the satisfied ones only where this share is high; where
+    it is near chance (p² + (1 − p)² for a share p of violated states) the two kinds are interleaved, and a network
+    regressed onto per-state targets returns their local mean.
+
+    :param features: One row per state
+    :param labels: One boolean per state (violated or not)
+    :param neighbours: How many nearest other states each state is compared with
+    :return: Per state, the share of its neighbours with its label
+    """
+    if not 0 < neighbours < len(features):
+        raise ValueError(f"neighbours={neighbours} must lie between 1 and the number of states less one ({len(features) - 1})")
+    squared = (features**2).sum(axis=1)
+    distances = squared[:, None] + squared[None, :] - 2.0 * features @ features.T
+    np.fill_diagonal(distances, np.inf)  # a state is not its own neighbour
+    nearest = np.argsort(distances, axis=1, kind="stable")[:, :neighbours]
+    return (labels[nearest] == labels[:, None]).mean(axis=1)
+
+
+def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int, neighbours: int = 5) -> dict[str, dict[str, float]]:
     """
     :param run: A grid run folder of SiLRI
     :param episodes: Episodes the human drives
     :param seed: Seed of the human and of the first reset
+    :param neighbours: States each state is compared with for :func:`neighbour_label_agreement`
     :return: Per phase: states, mean σ̄β, λ, the constraint distance, slack, the fraction of states with positive
-        slack, the mean λ over those states and over the others, and the largest λ; over all states also λ's quantiles,
+        slack, the mean λ over those states and over the others and their ratio, the largest λ, and how often a
+        state's nearest neighbours share its violated label (with the share chance gives); over all states also λ's quantiles,
         the share of states with λ > 1, and the rank correlations of λ with the tolerance (negative: λ is high where
         the human's bound is tight) and with the slack
     """
     visited = visit_states(run, episodes, seed)
+    all_violated = visited.slack > 0
+    features = np.concatenate([values.reshape(len(values), -1) for values in visited.observations.values()], axis=1)
+    agreement = neighbour_label_agreement(features.astype(np.float64), all_violated, neighbours)
     summary = {}
     standardized = visited.model.constraint_distance == "standardized"
     # "all" is every visited state: issue 15's criterion compares λ over violated and satisfied states there.
@@ -141,6 +213,13 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int) -> dict[str
             "lagrange_where_violated": float(visited.lagrange[violated].mean()) if violated.any() else None,
             "lagrange_where_satisfied": float(visited.lagrange[here & ~violated].mean()) if (here & ~violated).any() else None,
             "lagrange_max": float(visited.lagrange[here].max()),
+            # Issue 15's criterion (a) within the phase: λ over violated states / λ over satisfied ones.
+            "lagrange_separation": separation(visited.lagrange, violated, here & ~violated),
+            "neighbour_agreement": float(agreement[here].mean()),
+            "neighbour_agreement_by_chance": chance_agreement(float(violated.sum() / here.sum())),
+            "lagrange_by_relative_slack": lagrange_by_relative_slack(
+                visited.lagrange[here], visited.slack[here] / visited.tolerance[here]
+            ),
             # The actor's pull towards μβ per unit of displacement, median over the phase's states (a few states where
             # β is very sure make the mean heavy-tailed): λ for the squared distance, λ·σβ⁻² per dim for the
             # standardized one (its gradient is 2λ(π − μβ)/σβ²). Where this is high, π is held to the human.

@@ -57,7 +57,15 @@ RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
     "behavior_batch_128": {"behavior_batch_size": 128},
     "squared_distance": {"constraint_distance": "squared", "constraint_relaxation": 0.1},
 }
-METHODS = METHODS + tuple(f"silri_released-{name}" for name in RELEASED_WITHOUT)
+#: Issue 15's fourth variant: the third (``silri_spread_dual_ascent``) with each state's dual-ascent step bounded to
+#: ±η (``lagrange_step_bound``, why in :func:`sb3_silri.silri.silri.dual_ascent_lagrange_loss`).
+SPREAD_DUAL_ASCENT_WITH: dict[str, dict[str, Any]] = {"bounded_step": {"lagrange_step_bound": 1.0}}
+#: The hyperparameters each ``<algorithm>-<name>`` method puts over its algorithm's zoo config.
+VARIANT_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
+    "silri_released": RELEASED_WITHOUT,
+    "silri_spread_dual_ascent": SPREAD_DUAL_ASCENT_WITH,
+}
+METHODS = METHODS + tuple(f"{algorithm}-{name}" for algorithm, variants in VARIANT_OVERRIDES.items() for name in variants)
 #: silri_envs' Fetch tasks (the object disturbance exists only for them, also as <task>Image and <task>Features);
 #: "PandaPickCube" is gym-hil's (needs the gym-hil extra).
 FETCH_TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
@@ -75,7 +83,7 @@ class Run:
 
     @property
     def algorithm(self) -> str:
-        """The zoo algorithm (a leave-one-out variant's is the part before the dash)."""
+        """The zoo algorithm (a variant's, ``<algorithm>-<name>``, is the part before the dash)."""
         return self.method.split("-")[0]
 
     @property
@@ -137,7 +145,7 @@ def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> li
     ]
     if run.method != run.algorithm:
         # -params values are Python expressions; a policy_kwargs string is evaluated again by rl_zoo3 (with nn).
-        overrides = RELEASED_WITHOUT[run.method.split("-", 1)[1]]
+        overrides = VARIANT_OVERRIDES[run.algorithm][run.method.split("-", 1)[1]]
         command += ["-params", *(f"{key}:{value!r}" for key, value in overrides.items())]
     elif run.method == "conrft" and extra_params:
         command += ["-params", *extra_params]

@@ -165,11 +165,13 @@ def dual_ascent_lagrange_loss(
     step_size: float,
     floor: float,
     ceiling: float,
+    step_bound: float | None = None,
 ) -> th.Tensor:
     """
     Eq. (11)'s multiplier by projected dual ascent per state (issue 15): the next iterate
-    ``λ⁺(s) = clip(λ(s) + η·slack(s)/tolerance(s), floor, ceiling)`` is the regression target of λ's network, in the
-    softplus' pre-activation: ``mean_s (z(s) − softplus⁻¹(λ⁺(s)))²``, λ(s) = softplus(z(s)).
+    ``λ⁺(s) = clip(λ(s) + η·r(s), floor, ceiling)`` with the relative slack ``r(s) = slack(s)/tolerance(s)`` is the
+    regression target of λ's network, in the softplus' pre-activation: ``mean_s (z(s) − softplus⁻¹(λ⁺(s)))²``,
+    λ(s) = softplus(z(s)). With ``step_bound`` b, r(s) is clipped to [−b, b] first.
 
     Why not Eq. (11)'s gradient: λ's network is trained by Adam, whose step follows the sign of the gradient and not its
     size, so Eq. (11) moves λ(s) at a rate set by the learning rate alone, the same for a violation of 0.1 as of 1 and
@@ -182,17 +184,30 @@ def dual_ascent_lagrange_loss(
     The floor keeps z finite, so the way back from it is a bounded number of updates. The slack is divided by the
     tolerance so that η means the same for every constraint distance (a violation by the whole tolerance raises λ by η).
 
+    Why bound the step (issue 15's fourth variant): r(s) is at least −1 (π(s) = μβ(s)) but has no upper limit, and on
+    the trained FetchPickAndPlace runs of the unbounded step it is heavy-tailed (largest r 6 to 56 per run, its mean
+    above 0 in most phases while the mean of r clipped to [−1, 1] is below 0). The network cannot give every state its
+    own λ: violated and satisfied states are interleaved (a state's 5 nearest visited states share its label only
+    0.07–0.13 more often than chance), so it fits the local mean of the targets, and a few far violations lift λ over
+    their whole neighbourhood, clearly satisfied states included (median λ 0.81 where r < −0.5 in the approach,
+    against 0.01 there in the transport; ``benchmarks/constraint_by_phase.py``). Bounded, each state moves λ by at most
+    η either way, so λ rises over a region only where its states are violated more than they hold.
+
     :param lagrange_logit: z(s), λ's pre-activation, with gradient, shape (batch, 1)
     :param slack: Constraint distance minus tolerance per state, shape (batch, 1)
     :param tolerance: χ²_k(q), or κ·σ̄β(s) + c, shape (batch, 1) or a number
     :param step_size: η, the change of λ per update at a relative slack of 1
     :param floor: Least λ (> 0)
     :param ceiling: Largest λ
+    :param step_bound: The largest |r(s)| a state's step uses; None leaves r(s) unbounded
     :return: The scalar loss
     """
     with th.no_grad():
         lagrange = F.softplus(lagrange_logit)
-        target = (lagrange + step_size * slack / tolerance).clamp(floor, ceiling)
+        relative_slack = slack / tolerance
+        if step_bound is not None:
+            relative_slack = relative_slack.clamp(-step_bound, step_bound)
+        target = (lagrange + step_size * relative_slack).clamp(floor, ceiling)
     return F.mse_loss(lagrange_logit, softplus_inverse(target))
 
 
@@ -331,6 +346,8 @@ class SiLRI(InterventionTD3):
         by its whole tolerance (and falls where π(s) = μβ(s))
     :param lagrange_floor: Least λ(s) of ``"dual_ascent"`` (> 0: λ = softplus(z) reaches 0 only as z → −∞)
     :param lagrange_ceiling: Largest λ(s) of ``"dual_ascent"``
+    :param lagrange_step_bound: The largest |slack/tolerance| one state's ``"dual_ascent"`` step uses, so that λ(s)
+        moves by at most η·bound per update (:func:`dual_ascent_lagrange_loss`); None leaves it unbounded
     :param fixed_lambda: When set, λ(s) is this constant and the Lagrange network is not trained
         (the paper's "constant λ" ablation)
     :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
@@ -409,6 +426,7 @@ class SiLRI(InterventionTD3):
         lagrange_step_size: float = 0.01,
         lagrange_floor: float = 1e-3,
         lagrange_ceiling: float = 10.0,
+        lagrange_step_bound: float | None = None,
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
@@ -448,6 +466,8 @@ class SiLRI(InterventionTD3):
             raise ValueError(f"need 0 < lagrange_floor < lagrange_ceiling, got {lagrange_floor} and {lagrange_ceiling}")
         if lagrange_step_size <= 0:
             raise ValueError(f"lagrange_step_size must be > 0, got {lagrange_step_size}")
+        if lagrange_step_bound is not None and lagrange_step_bound <= 0:
+            raise ValueError(f"lagrange_step_bound must be > 0 or None (unbounded), got {lagrange_step_bound}")
         # Set before the base builds the model: _setup_model and the demonstrations' β pre-training read them.
         self.kappa = kappa
         self.constraint_relaxation = constraint_relaxation
@@ -462,6 +482,7 @@ class SiLRI(InterventionTD3):
         self.lagrange_step_size = lagrange_step_size
         self.lagrange_floor = lagrange_floor
         self.lagrange_ceiling = lagrange_ceiling
+        self.lagrange_step_bound = lagrange_step_bound
         self.fixed_lambda = fixed_lambda
         self.bc_term = bc_term
         self.rl_term = rl_term
@@ -689,7 +710,13 @@ class SiLRI(InterventionTD3):
             logit = self.lagrange.logit(obs)
             lagrange_before = F.softplus(logit.detach())
             loss = dual_ascent_lagrange_loss(
-                logit, slack, tolerance, self.lagrange_step_size, self.lagrange_floor, self.lagrange_ceiling
+                logit,
+                slack,
+                tolerance,
+                self.lagrange_step_size,
+                self.lagrange_floor,
+                self.lagrange_ceiling,
+                self.lagrange_step_bound,
             )
         else:
             lagrange = self.lagrange(obs)

@@ -15,3 +15,41 @@ def test_rank_correlation_is_spearmans():
     # Ranks (2, 1, 5, 4, 3) against (1, 2, 3, 4, 5): d = (1, −1, 2, 0, −2), 1 − 6·Σd²/(n(n² − 1)) = 1 − 60/120.
     assert rank_correlation(values, np.arange(5.0)) == pytest.approx(0.5)
     assert math.isnan(rank_correlation(values, np.ones(5)))
+
+
+def test_neighbour_agreement_tells_clustered_from_interleaved_labels():
+    from sb3_silri.analysis.constraint import chance_agreement, neighbour_label_agreement, separation
+
+    line = np.arange(8.0)[:, None]
+    clustered = np.array([True, True, True, True, False, False, False, False])
+    interleaved = np.array([True, False] * 4)
+    # Two nearest of state 0 are 1 and 2; of state 3 they are 2 and 4 (tie with 1 and 5 broken by index order: 2, 4).
+    agreement = neighbour_label_agreement(line, clustered, neighbours=2)
+    assert agreement.tolist() == [1.0, 1.0, 1.0, 0.5, 0.5, 1.0, 1.0, 1.0]
+    # Alternating labels: a state's two nearest are its two other-labelled neighbours, except at the ends.
+    assert neighbour_label_agreement(line, interleaved, neighbours=2).tolist() == [0.5, 0, 0, 0, 0, 0, 0, 0.5]
+    assert chance_agreement(0.5) == pytest.approx(0.5)
+    assert chance_agreement(0.1) == pytest.approx(0.82)
+    lagrange = np.array([3.0, 1.0, 0.5, 0.5])
+    assert separation(lagrange, np.array([True, True, False, False]), np.array([False, False, True, True])) == 4.0
+    assert separation(lagrange, np.zeros(4, bool), np.ones(4, bool)) is None
+    with pytest.raises(ValueError, match="neighbours=8"):
+        neighbour_label_agreement(line, clustered, neighbours=8)
+
+
+def test_lagrange_by_relative_slack_bins_at_the_edges():
+    from sb3_silri.analysis.constraint import lagrange_by_relative_slack
+
+    relative_slack = np.array([-0.9, -0.5, -0.2, 0.0, 0.3, 2.0, 5.0])
+    lagrange = np.array([0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0])
+    rows = lagrange_by_relative_slack(lagrange, relative_slack)
+    # Lower edges belong to their bin: −0.5 is "near, inside", 0 is "near, violated".
+    assert [row["states"] for row in rows] == [1, 2, 2, 2]
+    assert [row["lagrange"] for row in rows] == [0.0, 1.5, 3.5, 7.0]
+    assert rows[0]["from"] == -math.inf and rows[-1]["to"] == math.inf
+    assert lagrange_by_relative_slack(lagrange[:1], relative_slack[:1])[3] == {
+        "from": 0.5,
+        "to": math.inf,
+        "states": 0,
+        "lagrange": None,
+    }

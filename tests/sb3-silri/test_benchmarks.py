@@ -138,6 +138,12 @@ def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
     )
     StoreDict(["-params"], "params", nargs="+")(None, namespace, squared[squared.index("-params") + 1 :])
     assert namespace.params == {"constraint_distance": "squared", "constraint_relaxation": 0.1}
+    bounded = run_grid.train_command(
+        run_grid.Run("silri_spread_dual_ascent-bounded_step", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
+    )
+    assert bounded[bounded.index("--algo") + 1] == "silri_spread_dual_ascent"
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, bounded[bounded.index("-params") + 1 :])
+    assert namespace.params == {"lagrange_step_bound": 1.0}
 
 
 def test_run_names_read_back_and_a_foreign_name_is_refused():

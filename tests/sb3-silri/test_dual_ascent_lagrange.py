@@ -51,11 +51,46 @@ def _train(model: SiLRI, obs: th.Tensor, loss_of, updates: int) -> th.Tensor:
     return model.lagrange(obs).detach().squeeze(1)
 
 
-def test_dual_ascent_raises_lambda_where_violated_and_lowers_it_where_it_holds():
+def test_a_bounded_step_clips_the_relative_slack_to_the_bound():
+    logit, slack = t([[0.0], [0.0], [0.0]]), t([[10.0], [0.4], [-6.0]])
+    # Tolerance 2: relative slack 5, 0.2 and −3, clipped to 1, 0.2 and −1; λ = ln 2 everywhere, η = 0.1.
+    bounded = dual_ascent_lagrange_loss(logit, slack, 2.0, 0.1, 1e-3, 10.0, step_bound=1.0)
+    targets = [math.log(math.expm1(math.log(2.0) + step)) for step in (0.1, 0.02, -0.1)]
+    assert bounded.item() == pytest.approx(sum(target**2 for target in targets) / 3, rel=1e-5)
+    unbounded = dual_ascent_lagrange_loss(logit, slack, 2.0, 0.1, 1e-3, 10.0)
+    targets = [math.log(math.expm1(math.log(2.0) + step)) for step in (0.5, 0.02, -0.3)]
+    assert unbounded.item() == pytest.approx(sum(target**2 for target in targets) / 3, rel=1e-5)
+
+
+def test_a_bounded_step_keeps_one_far_violation_from_lifting_lambda_over_satisfied_neighbours():
+    # Four states the network cannot tell apart (one observation), as the interleaved violated and satisfied states of
+    # FetchPickAndPlace's approach: one violated by 20 tolerances, three satisfied by half of theirs. The network fits
+    # the mean target: unbounded, the mean relative slack (20 − 1.5)/4 > 0 lifts λ for all four; bounded to ±1 it is
+    # (1 − 1.5)/4 < 0 and λ falls.
+    obs = th.zeros((4, 3))
+    slack = t([[20.0], [-0.5], [-0.5], [-0.5]])
+    start = math.log(2.0)
+
+    def shared_lambda(step_bound: float | None) -> float:
+        fresh = _two_state_lambda(0.0)[0]
+        loss = lambda m: dual_ascent_lagrange_loss(m.lagrange.logit(obs), slack, 1.0, 0.01, 1e-3, 10.0, step_bound)  # noqa: E731
+        after = _train(fresh, obs, loss, 200)
+        assert th.allclose(after, after[0].expand(4))
+        return after[0].item()
+
+    assert shared_lambda(None) > start + 0.2
+    assert shared_lambda(1.0) < start - 0.02
+
+
+@pytest.mark.parametrize("step_bound", [None, 1.0])
+def test_dual_ascent_raises_lambda_where_violated_and_lowers_it_where_it_holds(step_bound):
     model, obs = _two_state_lambda(0.0)
     slack, tolerance = t([[1.0], [-1.0]]), 1.0  # state 0 violated by its whole tolerance, state 1 at π = μβ
     after = _train(
-        model, obs, lambda m: dual_ascent_lagrange_loss(m.lagrange.logit(obs), slack, tolerance, 0.01, 1e-3, 10.0), 100
+        model,
+        obs,
+        lambda m: dual_ascent_lagrange_loss(m.lagrange.logit(obs), slack, tolerance, 0.01, 1e-3, 10.0, step_bound),
+        100,
     )
     start = math.log(2.0)
     assert after[0].item() > start + 0.5 and after[1].item() < start - 0.4
@@ -107,7 +142,9 @@ def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied(c
 
 def test_the_papers_update_is_unchanged_by_the_dual_ascent_settings():
     default = pendulum_silri_after_40_steps()
-    other = pendulum_silri_after_40_steps(lagrange_step_size=0.5, lagrange_floor=0.1, lagrange_ceiling=2.0)
+    other = pendulum_silri_after_40_steps(
+        lagrange_step_size=0.5, lagrange_floor=0.1, lagrange_ceiling=2.0, lagrange_step_bound=0.5
+    )
     assert default.lagrange_update == "gradient"
     for name, parameter in default.policy.state_dict().items():
         assert th.equal(parameter, other.policy.state_dict()[name]), name
@@ -120,6 +157,7 @@ def test_the_papers_update_is_unchanged_by_the_dual_ascent_settings():
         (dict(lagrange_floor=0.0), "need 0 < lagrange_floor < lagrange_ceiling"),
         (dict(lagrange_floor=2.0, lagrange_ceiling=1.0), "need 0 < lagrange_floor < lagrange_ceiling"),
         (dict(lagrange_step_size=0.0), "lagrange_step_size must be > 0"),
+        (dict(lagrange_step_bound=0.0), "lagrange_step_bound must be > 0 or None"),
     ],
 )
 def test_bad_dual_ascent_settings_are_refused(kwargs, message):
