@@ -13,7 +13,7 @@ from math import nan
 
 import torch as th
 
-from sb3_silri.analysis.constraint import constraint_by_phase
+from sb3_silri.analysis.constraint import constraint_by_phase, lambda_criteria
 
 
 def main() -> None:
@@ -51,6 +51,12 @@ def main() -> None:
             + f", λ > 1 in {everywhere['share_lagrange_above_1']:.0%} of states, rank correlation of λ with the "
             f"tolerance {everywhere['lagrange_tolerance_rank_correlation']:+.2f} and with the slack "
             f"{everywhere['lagrange_slack_rank_correlation']:+.2f}"
+        )
+        criteria = lambda_criteria(results[run.name])
+        print(
+            f"  issue 15's criteria: (a) λ violated / satisfied {criteria['violated_over_satisfied'] or nan:.2f}× "
+            f"{'passes' if criteria['a_passes'] else 'fails'}; (b) highest λ in {criteria['highest_lambda_phase']}, "
+            f"tightest bound in {criteria['tightest_bound_phase']}: {'passes' if criteria['b_passes'] else 'fails'}"
         )
     if args.output is not None:
         args.output.parent.mkdir(parents=True, exist_ok=True)

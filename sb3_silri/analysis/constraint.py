@@ -18,6 +18,7 @@ import dataclasses
 import itertools
 import pathlib
 import pickle
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -237,3 +238,28 @@ def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int, neighbours:
         }
     )
     return summary
+
+
+def lambda_criteria(summary: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """
+    Issue 15's two criteria on one run's :func:`constraint_by_phase` summary, as its design gates declare them in
+    ``docs/results.md``: (a) mean λ over violated states ≥ 3 × mean λ over satisfied states, over all visited states;
+    (b) the phase with the highest mean λ is the phase with the smallest mean bound (the human's most consistent).
+
+    :param summary: Per phase (and ``"all"``) statistics of one run
+    :return: The ratio of (a) and whether it passes, the phase of the highest λ, the phase of the tightest bound and
+        whether they agree
+    """
+    everywhere = summary["all"]
+    phases = [name for name in summary if name != "all"]
+    violated, satisfied = everywhere["lagrange_where_violated"], everywhere["lagrange_where_satisfied"]
+    ratio = None if violated is None or not satisfied else violated / satisfied
+    highest = max(phases, key=lambda name: summary[name]["lagrange"])
+    tightest = min(phases, key=lambda name: summary[name]["tolerance"])
+    return {
+        "violated_over_satisfied": ratio,
+        "a_passes": ratio is not None and ratio >= 3.0,
+        "highest_lambda_phase": highest,
+        "tightest_bound_phase": tightest,
+        "b_passes": highest == tightest,
+    }

@@ -53,3 +53,26 @@ def test_lagrange_by_relative_slack_bins_at_the_edges():
         "states": 0,
         "lagrange": None,
     }
+
+
+def test_issue_15_criteria_read_from_a_phase_summary():
+    from sb3_silri.analysis.constraint import lambda_criteria
+
+    def phase(lagrange: float, tolerance: float) -> dict[str, float]:
+        return {"lagrange": lagrange, "tolerance": tolerance}
+
+    summary = {
+        "approach": phase(0.8, 0.6),
+        "transport": phase(0.2, 0.3),
+        "all": {"lagrange_where_violated": 0.9, "lagrange_where_satisfied": 0.3},
+    }
+    criteria = lambda_criteria(summary)
+    assert criteria["violated_over_satisfied"] == pytest.approx(3.0) and criteria["a_passes"]
+    assert (criteria["highest_lambda_phase"], criteria["tightest_bound_phase"]) == ("approach", "transport")
+    assert not criteria["b_passes"]
+    summary["transport"]["lagrange"] = 1.0
+    summary["all"]["lagrange_where_satisfied"] = 0.31
+    criteria = lambda_criteria(summary)
+    assert criteria["b_passes"] and not criteria["a_passes"]
+    summary["all"]["lagrange_where_violated"] = None  # no violated state at all
+    assert lambda_criteria(summary)["violated_over_satisfied"] is None and not lambda_criteria(summary)["a_passes"]
