@@ -84,7 +84,7 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     report = ray.get(actor.report.remote())
     stats = ray.get(learner.stats.remote())
     assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == stats["online_buffer"] == 300
-    assert stats["n_updates"] > 0 and counters["parameter_updates"] >= 2 and report["version"] > 0
+    assert stats["n_updates"] > 0 and counters["parameter_updates"] >= 1 and report["version"] > 0
     version, _ = ray.get(learner.get_parameters.remote(-1))
     assert version >= report["version"]
     # The actor really runs the learner's policy: its weights moved away from its own initialisation
@@ -110,6 +110,17 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     # RunningMeanStd starts at a count of 1e-4.
     assert 20 <= actor_count <= 300 + 1e-3 and report["observation_statistics"]["obs_rms/observation/mean"].any()
 
+    # The actor picks up newer policies while it runs. How many 300 steps see depends on the CPU the learner gets
+    # (it never makes the actor wait; on loaded cores its β and actor pre-training fill those 6 s), so the actor
+    # runs on, 20 steps at a time, until it has loaded a second one (each load is of a strictly newer version): a
+    # bound against a hang, not a speed test.
+    deadline = time.monotonic() + 300
+    while counters["parameter_updates"] < 2:
+        assert time.monotonic() < deadline, "the actor never loaded a second policy from the learner"
+        counters = ray.get(actor.run.remote(20), timeout=600)
+    delivered = ray.get(learner.stats.remote())["num_timesteps"]
+    assert delivered == counters["steps"]
+
     # A second robot actor dies mid-run: the learner keeps what it received, goes on training, and its
     # checkpoint holds all of it.
     ray.kill(actor)
@@ -124,7 +135,7 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     )
     doomed.run.remote(10_000, seed=5)
     deadline = time.monotonic() + 300
-    while ray.get(learner.stats.remote())["num_timesteps"] < 340:
+    while ray.get(learner.stats.remote())["num_timesteps"] < delivered + 40:
         assert time.monotonic() < deadline, "the second actor delivered nothing"
         time.sleep(0.2)
     ray.kill(doomed)
@@ -132,7 +143,7 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     before = ray.get(learner.stats.remote())
     time.sleep(3.0)
     after = ray.get(learner.stats.remote())
-    assert after["online_buffer"] == before["online_buffer"] == after["num_timesteps"] >= 340
+    assert after["online_buffer"] == before["online_buffer"] == after["num_timesteps"] >= delivered + 40
     assert after["n_updates"] > before["n_updates"], "the learner stopped training when the actor died"
     assert after["delivered_chunks"]["robot-2"] >= 4
     ray.get(learner.checkpoint.remote())
