@@ -84,13 +84,6 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     report = ray.get(actor.report.remote())
     stats = ray.get(learner.stats.remote())
     assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == stats["online_buffer"] == 300
-    assert stats["n_updates"] > 0 and counters["parameter_updates"] >= 1 and report["version"] > 0
-    version, _ = ray.get(learner.get_parameters.remote(-1))
-    assert version >= report["version"]
-    # The actor really runs the learner's policy: its weights moved away from its own initialisation
-    # to ones the learner published (equal when no update happened since the last fetch).
-    fresh = MAKE_MODEL(MAKE_ENV()).policy.state_dict()
-    assert any(not np.allclose(report["policy_parameters"][k], fresh[k].numpy()) for k in fresh)
     # D_I holds exactly the intervened steps, with the human's actions.
     buffers = ray.get(learner.buffers.remote())
     intervened = report["intervened"]
@@ -100,26 +93,33 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     assert same_rows(buffers["online"]["observations"]["observation"], sent)
     scale = lambda actions: 2.0 * (actions + 1.0) / 2.0 - 1.0  # noqa: E731  (Fetch's action space is [-1, 1])
     assert same_rows(buffers["intervention"]["actions"], scale(report["actions"][intervened]))
-
-    # The learner's normaliser follows exactly the observations it received; the actor scales its policy's
-    # input by the statistics that came with its last parameters.
+    # The learner's normaliser follows exactly the observations it received.
     statistics = ray.get(learner.observation_statistics.remote())
     assert statistics["obs_rms/observation/count"] == pytest.approx(300, abs=1e-3)
     np.testing.assert_allclose(statistics["obs_rms/observation/mean"], sent.mean(axis=0), atol=1e-5)
-    actor_count = report["observation_statistics"]["obs_rms/observation/count"]
-    # RunningMeanStd starts at a count of 1e-4.
-    assert 20 <= actor_count <= 300 + 1e-3 and report["observation_statistics"]["obs_rms/observation/mean"].any()
 
     # The actor picks up newer policies while it runs. How many 300 steps see depends on the CPU the learner gets
-    # (it never makes the actor wait; on loaded cores its β and actor pre-training fill those 6 s), so the actor
-    # runs on, 20 steps at a time, until it has loaded a second one (each load is of a strictly newer version): a
-    # bound against a hang, not a speed test.
+    # (it never makes the actor wait; on loaded cores its β and actor pre-training fill those 6 s, and the actor
+    # still runs the untrained version 0), so the actor runs on, 20 steps at a time, until it has loaded a second
+    # one (each load is of a strictly newer version): a bound against a hang, not a speed test.
     deadline = time.monotonic() + 300
     while counters["parameter_updates"] < 2:
         assert time.monotonic() < deadline, "the actor never loaded a second policy from the learner"
         counters = ray.get(actor.run.remote(20), timeout=600)
-    delivered = ray.get(learner.stats.remote())["num_timesteps"]
-    assert delivered == counters["steps"]
+    latest = ray.get(actor.report.remote())
+    stats = ray.get(learner.stats.remote())
+    delivered = stats["num_timesteps"]
+    assert delivered == counters["steps"] and stats["n_updates"] > 0 and latest["version"] > 0
+    version, _ = ray.get(learner.get_parameters.remote(-1))
+    assert version >= latest["version"]
+    # The actor really runs the learner's policy: its weights moved away from its own initialisation
+    # to ones the learner published.
+    fresh = MAKE_MODEL(MAKE_ENV()).policy.state_dict()
+    assert any(not np.allclose(latest["policy_parameters"][k], fresh[k].numpy()) for k in fresh)
+    # It scales its policy's input by the statistics that came with those parameters (RunningMeanStd starts at a
+    # count of 1e-4; the learner had seen at least one chunk of 20 when it published).
+    actor_count = latest["observation_statistics"]["obs_rms/observation/count"]
+    assert 20 <= actor_count <= delivered + 1e-3 and latest["observation_statistics"]["obs_rms/observation/mean"].any()
 
     # A second robot actor dies mid-run: the learner keeps what it received, goes on training, and its
     # checkpoint holds all of it.
