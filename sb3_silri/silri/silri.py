@@ -191,7 +191,9 @@ def dual_ascent_lagrange_loss(
     0.07–0.13 more often than chance), so it fits the local mean of the targets, and a few far violations lift λ over
     their whole neighbourhood, clearly satisfied states included (median λ 0.81 where r < −0.5 in the approach,
     against 0.01 there in the transport; ``benchmarks/constraint_by_phase.py``). Bounded, each state moves λ by at most
-    η either way, so λ rises over a region only where its states are violated more than they hold.
+    η either way, so λ rises over a region only where its states are violated more than they hold. Measured on the
+    FetchPush design runs (``docs/results.md``, fourth variant): λ on clearly satisfied approach states fell on 2 of 3
+    seeds and rose on the third, and the declared gate was negative, so the heavy tail is only part of the cause.
 
     :param lagrange_logit: z(s), λ's pre-activation, with gradient, shape (batch, 1)
     :param slack: Constraint distance minus tolerance per state, shape (batch, 1)
