@@ -114,7 +114,16 @@ def grid(methods: list[str], tasks: list[str], profiles: list[str], seeds: list[
     return runs
 
 
-def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> list[str]:
+def train_command(
+    run: Run, folder: pathlib.Path, extra_params: list[str], extra_callbacks: list[Any] | None = None
+) -> list[str]:
+    """
+    :param run: The grid cell
+    :param folder: The run's folder (logs, TensorBoard)
+    :param extra_params: ConRFT's -params, if any
+    :param extra_callbacks: Callbacks (rl_zoo3's form: a name, or {name: kwargs}) the run gets beside its config's
+    :return: The rl-zoo training command
+    """
     if run.method in NO_HUMAN:
         env_kwargs = ["copilot_profile:None", "reward_mode:'env'"]
     else:
@@ -152,6 +161,16 @@ def train_command(run: Run, folder: pathlib.Path, extra_params: list[str]) -> li
     elif run.method == "conrft":
         # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
         command += ["-params", f"offline_steps:{min(2_000, max(100, run.budget // 5))}"]
+    if extra_callbacks:
+        from sb3_silri.zoo.config import config_callbacks, default_config
+
+        # rl_zoo3's -params replaces the config's callback list: repeat the configured ones (metrics, demonstrations).
+        callbacks = [*config_callbacks(default_config(run.algorithm), f"silri/{run.task}-v0"), *extra_callbacks]
+        entry = f"callback:{callbacks!r}"
+        if "-params" in command:
+            command.insert(command.index("-params") + 1, entry)
+        else:
+            command += ["-params", entry]
     return command
 
 
@@ -204,12 +223,14 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
     return results, counts
 
 
-def execute(run: Run, output: pathlib.Path, trials: int, extra_params: list[str]) -> str:
+def execute(
+    run: Run, output: pathlib.Path, trials: int, extra_params: list[str], extra_callbacks: list[Any] | None = None
+) -> str:
     result_path = output / f"{run.name}.json"
     if result_path.exists():
         return f"skip {run.name} (done)"
     folder = (output / "runs" / run.name).resolve()
-    command = train_command(run, folder, extra_params)
+    command = train_command(run, folder, extra_params, extra_callbacks)
     started = time.perf_counter()
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     folder.mkdir(parents=True, exist_ok=True)
