@@ -146,6 +146,34 @@ def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
     assert namespace.params == {"lagrange_step_bound": 1.0}
 
 
+def test_an_extra_callback_joins_the_configured_ones_and_the_variants_params():
+    from rl_zoo3.utils import StoreDict
+
+    probe = {"sb3_silri.analysis.lagrange_probe.LagrangeProbe": {"states": "/s.npz", "output": "/o.npz", "every": 250}}
+    command = run_grid.train_command(
+        run_grid.Run("silri_spread_dual_ascent-bounded_step", "FetchPush", "unskilled", 0, 100),
+        pathlib.Path("/tmp/u"),
+        [],
+        [probe],
+    )
+    # One -params: rl_zoo3 keeps only the last of several, which would drop the variant's bound or the callback.
+    assert command.count("-params") == 1
+    namespace = type("N", (), {})()
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, command[command.index("-params") + 1 :])
+    assert namespace.params["lagrange_step_bound"] == 1.0
+    # -params replaces the config's callback list, so the configured metrics and demonstrations come first.
+    assert namespace.params["callback"] == [
+        "sb3_silri.common.callbacks.HILMetricsCallback",
+        {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}},
+        probe,
+    ]
+    plain = run_grid.train_command(
+        run_grid.Run("silri_spread_dual_ascent", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), [], [probe]
+    )
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, plain[plain.index("-params") + 1 :])
+    assert list(namespace.params) == ["callback"] and namespace.params["callback"][-1] == probe
+
+
 def test_run_names_read_back_and_a_foreign_name_is_refused():
     run = run_grid.Run("silri_released-no_clip", "FetchPickAndPlace", "skilled", 3, 20_000)
     assert run_grid.Run.parse(f"/some/folder/{run.name}", budget=20_000) == run
