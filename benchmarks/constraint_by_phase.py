@@ -22,12 +22,18 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=90_000)
     parser.add_argument("--neighbours", type=int, default=5, help="nearest states compared for the label agreement")
+    parser.add_argument(
+        "--multiplier",
+        choices=("network", "actor"),
+        default="network",
+        help="λ(s) itself, or the multiplier the actor uses (differs with lagrange_proportional_gain)",
+    )
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()
     th.set_num_threads(1)
     results = {}
     for run in args.runs:
-        results[run.name] = constraint_by_phase(run, args.episodes, args.seed, args.neighbours)
+        results[run.name] = constraint_by_phase(run, args.episodes, args.seed, args.neighbours, args.multiplier)
         print(f"{run.name}")
         for phase, stats in results[run.name].items():
             print(

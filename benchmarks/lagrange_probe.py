@@ -99,7 +99,12 @@ def train(args: argparse.Namespace) -> None:
 
 def summarize(args: argparse.Namespace) -> None:
     results = {}
-    for path in sorted(args.folder.glob("runs/*/lagrange_probe.npz")):
+    # A train --output holds runs/<run>/lagrange_probe.npz; the committed results keep only the traces, traces/<run>.npz.
+    traces = {path.parent.name: path for path in args.folder.glob("runs/*/lagrange_probe.npz")}
+    traces.update({path.stem: path for path in args.folder.glob("traces/*.npz")})
+    if not traces:
+        raise SystemExit(f"{args.folder}: no runs/*/lagrange_probe.npz or traces/*.npz (was it a train --output?)")
+    for name, path in sorted(traces.items()):
         with np.load(path) as file:
             trace = {name: file[name] for name in file.files}
         phases = trace["phases"]
@@ -112,6 +117,10 @@ def summarize(args: argparse.Namespace) -> None:
             here = np.ones(len(phases), dtype=bool) if phase == "all" else phases == phase
             per_phase[str(phase)] = {
                 "tracking_agreement": tracking_agreement(lagrange[:, here], relative_slack[:, here]),
+                # Added after the declared run (not one of its readings): requests that hold at both ends.
+                "tracking_agreement_persistent_requests": tracking_agreement(
+                    lagrange[:, here], relative_slack[:, here], persistent=True
+                ),
                 "tracking_agreement_satisfied_requests": tracking_agreement(
                     lagrange[:, here], np.minimum(relative_slack[:, here], 0.0)
                 ),
@@ -128,17 +137,18 @@ def summarize(args: argparse.Namespace) -> None:
                 "violated_share": (relative_slack[:, here] > 0).mean(axis=1).tolist(),
                 "critic_leaves_bound_share": (trace["critic_relative_slack"][:, here] > 0).mean(axis=1).tolist(),
             }
-        results[path.parent.name] = {
+        results[name] = {
             "env_steps": trace["env_steps"].tolist(),
             "probe_interval": int(np.diff(trace["env_steps"]).min()) if len(trace["env_steps"]) > 1 else None,
             "at_end": held_high_summary(last, phases),
             "over_time": per_phase,
         }
-        print(f"{path.parent.name}: {len(trace['env_steps'])} probes to {trace['env_steps'][-1]} env steps")
-        print_summary(results[path.parent.name]["at_end"])
+        print(f"{name}: {len(trace['env_steps'])} probes to {trace['env_steps'][-1]} env steps")
+        print_summary(results[name]["at_end"])
         for phase, row in per_phase.items():
             print(
                 f"  {phase:>9}: λ follows its own slack in {fmt_share(row['tracking_agreement'])} of clear requests "
+                f"({fmt_share(row['tracking_agreement_persistent_requests'])} of those still clear at the next probe) "
                 f"(down {fmt_share(row['tracking_agreement_satisfied_requests'])}, up "
                 f"{fmt_share(row['tracking_agreement_violated_requests'])}); {row['held_high_at_end']} states held high "
                 f"at the end, for a median {row['held_high_at_end_longest_probes_median']} consecutive probes"

@@ -56,6 +56,7 @@ class VisitedStates:
     # by. A dim the human never varies (Fetch's gripper on FetchPush) sits at β's floor, 1e-5, and would swamp it.
     behavior_precision_mean: np.ndarray
     tolerance: np.ndarray  # what the distance may reach there: κσ̄β + c, χ²_k(q) or β's q-spread
+    actor_lagrange: np.ndarray  # the multiplier the actor's loss uses: λ(s), or max(0, λ + K_p·r) (SiLRI.actor_lagrange)
 
 
 @th.no_grad()
@@ -89,8 +90,18 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
             slack = distance - tolerance
             spread = std[std > 1e-3]
             precision = float((spread**-2).mean()) if spread.numel() else float("nan")
+            lagrange = policy.lagrange(tensor)
+            actor_lagrange = model.actor_lagrange(tensor, lagrange, mean, std)
             rows.append(
-                (float(std_mean), float(policy.lagrange(tensor)), float(distance), float(slack), precision, float(tolerance))
+                (
+                    float(std_mean),
+                    float(lagrange),
+                    float(distance),
+                    float(slack),
+                    precision,
+                    float(tolerance),
+                    float(actor_lagrange),
+                )
             )
             phases.append(copilot.human.phase(obs))
             for key, value in normalized.items():
@@ -181,19 +192,27 @@ def neighbour_label_agreement(features: np.ndarray, labels: np.ndarray, neighbou
     return (labels[nearest] == labels[:, None]).mean(axis=1)
 
 
-def constraint_by_phase(run: pathlib.Path, episodes: int, seed: int, neighbours: int = 5) -> dict[str, dict[str, float]]:
+def constraint_by_phase(
+    run: pathlib.Path, episodes: int, seed: int, neighbours: int = 5, multiplier: str = "network"
+) -> dict[str, dict[str, float]]:
     """
     :param run: A grid run folder of SiLRI
     :param episodes: Episodes the human drives
     :param seed: Seed of the human and of the first reset
     :param neighbours: States each state is compared with for :func:`neighbour_label_agreement`
+    :param multiplier: Which λ the statistics read: "network", λ(s) itself, or "actor", the multiplier the actor's
+        loss uses (the same unless the run has ``lagrange_proportional_gain``)
     :return: Per phase: states, mean σ̄β, λ, the constraint distance, slack, the fraction of states with positive
         slack, the mean λ over those states and over the others and their ratio, the largest λ, and how often a
         state's nearest neighbours share its violated label (with the share chance gives); over all states also λ's quantiles,
         the share of states with λ > 1, and the rank correlations of λ with the tolerance (negative: λ is high where
         the human's bound is tight) and with the slack
     """
+    if multiplier not in ("network", "actor"):
+        raise ValueError(f"multiplier must be 'network' or 'actor', got {multiplier!r}")
     visited = visit_states(run, episodes, seed)
+    if multiplier == "actor":
+        visited = dataclasses.replace(visited, lagrange=visited.actor_lagrange)
     all_violated = visited.slack > 0
     features = np.concatenate([values.reshape(len(values), -1) for values in visited.observations.values()], axis=1)
     agreement = neighbour_label_agreement(features.astype(np.float64), all_violated, neighbours)

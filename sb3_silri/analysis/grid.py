@@ -58,8 +58,13 @@ RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
     "squared_distance": {"constraint_distance": "squared", "constraint_relaxation": 0.1},
 }
 #: Issue 15's fourth variant: the third (``silri_spread_dual_ascent``) with each state's dual-ascent step bounded to
-#: ±η (``lagrange_step_bound``, why in :func:`sb3_silri.silri.silri.dual_ascent_lagrange_loss`).
-SPREAD_DUAL_ASCENT_WITH: dict[str, dict[str, Any]] = {"bounded_step": {"lagrange_step_bound": 1.0}}
+#: ±η (``lagrange_step_bound``, why in :func:`sb3_silri.silri.silri.dual_ascent_lagrange_loss`); the fifth: the third
+#: with the actor's multiplier max(0, λ(s) + K_p·r(s)), K_p = 1 (``lagrange_proportional_gain``, why in
+#: :func:`sb3_silri.silri.silri.proportional_lagrange`).
+SPREAD_DUAL_ASCENT_WITH: dict[str, dict[str, Any]] = {
+    "bounded_step": {"lagrange_step_bound": 1.0},
+    "proportional": {"lagrange_proportional_gain": 1.0},
+}
 #: The hyperparameters each ``<algorithm>-<name>`` method puts over its algorithm's zoo config.
 VARIANT_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
     "silri_released": RELEASED_WITHOUT,

@@ -28,6 +28,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 #: Per-state quantities :func:`probe` returns, one array of shape (states,) each.
 PROBE_FIELDS = (
     "lagrange",
+    "actor_lagrange",
     "relative_slack",
     "tolerance",
     "distance",
@@ -109,7 +110,8 @@ def probe(
     :param normalized_obs: States as the model's networks see them (normalised with the model's current statistics)
     :param ascent_steps: Steps of :func:`critic_ascent`
     :param ascent_step_length: Its α
-    :return: :data:`PROBE_FIELDS` per state: λ(s); r = slack / tolerance; the tolerance and the distance of the model's
+    :return: :data:`PROBE_FIELDS` per state: λ(s); the multiplier the actor uses (λ(s), or its proportional form,
+        :meth:`sb3_silri.SiLRI.actor_lagrange`); r = slack / tolerance; the tolerance and the distance of the model's
         constraint; σ̄β(s); r_Q, the relative slack where the critic's ascent from π(s) ends; the critic's gradient at
         π(s) along the unit vector (π − μβ)/‖π − μβ‖; and the actor's imitation gradient there, 2λ‖π − μβ‖ (the
         squared distance's: what the outward pull must match where π sits still)
@@ -127,6 +129,7 @@ def probe(
         actions = full_actions[:, :n_continuous]
         mean, std = policy.behavior(tensor)
         lagrange = policy.lagrange(tensor)
+        actor_lagrange = model.actor_lagrange(tensor, lagrange, mean, std)
         tolerance = model._constraint_tolerance(std)
         distance = constraint_distance(actions, mean, model.constraint_distance, std)
 
@@ -147,6 +150,7 @@ def probe(
         outward = th.where(offset_norm > 0, (gradient * offset).sum(dim=1, keepdim=True) / offset_norm.clamp_min(1e-12), 0.0)
         values = {
             "lagrange": lagrange,
+            "actor_lagrange": actor_lagrange,
             "relative_slack": (distance - tolerance_column) / tolerance_column,
             "tolerance": tolerance_column,
             "distance": distance,
@@ -282,7 +286,9 @@ def held_high_summary(values: dict[str, np.ndarray], phases: np.ndarray) -> dict
     return summary
 
 
-def tracking_agreement(lagrange: np.ndarray, relative_slack: np.ndarray, margin: float = 0.5) -> float | None:
+def tracking_agreement(
+    lagrange: np.ndarray, relative_slack: np.ndarray, margin: float = 0.5, persistent: bool = False
+) -> float | None:
     """
     Whether λ follows its own dual-ascent targets on the probed states: over consecutive probes t → t + 1 and states
     with |r(t)| > ``margin``, the share where λ moved the way the state's own slack asks (up where r > 0, down where
@@ -292,11 +298,16 @@ def tracking_agreement(lagrange: np.ndarray, relative_slack: np.ndarray, margin:
     :param lagrange: λ, shape (probes, states)
     :param relative_slack: r, shape (probes, states)
     :param margin: The least |r| that counts as a clear request
+    :param persistent: Count only requests that are still clear, with the same sign, at the next probe (the state's
+        slack may change sign between two probes, and then its λ was asked both ways)
     :return: The share, or None where no pair qualifies
     """
     change = np.diff(lagrange, axis=0)
     request = relative_slack[:-1]
     clear = np.abs(request) > margin
+    if persistent:
+        following = relative_slack[1:]
+        clear &= (np.abs(following) > margin) & (np.sign(following) == np.sign(request))
     # The floor (0.001) and the ceiling (10) of the dual ascent: a request beyond them cannot be followed.
     stuck = ((request < 0) & (lagrange[:-1] <= 0.0015)) | ((request > 0) & (lagrange[:-1] >= 9.99))
     counted = clear & ~stuck

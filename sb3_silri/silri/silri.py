@@ -213,6 +213,32 @@ def dual_ascent_lagrange_loss(
     return F.mse_loss(lagrange_logit, softplus_inverse(target))
 
 
+def proportional_lagrange(lagrange: th.Tensor, relative_slack: th.Tensor, gain: float) -> th.Tensor:
+    """
+    The multiplier the actor's Eq. (10) uses with a proportional term (issue 15's fifth variant):
+    ``λ_π(s) = max(0, λ(s) + K_p·r(s))``, r(s) = slack(s)/tolerance(s) of the actor's current action, λ(s) the
+    network's (the integral of the dual ascent, :func:`dual_ascent_lagrange_loss`).
+
+    Why: issue 15's probe followed the same 318 states through three FetchPush trainings of the third variant
+    (``benchmarks/lagrange_probe.py``, ``docs/results.md``). λ(s) moved the way its own state's slack asked in 55–56 %
+    of clear cases, and at the end 39–46 % of the violated states had λ < 0.05. The network's λ at a state does not
+    follow that state's targets: each target differs from λ by at most η·|r| = 0.01·|r|, and Adam normalises that
+    small gradient into a step whose direction the whole minibatch sets. Where the constraint is
+    state-wise, something must respond to each state's own slack in the update that sees it. This is the
+    proportional term of a PID Lagrangian (Stooke et al., 2020) taken per state, and the first-order multiplier of the
+    Powell–Hestenes–Rockafellar augmented Lagrangian, whose penalty ``(max(0, λ + ρg)² − λ²)/2ρ`` has exactly this
+    gradient weight with ρ = K_p: a state violated by its whole tolerance gets K_p more imitation weight at once, and a
+    state clearly inside its bound (r < −λ/K_p) gets none, however high λ's network holds it, which is complementary
+    slackness state by state. λ's network and its targets are unchanged; only the actor sees λ_π.
+
+    :param lagrange: λ(s), shape (batch, 1)
+    :param relative_slack: r(s) of the actor's current action, without gradient, shape (batch, 1)
+    :param gain: K_p (> 0)
+    :return: λ_π(s), shape (batch, 1)
+    """
+    return (lagrange + gain * relative_slack).clamp_min(0.0)
+
+
 def actor_loss(
     q_values: th.Tensor,
     actions: th.Tensor,
@@ -350,6 +376,8 @@ class SiLRI(InterventionTD3):
     :param lagrange_ceiling: Largest λ(s) of ``"dual_ascent"``
     :param lagrange_step_bound: The largest |slack/tolerance| one state's ``"dual_ascent"`` step uses, so that λ(s)
         moves by at most η·bound per update (:func:`dual_ascent_lagrange_loss`); None leaves it unbounded
+    :param lagrange_proportional_gain: K_p of :func:`proportional_lagrange`: when set, the actor's loss uses
+        ``max(0, λ(s) + K_p·slack(s)/tolerance(s))`` of its current action instead of λ(s); None uses λ(s) (the paper's)
     :param fixed_lambda: When set, λ(s) is this constant and the Lagrange network is not trained
         (the paper's "constant λ" ablation)
     :param bc_term: When False, the actor loss is −Q alone (the "w/o BC" ablation)
@@ -429,6 +457,7 @@ class SiLRI(InterventionTD3):
         lagrange_floor: float = 1e-3,
         lagrange_ceiling: float = 10.0,
         lagrange_step_bound: float | None = None,
+        lagrange_proportional_gain: float | None = None,
         fixed_lambda: float | None = None,
         bc_term: bool = True,
         rl_term: bool = True,
@@ -470,6 +499,12 @@ class SiLRI(InterventionTD3):
             raise ValueError(f"lagrange_step_size must be > 0, got {lagrange_step_size}")
         if lagrange_step_bound is not None and lagrange_step_bound <= 0:
             raise ValueError(f"lagrange_step_bound must be > 0 or None (unbounded), got {lagrange_step_bound}")
+        if lagrange_proportional_gain is not None and lagrange_proportional_gain <= 0:
+            raise ValueError(
+                f"lagrange_proportional_gain must be > 0 or None (the actor then uses λ(s)), got {lagrange_proportional_gain}"
+            )
+        if lagrange_proportional_gain is not None and fixed_lambda is not None:
+            raise ValueError("lagrange_proportional_gain needs a learned λ(s): drop it or fixed_lambda")
         # Set before the base builds the model: _setup_model and the demonstrations' β pre-training read them.
         self.kappa = kappa
         self.constraint_relaxation = constraint_relaxation
@@ -485,6 +520,7 @@ class SiLRI(InterventionTD3):
         self.lagrange_floor = lagrange_floor
         self.lagrange_ceiling = lagrange_ceiling
         self.lagrange_step_bound = lagrange_step_bound
+        self.lagrange_proportional_gain = lagrange_proportional_gain
         self.fixed_lambda = fixed_lambda
         self.bc_term = bc_term
         self.rl_term = rl_term
@@ -681,6 +717,23 @@ class SiLRI(InterventionTD3):
             return spread_quantile(behavior_std, self.constraint_quantile)
         return self.kappa_value * behavior_std.mean(dim=1, keepdim=True) + self.constraint_relaxation
 
+    def actor_lagrange(self, obs: Any, lagrange: th.Tensor, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> th.Tensor:
+        """
+        :param obs: Observations
+        :param lagrange: λ(s) there
+        :param behavior_mean: μβ(s)
+        :param behavior_std: σβ(s)
+        :return: The multiplier Eq. (10) weighs the imitation term with: λ(s), or with ``lagrange_proportional_gain``
+            :func:`proportional_lagrange` of the actor's current action; without gradient
+        """
+        if self.lagrange_proportional_gain is None:
+            return lagrange
+        with th.no_grad():
+            actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
+            distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
+            tolerance = self._constraint_tolerance(behavior_std)
+            return proportional_lagrange(lagrange, (distance - tolerance) / tolerance, self.lagrange_proportional_gain)
+
     def _lagrange_step(self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> dict[str, float]:
         """
         One update of λ(s) (Eq. 11) against the actor as it is after its own update, as in Algorithm 1.
@@ -753,7 +806,10 @@ class SiLRI(InterventionTD3):
                 behavior_mean, behavior_std, lagrange = self._imitation_targets(data.observations)
                 stats["lambda_mean"].append(lagrange.mean().item())
                 stats["lambda_max"].append(lagrange.max().item())
-                step_stats = self._actor_step(data.observations, behavior_mean, lagrange, behavior_std)
+                actor_lagrange = self.actor_lagrange(data.observations, lagrange, behavior_mean, behavior_std)
+                if self.lagrange_proportional_gain is not None:
+                    stats["lambda_actor_mean"].append(actor_lagrange.mean().item())
+                step_stats = self._actor_step(data.observations, behavior_mean, actor_lagrange, behavior_std)
                 step_stats.update(self._lagrange_step(data.observations, behavior_mean, behavior_std))
             elif self.rl_term:
                 step_stats = self._actor_step(data.observations, None, None)

@@ -144,6 +144,11 @@ def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
     assert bounded[bounded.index("--algo") + 1] == "silri_spread_dual_ascent"
     StoreDict(["-params"], "params", nargs="+")(None, namespace, bounded[bounded.index("-params") + 1 :])
     assert namespace.params == {"lagrange_step_bound": 1.0}
+    proportional = run_grid.train_command(
+        run_grid.Run("silri_spread_dual_ascent-proportional", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
+    )
+    StoreDict(["-params"], "params", nargs="+")(None, namespace, proportional[proportional.index("-params") + 1 :])
+    assert namespace.params == {"lagrange_proportional_gain": 1.0}
 
 
 def test_an_extra_callback_joins_the_configured_ones_and_the_variants_params():

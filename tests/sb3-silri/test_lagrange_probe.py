@@ -94,6 +94,9 @@ def test_tracking_agreement_and_longest_run_by_hand():
     # Counted: state 0 three times (all followed), state 1 three times (none), state 2 once at t=2 (followed).
     assert tracking_agreement(lagrange, slack) == pytest.approx(4 / 7)
     assert tracking_agreement(lagrange[:, 3:], slack[:, 3:]) is None
+    # Persistent requests only: state 0's at t = 0 (−0.8 then −0.7) but not at t = 1 (−0.7 then +0.6, a flip), state 1's
+    # at t = 0 and 1, state 2's none (at t = 2 the next probe's r is 0); followed 1 of 3.
+    assert tracking_agreement(lagrange, slack, persistent=True) == pytest.approx(1 / 3)
     # Held high (r < −0.5 and λ ≥ 0.3): state 0 at t = 0, 1; state 1 at t = 0, 1, 2; never for states 2 and 3.
     np.testing.assert_array_equal(longest_held_high(lagrange, slack), [2, 3, 0, 0])
 
