@@ -225,11 +225,13 @@ def proportional_lagrange(lagrange: th.Tensor, relative_slack: th.Tensor, gain: 
     follow that state's targets: each target differs from λ by at most η·|r| = 0.01·|r|, and Adam normalises that
     small gradient into a step whose direction the whole minibatch sets. Where the constraint is
     state-wise, something must respond to each state's own slack in the update that sees it. This is the
-    proportional term of a PID Lagrangian (Stooke et al., 2020) taken per state, and the first-order multiplier of the
-    Powell–Hestenes–Rockafellar augmented Lagrangian, whose penalty ``(max(0, λ + ρg)² − λ²)/2ρ`` has exactly this
-    gradient weight with ρ = K_p: a state violated by its whole tolerance gets K_p more imitation weight at once, and a
-    state clearly inside its bound (r < −λ/K_p) gets none, however high λ's network holds it, which is complementary
-    slackness state by state. λ's network and its targets are unchanged; only the actor sees λ_π.
+    proportional term of a PID Lagrangian (Stooke et al., 2020) taken per state. It is also the multiplier of the
+    Powell–Hestenes–Rockafellar augmented Lagrangian: its penalty ``(max(0, λ + ρg)² − λ²)/2ρ`` on the constraint
+    g = r ≤ 0 has the gradient ``max(0, λ + ρg)·∇g``, here with ρ = K_p, and applied to Eq. (10)'s distance rather than
+    to r, which differs from it by the factor 1/tolerance. A state violated by its whole tolerance gets K_p more
+    imitation weight at once. A state clearly inside its bound (r < −λ/K_p) gets none, however high λ's network holds
+    it, which is complementary slackness state by state. λ's network and its targets are unchanged; only the actor
+    sees λ_π.
 
     :param lagrange: λ(s), shape (batch, 1)
     :param relative_slack: r(s) of the actor's current action, without gradient, shape (batch, 1)

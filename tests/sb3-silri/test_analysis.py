@@ -76,3 +76,10 @@ def test_issue_15_criteria_read_from_a_phase_summary():
     assert criteria["b_passes"] and not criteria["a_passes"]
     summary["all"]["lagrange_where_violated"] = None  # no violated state at all
     assert lambda_criteria(summary)["violated_over_satisfied"] is None and not lambda_criteria(summary)["a_passes"]
+
+
+def test_constraint_by_phase_refuses_an_unknown_multiplier_before_any_rollout(tmp_path):
+    from sb3_silri.analysis.constraint import constraint_by_phase
+
+    with pytest.raises(ValueError, match="multiplier must be 'network' or 'actor'"):
+        constraint_by_phase(tmp_path / "silri__FetchPush__unskilled__seed0", 1, 0, multiplier="effective")
