@@ -18,6 +18,7 @@ import dataclasses
 import itertools
 import pathlib
 import pickle
+from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -59,6 +60,29 @@ class VisitedStates:
     actor_lagrange: np.ndarray  # the multiplier the actor's loss uses: λ(s), or max(0, λ + K_p·r) (SiLRI.actor_lagrange)
 
 
+def human_rollout(task: str, profile: str, episodes: int, seed: int) -> Iterator[tuple[dict[str, np.ndarray], str]]:
+    """
+    :param task: A silri_envs task name (``FetchPush``)
+    :param profile: The copilot profile whose simulated human drives every step
+    :param episodes: Episodes driven (episode i resets with ``seed + i``)
+    :param seed: Seed of the human and of the first reset
+    :return: Each visited state's raw observation and the human's task phase there, in order
+    """
+    copilot = SimulatedCopilot(task, profile, "always", seed=seed)
+    env = gym.make(f"silri/{task}-v0", copilot=copilot)
+    idle = np.zeros(env.action_space.shape, dtype=np.float32)
+    try:
+        for episode in range(episodes):
+            obs, _ = env.reset(seed=seed + episode)
+            done = False
+            while not done:
+                yield obs, copilot.human.phase(obs)
+                obs, _, terminated, truncated, _ = env.step(idle)
+                done = terminated or truncated
+    finally:
+        env.close()
+
+
 @th.no_grad()
 def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
     """
@@ -71,44 +95,35 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
     model = SiLRI.load(model_path, device="cpu")
     with open(statistics_path, "rb") as file:
         normalizer = pickle.load(file)
-    copilot = SimulatedCopilot(task, profile, "always", seed=seed)
-    env = gym.make(f"silri/{task}-v0", copilot=copilot)
     policy = model.policy
     observations, phases, rows = collections.defaultdict(list), [], []
-    idle = np.zeros(env.action_space.shape, dtype=np.float32)
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        done = False
-        while not done:
-            normalized = normalizer.normalize_obs(obs)
-            tensor, _ = policy.obs_to_tensor(normalized)
-            mean, std = policy.behavior(tensor)
-            actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
-            distance = constraint_distance(actions, mean, model.constraint_distance, std)
-            std_mean = std.mean(dim=1, keepdim=True)
-            tolerance = model._constraint_tolerance(std)
-            slack = distance - tolerance
-            spread = std[std > 1e-3]
-            precision = float((spread**-2).mean()) if spread.numel() else float("nan")
-            lagrange = policy.lagrange(tensor)
-            actor_lagrange = model.actor_lagrange(tensor, lagrange, mean, std)
-            rows.append(
-                (
-                    float(std_mean),
-                    float(lagrange),
-                    float(distance),
-                    float(slack),
-                    precision,
-                    float(tolerance),
-                    float(actor_lagrange),
-                )
+    for obs, phase in human_rollout(task, profile, episodes, seed):
+        normalized = normalizer.normalize_obs(obs)
+        tensor, _ = policy.obs_to_tensor(normalized)
+        mean, std = policy.behavior(tensor)
+        actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
+        distance = constraint_distance(actions, mean, model.constraint_distance, std)
+        std_mean = std.mean(dim=1, keepdim=True)
+        tolerance = model._constraint_tolerance(std)
+        slack = distance - tolerance
+        spread = std[std > 1e-3]
+        precision = float((spread**-2).mean()) if spread.numel() else float("nan")
+        lagrange = policy.lagrange(tensor)
+        actor_lagrange = model.actor_lagrange(tensor, lagrange, mean, std)
+        rows.append(
+            (
+                float(std_mean),
+                float(lagrange),
+                float(distance),
+                float(slack),
+                precision,
+                float(tolerance),
+                float(actor_lagrange),
             )
-            phases.append(copilot.human.phase(obs))
-            for key, value in normalized.items():
-                observations[key].append(np.asarray(value, dtype=np.float32))
-            obs, _, terminated, truncated, _ = env.step(idle)
-            done = terminated or truncated
-    env.close()
+        )
+        phases.append(phase)
+        for key, value in normalized.items():
+            observations[key].append(np.asarray(value, dtype=np.float32))
     table = np.array(rows)
     return VisitedStates(
         model,

@@ -20,7 +20,6 @@ import collections
 import pathlib
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
@@ -53,24 +52,14 @@ def human_states(task: str, profile: str, episodes: int, seed: int) -> tuple[dic
     :return: The raw (not normalised) observations of every visited state, stacked per key, and the human's task
         phase in each
     """
-    import silri_envs  # noqa: F401  (registers the tasks)
-    from silri_envs.copilots.simulated import SimulatedCopilot
+    from sb3_silri.analysis.constraint import human_rollout
 
-    copilot = SimulatedCopilot(task, profile, "always", seed=seed)
-    env = gym.make(f"silri/{task}-v0", copilot=copilot)
-    idle = np.zeros(env.action_space.shape, dtype=np.float32)
     observations: dict[str, list[np.ndarray]] = collections.defaultdict(list)
     phases = []
-    for episode in range(episodes):
-        obs, _ = env.reset(seed=seed + episode)
-        done = False
-        while not done:
-            phases.append(copilot.human.phase(obs))
-            for key, value in obs.items():
-                observations[key].append(np.asarray(value, dtype=np.float32))
-            obs, _, terminated, truncated, _ = env.step(idle)
-            done = terminated or truncated
-    env.close()
+    for obs, phase in human_rollout(task, profile, episodes, seed):
+        phases.append(phase)
+        for key, value in obs.items():
+            observations[key].append(np.asarray(value, dtype=np.float32))
     return {key: np.stack(values) for key, values in observations.items()}, np.array(phases)
 
 
