@@ -167,15 +167,12 @@ def train_command(
         # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
         command += ["-params", f"offline_steps:{min(2_000, max(100, run.budget // 5))}"]
     if extra_callbacks:
+        from sb3_silri.zoo.arguments import with_hyperparameter
         from sb3_silri.zoo.config import config_callbacks, default_config
 
         # rl_zoo3's -params replaces the config's callback list: repeat the configured ones (metrics, demonstrations).
         callbacks = [*config_callbacks(default_config(run.algorithm), f"silri/{run.task}-v0"), *extra_callbacks]
-        entry = f"callback:{callbacks!r}"
-        if "-params" in command:
-            command.insert(command.index("-params") + 1, entry)
-        else:
-            command += ["-params", entry]
+        command = with_hyperparameter(command, f"callback:{callbacks!r}")
     return command
 
 

@@ -676,24 +676,36 @@ class SiLRI(InterventionTD3):
         behavior_mean: th.Tensor | None,
         lagrange: th.Tensor | None,
         behavior_std: th.Tensor | None = None,
+        tolerance: th.Tensor | float | None = None,
     ) -> dict[str, float]:
         """
         One actor update (Eq. 10). Without imitation targets (β not fitted yet, or D_I empty) it is TD3's −Q.
 
         :param obs: Observations of the learner batch
         :param behavior_mean: μβ(s), or None
-        :param lagrange: λ(s), or None
-        :param behavior_std: σβ(s), used by the standardized constraint only
+        :param lagrange: λ(s), or None; with ``lagrange_proportional_gain`` the loss uses
+            :func:`proportional_lagrange` of it at this update's π(s)
+        :param behavior_std: σβ(s), used by the standardized constraint and the proportional term
+        :param tolerance: The constraint's tolerance at these states, for the proportional term (computed if None)
         :return: Statistics to log
         """
         n_continuous = self.policy.n_continuous_actions
         policy_actions = self.actor(obs)
         q_input = self.policy.with_gripper_command(policy_actions, obs)
         q_values = th.min(th.cat(self.critic(obs, q_input), dim=1), dim=1, keepdim=True).values
+        stats = {}
         if behavior_mean is None or lagrange is None:
             behavior_mean = policy_actions[:, :n_continuous].detach()
             behavior_std = th.ones_like(behavior_mean)
             lagrange = th.zeros_like(q_values)
+        elif self.lagrange_proportional_gain is not None:
+            # The term reads the actions this update differentiates, so no second actor forward is needed.
+            if tolerance is None:
+                tolerance = self._constraint_tolerance(behavior_std)
+            lagrange = self._proportional_lagrange(
+                policy_actions[:, :n_continuous], lagrange, behavior_mean, behavior_std, tolerance
+            )
+            stats["lambda_actor_mean"] = lagrange.mean().item()
         loss = actor_loss(
             q_values,
             policy_actions[:, :n_continuous],
@@ -705,7 +717,7 @@ class SiLRI(InterventionTD3):
         )
         self._optimize(loss, self.actor.optimizer)
         self.n_actor_updates += 1
-        return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
+        return {**stats, "actor_loss": loss.item(), "q_mean": q_values.mean().item()}
 
     def _constraint_tolerance(self, behavior_std: th.Tensor) -> th.Tensor | float:
         """
@@ -732,11 +744,26 @@ class SiLRI(InterventionTD3):
             return lagrange
         with th.no_grad():
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
-            distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
-            tolerance = self._constraint_tolerance(behavior_std)
+        return self._proportional_lagrange(
+            actions, lagrange, behavior_mean, behavior_std, self._constraint_tolerance(behavior_std)
+        )
+
+    def _proportional_lagrange(
+        self,
+        actions: th.Tensor,
+        lagrange: th.Tensor,
+        behavior_mean: th.Tensor,
+        behavior_std: th.Tensor,
+        tolerance: th.Tensor | float,
+    ) -> th.Tensor:
+        """:return: :func:`proportional_lagrange` at ``actions`` (π(s) over the continuous dims), without gradient"""
+        with th.no_grad():
+            distance = constraint_distance(actions.detach(), behavior_mean, self.constraint_distance, behavior_std)
             return proportional_lagrange(lagrange, (distance - tolerance) / tolerance, self.lagrange_proportional_gain)
 
-    def _lagrange_step(self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> dict[str, float]:
+    def _lagrange_step(
+        self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor, tolerance: th.Tensor | float | None = None
+    ) -> dict[str, float]:
         """
         One update of λ(s) (Eq. 11) against the actor as it is after its own update, as in Algorithm 1.
         Under ``fixed_lambda`` nothing is trained and only the constraint statistics are returned.
@@ -744,13 +771,15 @@ class SiLRI(InterventionTD3):
         :param obs: Observations of the learner batch
         :param behavior_mean: μβ(s)
         :param behavior_std: σβ(s)
+        :param tolerance: The constraint's tolerance at these states (computed from σβ if None)
         :return: Statistics to log
         """
         with th.no_grad():
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
             distance = constraint_distance(actions, behavior_mean, self.constraint_distance, behavior_std)
             std_mean = behavior_std.mean(dim=1, keepdim=True)
-            tolerance = self._constraint_tolerance(behavior_std)
+            if tolerance is None:
+                tolerance = self._constraint_tolerance(behavior_std)
             slack = distance - tolerance
             violated = slack > 0
         stats = {
@@ -808,11 +837,10 @@ class SiLRI(InterventionTD3):
                 behavior_mean, behavior_std, lagrange = self._imitation_targets(data.observations)
                 stats["lambda_mean"].append(lagrange.mean().item())
                 stats["lambda_max"].append(lagrange.max().item())
-                actor_lagrange = self.actor_lagrange(data.observations, lagrange, behavior_mean, behavior_std)
-                if self.lagrange_proportional_gain is not None:
-                    stats["lambda_actor_mean"].append(actor_lagrange.mean().item())
-                step_stats = self._actor_step(data.observations, behavior_mean, actor_lagrange, behavior_std)
-                step_stats.update(self._lagrange_step(data.observations, behavior_mean, behavior_std))
+                # β is fixed during the step, so its tolerance is computed once for the actor's and λ's updates.
+                tolerance = self._constraint_tolerance(behavior_std)
+                step_stats = self._actor_step(data.observations, behavior_mean, lagrange, behavior_std, tolerance)
+                step_stats.update(self._lagrange_step(data.observations, behavior_mean, behavior_std, tolerance))
             elif self.rl_term:
                 step_stats = self._actor_step(data.observations, None, None)
             else:

@@ -73,7 +73,16 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
         else:
             kept.append(configured)
     callback = {"sb3_silri.common.callbacks.HILCheckpointCallback": {**checkpoint_kwargs, "verbose": 1}}
-    entry = f"callback:{[*kept, callback]!r}"
+    return with_hyperparameter(argv, f"callback:{[*kept, callback]!r}")
+
+
+def with_hyperparameter(argv: list[str], entry: str) -> list[str]:
+    """
+    :param argv: rl_zoo3 arguments
+    :param entry: One ``key:value`` hyperparameter
+    :return: ``argv`` with ``entry`` in its ``-params`` (rl_zoo3 keeps only the last of several ``-params``, so a
+        second one would drop the first's entries)
+    """
     for flag in ("-params", "--hyperparams"):
         if flag in argv:
             argv.insert(argv.index(flag) + 1, entry)

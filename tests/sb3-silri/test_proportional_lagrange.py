@@ -47,8 +47,8 @@ def test_the_actor_weighs_imitation_by_the_proportional_multiplier_of_its_own_ac
     violated, inside = relative > 0, relative < -lagrange
     assert violated.any() and inside.any()
     assert (multiplier[violated] > lagrange[violated]).all() and (multiplier[inside] == 0).all()
-    # The actor update uses it: its loss is Eq. (10) with λ_π in place of λ.
-    assert model._actor_step(obs, mean, multiplier, std)["actor_loss"] == pytest.approx(expected_loss.item(), rel=1e-5)
+    # The actor update uses it: given λ, its loss is Eq. (10) with λ_π in place of λ.
+    assert model._actor_step(obs, mean, lagrange, std)["actor_loss"] == pytest.approx(expected_loss.item(), rel=1e-5)
 
 
 def test_no_imitation_gradient_flows_where_the_state_is_clearly_inside_its_bound():
