@@ -13,6 +13,7 @@ Measured on fixed states that the run's simulated human visits (:mod:`sb3_silri.
 """
 
 import argparse
+import inspect
 import json
 import pathlib
 import pickle
@@ -23,8 +24,11 @@ import torch as th
 
 from sb3_silri.analysis.grid import Run, execute
 from sb3_silri.analysis.lagrange_probe import (
+    ASCENT_STEP_LENGTH,
+    ASCENT_STEPS,
     CLEARLY_SATISFIED,
     HELD_HIGH,
+    PROBE_FIELDS,
     held_high_summary,
     human_states,
     longest_held_high,
@@ -32,8 +36,6 @@ from sb3_silri.analysis.lagrange_probe import (
     save_states,
     tracking_agreement,
 )
-
-ASCENT_STEPS, ASCENT_STEP_LENGTH = 50, 0.04
 
 
 def snapshot(args: argparse.Namespace) -> None:
@@ -97,6 +99,17 @@ def train(args: argparse.Namespace) -> None:
             print(message, flush=True)
 
 
+def multiplier_range(trace: dict[str, np.ndarray]) -> tuple[float, float]:
+    """:return: The floor and ceiling of λ in the run that wrote ``trace``; traces written before the probe stored them
+    (issue 15's, at 78e586d) come from configs that leave both at SiLRI's defaults."""
+    if "lagrange_floor" in trace:
+        return float(trace["lagrange_floor"]), float(trace["lagrange_ceiling"])
+    from sb3_silri import SiLRI
+
+    defaults = inspect.signature(SiLRI).parameters
+    return defaults["lagrange_floor"].default, defaults["lagrange_ceiling"].default
+
+
 def summarize(args: argparse.Namespace) -> None:
     results = {}
     # A train --output holds runs/<run>/lagrange_probe.npz; the committed results keep only the traces, traces/<run>.npz.
@@ -109,23 +122,24 @@ def summarize(args: argparse.Namespace) -> None:
             trace = {name: file[name] for name in file.files}
         phases = trace["phases"]
         lagrange, relative_slack = trace["lagrange"], trace["relative_slack"]
-        last = {name: trace[name][-1] for name in trace if name not in ("env_steps", "phases")}
+        floor, ceiling = multiplier_range(trace)
+        last = {name: trace[name][-1] for name in trace if name in PROBE_FIELDS}
         held_at_end = (last["relative_slack"] < CLEARLY_SATISFIED) & (last["lagrange"] >= HELD_HIGH)
         longest = longest_held_high(lagrange, relative_slack)
         per_phase = {}
         for phase in [*dict.fromkeys(phases.tolist()), "all"]:
             here = np.ones(len(phases), dtype=bool) if phase == "all" else phases == phase
             per_phase[str(phase)] = {
-                "tracking_agreement": tracking_agreement(lagrange[:, here], relative_slack[:, here]),
+                "tracking_agreement": tracking_agreement(lagrange[:, here], relative_slack[:, here], floor, ceiling),
                 # Added after the declared run (not one of its readings): requests that hold at both ends.
                 "tracking_agreement_persistent_requests": tracking_agreement(
-                    lagrange[:, here], relative_slack[:, here], persistent=True
+                    lagrange[:, here], relative_slack[:, here], floor, ceiling, persistent=True
                 ),
                 "tracking_agreement_satisfied_requests": tracking_agreement(
-                    lagrange[:, here], np.minimum(relative_slack[:, here], 0.0)
+                    lagrange[:, here], np.minimum(relative_slack[:, here], 0.0), floor, ceiling
                 ),
                 "tracking_agreement_violated_requests": tracking_agreement(
-                    lagrange[:, here], np.maximum(relative_slack[:, here], 0.0)
+                    lagrange[:, here], np.maximum(relative_slack[:, here], 0.0), floor, ceiling
                 ),
                 "held_high_at_end": int((here & held_at_end).sum()),
                 "held_high_at_end_longest_probes_median": (

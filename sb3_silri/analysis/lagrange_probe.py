@@ -41,6 +41,10 @@ PROBE_FIELDS = (
 #: reaches, 0.01, and over half the third variant's approach median where r < −0.5 was 0.81).
 CLEARLY_SATISFIED = -0.5
 HELD_HIGH = 0.3
+#: The critic's counterfactual as declared for issue 15's probe: 50 normalised ascent steps of length 0.04 (the action
+#: box is [−1, 1], so the ascent can cross it once over).
+ASCENT_STEPS = 50
+ASCENT_STEP_LENGTH = 0.04
 
 
 def human_states(task: str, profile: str, episodes: int, seed: int) -> tuple[dict[str, np.ndarray], np.ndarray]:
@@ -160,8 +164,9 @@ def normalize(model: Any, raw_obs: dict[str, np.ndarray] | np.ndarray) -> dict[s
 class LagrangeProbe(BaseCallback):
     """
     :func:`probe` on fixed states every ``every`` env steps of training (and once at the end), written to ``output``
-    as ``env_steps`` (probes,), ``phases`` (states,) and each of :data:`PROBE_FIELDS` as (probes, states). The file is
-    rewritten after every probe, so an interrupted run keeps what it measured.
+    as ``env_steps`` (probes,), ``phases`` (states,), each of :data:`PROBE_FIELDS` as (probes, states), and the
+    model's ``lagrange_floor`` and ``lagrange_ceiling`` (what :func:`tracking_agreement` needs to know which λ cannot
+    move). The file is rewritten after every probe, so an interrupted run keeps what it measured.
 
     :param states: ``.npz`` of raw observations (``obs/<key>`` per key of a Dict space, or ``obs``) and ``phases``
         (:func:`save_states`)
@@ -177,8 +182,8 @@ class LagrangeProbe(BaseCallback):
         states: str,
         output: str,
         every: int = 250,
-        ascent_steps: int = 50,
-        ascent_step_length: float = 0.04,
+        ascent_steps: int = ASCENT_STEPS,
+        ascent_step_length: float = ASCENT_STEP_LENGTH,
         verbose: int = 0,
     ):
         super().__init__(verbose)
@@ -220,6 +225,8 @@ class LagrangeProbe(BaseCallback):
             partial,
             env_steps=np.array(self.env_steps),
             phases=self.phases,
+            lagrange_floor=self.model.lagrange_floor,
+            lagrange_ceiling=self.model.lagrange_ceiling,
             **{key: np.stack(value) for key, value in self.records.items()},
         )
         partial.replace(path)
@@ -276,7 +283,12 @@ def held_high_summary(values: dict[str, np.ndarray], phases: np.ndarray) -> dict
 
 
 def tracking_agreement(
-    lagrange: np.ndarray, relative_slack: np.ndarray, margin: float = 0.5, persistent: bool = False
+    lagrange: np.ndarray,
+    relative_slack: np.ndarray,
+    floor: float,
+    ceiling: float,
+    margin: float = 0.5,
+    persistent: bool = False,
 ) -> float | None:
     """
     Whether λ follows its own dual-ascent targets on the probed states: over consecutive probes t → t + 1 and states
@@ -286,6 +298,8 @@ def tracking_agreement(
 
     :param lagrange: λ, shape (probes, states)
     :param relative_slack: r, shape (probes, states)
+    :param floor: The run's ``lagrange_floor``
+    :param ceiling: The run's ``lagrange_ceiling``
     :param margin: The least |r| that counts as a clear request
     :param persistent: Count only requests that are still clear, with the same sign, at the next probe (the state's
         slack may change sign between two probes, and then its λ was asked both ways)
@@ -297,8 +311,9 @@ def tracking_agreement(
     if persistent:
         following = relative_slack[1:]
         clear &= (np.abs(following) > margin) & (np.sign(following) == np.sign(request))
-    # The floor (0.001) and the ceiling (10) of the dual ascent: a request beyond them cannot be followed.
-    stuck = ((request < 0) & (lagrange[:-1] <= 0.0015)) | ((request > 0) & (lagrange[:-1] >= 9.99))
+    # A request beyond the dual ascent's floor or ceiling cannot be followed. λ's network only approaches them (its
+    # targets are clipped there), so "at" means within half the floor above it or 0.1 % below the ceiling.
+    stuck = ((request < 0) & (lagrange[:-1] <= 1.5 * floor)) | ((request > 0) & (lagrange[:-1] >= 0.999 * ceiling))
     counted = clear & ~stuck
     if not counted.any():
         return None

@@ -92,11 +92,16 @@ def test_tracking_agreement_and_longest_run_by_hand():
     lagrange = np.array([[0.9, 0.5, 0.001, 0.3], [0.7, 0.6, 0.001, 0.2], [0.5, 0.7, 0.001, 0.3], [0.6, 0.8, 0.2, 0.4]])
     slack = np.array([[-0.8, -0.9, -0.7, 0.1], [-0.7, -0.9, -0.7, -0.2], [0.6, -0.9, 0.9, 0.3], [0.0, 0.0, 0.0, 0.0]])
     # Counted: state 0 three times (all followed), state 1 three times (none), state 2 once at t=2 (followed).
-    assert tracking_agreement(lagrange, slack) == pytest.approx(4 / 7)
-    assert tracking_agreement(lagrange[:, 3:], slack[:, 3:]) is None
+    assert tracking_agreement(lagrange, slack, 0.001, 10.0) == pytest.approx(4 / 7)
+    assert tracking_agreement(lagrange[:, 3:], slack[:, 3:], 0.001, 10.0) is None
     # Persistent requests only: state 0's at t = 0 (−0.8 then −0.7) but not at t = 1 (−0.7 then +0.6, a flip), state 1's
     # at t = 0 and 1, state 2's none (at t = 2 the next probe's r is 0); followed 1 of 3.
-    assert tracking_agreement(lagrange, slack, persistent=True) == pytest.approx(1 / 3)
+    assert tracking_agreement(lagrange, slack, 0.001, 10.0, persistent=True) == pytest.approx(1 / 3)
+    # The run's own floor decides what cannot go down: at 0.5 (λ ≤ 0.75 stuck when asked down) state 0's request at
+    # t = 1 and all of state 1's are left out; followed: state 0 at t = 0 and 2, state 2 at t = 2.
+    assert tracking_agreement(lagrange, slack, 0.5, 10.0) == pytest.approx(3 / 3)
+    # And its ceiling what cannot go up: at 0.5, state 0's request up at t = 2 (λ = 0.5) is left out; 3 of 6 followed.
+    assert tracking_agreement(lagrange, slack, 0.001, 0.5) == pytest.approx(3 / 6)
     # Held high (r < −0.5 and λ ≥ 0.3): state 0 at t = 0, 1; state 1 at t = 0, 1, 2; never for states 2 and 3.
     np.testing.assert_array_equal(longest_held_high(lagrange, slack), [2, 3, 0, 0])
 
@@ -144,6 +149,7 @@ def test_probe_callback_traces_fetch_reach_and_leaves_the_run_unchanged(tmp_path
     with np.load(output) as trace:
         # Probes at 50 and 100 env steps and at the end (120); β is fitted from the first step on.
         np.testing.assert_array_equal(trace["env_steps"], [50, 100, 120])
+        assert (trace["lagrange_floor"], trace["lagrange_ceiling"]) == (plain.lagrange_floor, plain.lagrange_ceiling)
         assert trace["lagrange"].shape == (3, len(phases)) and np.isfinite(trace["critic_relative_slack"]).all()
         # The last probe is the trained model on the states as its normaliser sees them now.
         last = probe(plain, plain.get_vec_normalize_env().normalize_obs(raw_obs), 5, 0.04)
