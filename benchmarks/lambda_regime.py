@@ -24,6 +24,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from sb3_silri.analysis.grid import Run
+from sb3_silri.analysis.metrics import read_learner_scalars
 
 SCALARS = {
     "lambda": "train/lambda_mean",
@@ -33,22 +34,6 @@ SCALARS = {
 }
 #: The paper's appendix: batch-mean λ above 1 early, settling near 0.3.
 PAPER_EARLY_LAMBDA, PAPER_SETTLED_LAMBDA = 1.0, 0.3
-
-
-def read_scalars(run_folder: pathlib.Path) -> dict[str, np.ndarray]:
-    """:return: ``step`` (env steps) and each of :data:`SCALARS` on the steps all of them were logged at"""
-    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
-
-    event_folders = sorted(
-        {pathlib.Path(path).parent for path in glob.glob(str(run_folder / "tb" / "**" / "events.*"), recursive=True)}
-    )
-    if not event_folders:
-        raise FileNotFoundError(f"no TensorBoard event file under {run_folder / 'tb'}")
-    accumulator = EventAccumulator(str(event_folders[-1]), size_guidance={"scalars": 0})
-    accumulator.Reload()
-    series = {name: {event.step: event.value for event in accumulator.Scalars(tag)} for name, tag in SCALARS.items()}
-    steps = sorted(set.intersection(*(set(values) for values in series.values())))
-    return {"step": np.array(steps), **{name: np.array([series[name][s] for s in steps]) for name in SCALARS}}
 
 
 def constraint_settings(run_folder: pathlib.Path) -> tuple[float, float, str]:
@@ -134,7 +119,7 @@ def main() -> None:
     by_task: dict[str, dict[str, dict]] = defaultdict(dict)
     for folder in args.runs:
         kappa, relaxation, distance_kind = constraint_settings(folder)
-        scalars = read_scalars(folder)
+        scalars = read_learner_scalars(folder, SCALARS)
         scalars["std_sum"] = kappa * scalars["std_mean"]
         summary = regime(scalars, kappa, relaxation)
         summary.update(kappa=kappa, distance_kind=distance_kind, n_logs=len(scalars["step"]))

@@ -7,6 +7,7 @@ the first episode whose smoothed success over a full window reaches ``TARGET``.
 """
 
 import csv
+import glob
 import pathlib
 from collections import defaultdict
 
@@ -37,6 +38,32 @@ def read_run(path: pathlib.Path) -> dict[str, np.ndarray]:
     if not rows:
         raise ValueError(f"{path} holds no episode yet")
     return {key: np.array([row[key] for row in rows]) for key in rows[0]}
+
+
+def read_learner_scalars(run_folder: pathlib.Path, tags: dict[str, str]) -> dict[str, np.ndarray]:
+    """
+    The learner's TensorBoard scalars of one grid run (``run_folder/tb/**/events.*``; a resumed run's latest event
+    folder).
+
+    :param run_folder: A run folder of ``benchmarks/run_grid.py``
+    :param tags: Name → TensorBoard tag (``{"q": "train/q_mean"}``)
+    :return: ``step`` (env steps) and each named scalar on the steps all of them were logged at
+    """
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    event_folders = sorted(
+        {pathlib.Path(path).parent for path in glob.glob(str(run_folder / "tb" / "**" / "events.*"), recursive=True)}
+    )
+    if not event_folders:
+        raise FileNotFoundError(f"no TensorBoard event file under {run_folder / 'tb'}")
+    accumulator = EventAccumulator(str(event_folders[-1]), size_guidance={"scalars": 0})
+    accumulator.Reload()
+    missing = sorted(set(tags.values()) - set(accumulator.Tags()["scalars"]))
+    if missing:
+        raise KeyError(f"{event_folders[-1]} has no scalar {', '.join(missing)} (was it a run of this learner?)")
+    series = {name: {event.step: event.value for event in accumulator.Scalars(tag)} for name, tag in tags.items()}
+    steps = sorted(set.intersection(*(set(values) for values in series.values())))
+    return {"step": np.array(steps), **{name: np.array([series[name][s] for s in steps]) for name in tags}}
 
 
 def sliding_mean(values: np.ndarray, window: int = WINDOW) -> np.ndarray:

@@ -194,3 +194,48 @@ def test_print_commands_lists_every_run_and_runs_nothing(tmp_path):
     lines = [line for line in printed.stdout.splitlines() if "sb3_silri.zoo train" in line]
     assert len(lines) == 4 and sum("max_grad_norm:None" in line for line in lines) == 2
     assert not (tmp_path / "g" / "runs").exists()
+
+
+def test_critic_values_reads_a_real_event_file_and_monitor_and_flags_q_above_the_bound(tmp_path):
+    import gymnasium as gym
+    from stable_baselines3.common.logger import configure
+    from stable_baselines3.common.monitor import Monitor
+
+    run = tmp_path / "silri__PandaPickCube__unskilled__seed0"
+    # The learner's scalar as SB3's TensorBoard logger writes it: Q crosses the bound 1 at 300 env steps, peaks at 2.5.
+    logger = configure(str(run / "tb" / "silri-PandaPickCube-v0" / "SiLRI_1"), ["tensorboard"])
+    for step, value in [(100, 0.2), (200, 0.9), (300, 1.6), (400, 2.5), (500, 0.8)]:
+        logger.record("train/q_mean", value)
+        logger.dump(step)
+    logger.close()
+    (run / "logs").mkdir()
+    env = Monitor(gym.make("Pendulum-v1", max_episode_steps=5), str(run / "logs" / "0"))
+    env.reset(seed=0)
+    for _ in range(10):  # two 5-step episodes
+        _, _, terminated, truncated, _ = env.step(env.action_space.sample())
+        if terminated or truncated:
+            env.reset()
+    env.close()
+    no_critic = tmp_path / "hg_dagger__PandaPickCube__unskilled__seed0"
+    logger = configure(str(no_critic / "tb" / "x" / "HGDAgger_1"), ["tensorboard"])
+    logger.record("train/bc_loss", 0.1)
+    logger.dump(100)
+    logger.close()
+
+    output = tmp_path / "critic.json"
+    command = [sys.executable, str(ROOT / "benchmarks" / "critic_values.py"), str(run), str(no_critic)]
+    printed = subprocess.run(
+        [*command, "--return-bound", "1", "--output", str(output)], check=True, capture_output=True, text=True, timeout=120
+    ).stdout
+    assert "hg_dagger__PandaPickCube__unskilled__seed0: no train/q_mean" in printed
+    result = json.loads(output.read_text())
+    assert list(result) == [run.name]
+    summary = result[run.name]
+    assert (summary["q_peak"], summary["q_peak_step"], summary["q_final"]) == pytest.approx((2.5, 400, 0.8))
+    assert summary["first_step_above_bound"] == 300 and summary["share_above_bound"] == pytest.approx(2 / 5)
+    assert summary["episodes"] == 2 and summary["largest_episode_return"] < 0  # Pendulum's reward is never positive
+    # With a bound above every value the critic never left it.
+    subprocess.run([*command, "--return-bound", "3", "--output", str(output)], check=True, capture_output=True, timeout=120)
+    assert json.loads(output.read_text())[run.name]["first_step_above_bound"] is None
+    refused = subprocess.run([*command, "--return-bound", "0", "--output", str(output)], capture_output=True, text=True)
+    assert refused.returncode != 0 and "--return-bound must be positive" in refused.stderr
