@@ -9,11 +9,15 @@ The command line of :mod:`sb3_silri.analysis.constraint` (what it measures is de
 import argparse
 import json
 import pathlib
-from math import nan
 
 import torch as th
 
 from sb3_silri.analysis.constraint import constraint_by_phase, lambda_criteria
+
+
+def number(value: float | None) -> str:
+    """Three decimals, or "-" where nothing was measured (a 0.0 is a measurement, not a gap)."""
+    return "-" if value is None else f"{value:.3f}"
 
 
 def main() -> None:
@@ -40,13 +44,12 @@ def main() -> None:
                 f"  {phase:>9}: {stats['states']:4d} states, σ̄β {stats['behavior_std_mean']:.3f}, λ {stats['lagrange']:.3f}, "
                 f"distance {stats['bc_distance']:.3f}, slack {stats['constraint_slack']:+.3f}, "
                 f"violated in {stats['violated_fraction']:.0%}, λ violated / satisfied "
-                f"{stats['lagrange_where_violated'] or nan:.3f} / {stats['lagrange_where_satisfied'] or nan:.3f}, "
+                f"{number(stats['lagrange_where_violated'])} / {number(stats['lagrange_where_satisfied'])}, "
                 f"imitation weight {stats['imitation_weight']:.3f}, violated label shared by "
                 f"{stats['neighbour_agreement']:.0%} of the nearest states "
                 f"(chance {stats['neighbour_agreement_by_chance']:.0%}); states : λ by slack / tolerance "
                 + ", ".join(
-                    f"[{row['from']:g}, {row['to']:g}) {row['states']} : "
-                    f"{row['lagrange'] if row['lagrange'] is not None else nan:.3f}"
+                    f"[{row['from']:g}, {row['to']:g}) {row['states']} : {number(row['lagrange'])}"
                     for row in stats["lagrange_by_relative_slack"]
                 )
             )
@@ -59,8 +62,9 @@ def main() -> None:
             f"{everywhere['lagrange_slack_rank_correlation']:+.2f}"
         )
         criteria = lambda_criteria(results[run.name])
+        ratio = criteria["violated_over_satisfied"]
         print(
-            f"  issue 15's criteria: (a) λ violated / satisfied {criteria['violated_over_satisfied'] or nan:.2f}× "
+            f"  issue 15's criteria: (a) λ violated / satisfied {'undefined' if ratio is None else f'{ratio:.2f}×'} "
             f"{'passes' if criteria['a_passes'] else 'fails'}; (b) highest λ in {criteria['highest_lambda_phase']}, "
             f"tightest bound in {criteria['tightest_bound_phase']}: {'passes' if criteria['b_passes'] else 'fails'}"
         )

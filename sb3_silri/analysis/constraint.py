@@ -174,8 +174,9 @@ def lagrange_by_relative_slack(lagrange: np.ndarray, relative_slack: np.ndarray)
 
 
 def separation(lagrange: np.ndarray, violated: np.ndarray, satisfied: np.ndarray) -> float | None:
-    """:return: Mean λ over the violated states / mean λ over the satisfied ones; None where either set is empty"""
-    if not violated.any() or not satisfied.any():
+    """:return: Mean λ over the violated states / mean λ over the satisfied ones; None where either set is empty or
+    the satisfied states' mean λ is 0 (the actor's multiplier max(0, λ + K_p·r) can be 0 on all of them)"""
+    if not violated.any() or not satisfied.any() or not lagrange[satisfied].mean() > 0:
         return None
     return float(lagrange[violated].mean() / lagrange[satisfied].mean())
 
@@ -281,18 +282,21 @@ def lambda_criteria(summary: dict[str, dict[str, Any]]) -> dict[str, Any]:
     (b) the phase with the highest mean λ is the phase with the smallest mean bound (the human's most consistent).
 
     :param summary: Per phase (and ``"all"``) statistics of one run
-    :return: The ratio of (a) and whether it passes, the phase of the highest λ, the phase of the tightest bound and
-        whether they agree
+    :return: The ratio of (a) (None where there is no violated state, or the satisfied states' mean λ is 0) and
+        whether (a) passes, the phase of the highest λ, the phase of the tightest bound and whether they agree
     """
     everywhere = summary["all"]
     phases = [name for name in summary if name != "all"]
     violated, satisfied = everywhere["lagrange_where_violated"], everywhere["lagrange_where_satisfied"]
-    ratio = None if violated is None or not satisfied else violated / satisfied
+    measured = violated is not None and satisfied is not None
+    # With a mean λ of exactly 0 on the satisfied states the ratio is undefined, but (a) holds if any violated state
+    # has λ > 0: the criterion is the inequality, not the ratio.
+    ratio = violated / satisfied if measured and satisfied > 0 else None
     highest = max(phases, key=lambda name: summary[name]["lagrange"])
     tightest = min(phases, key=lambda name: summary[name]["tolerance"])
     return {
         "violated_over_satisfied": ratio,
-        "a_passes": ratio is not None and ratio >= 3.0,
+        "a_passes": measured and violated > 0 and violated >= 3.0 * satisfied,
         "highest_lambda_phase": highest,
         "tightest_bound_phase": tightest,
         "b_passes": highest == tightest,

@@ -76,6 +76,22 @@ def test_issue_15_criteria_read_from_a_phase_summary():
     assert criteria["b_passes"] and not criteria["a_passes"]
     summary["all"]["lagrange_where_violated"] = None  # no violated state at all
     assert lambda_criteria(summary)["violated_over_satisfied"] is None and not lambda_criteria(summary)["a_passes"]
+    # The actor's multiplier max(0, λ + K_p·r) can be 0 on every satisfied state: the ratio is undefined, and (a)
+    # holds, since any λ > 0 where violated is ≥ 3 × 0; with λ = 0 on both sides nothing separates and (a) fails.
+    summary["all"].update(lagrange_where_violated=1.15, lagrange_where_satisfied=0.0)
+    assert lambda_criteria(summary)["violated_over_satisfied"] is None and lambda_criteria(summary)["a_passes"]
+    summary["all"]["lagrange_where_violated"] = 0.0
+    assert not lambda_criteria(summary)["a_passes"]
+
+
+def test_separation_is_undefined_where_the_satisfied_states_have_no_weight():
+    from sb3_silri.analysis.constraint import separation
+
+    lagrange = np.array([2.0, 1.0, 0.5, 0.5])
+    violated = np.array([True, True, False, False])
+    assert separation(lagrange, violated, ~violated) == pytest.approx(3.0)
+    assert separation(np.array([2.0, 1.0, 0.0, 0.0]), violated, ~violated) is None
+    assert separation(lagrange, np.zeros(4, bool), np.ones(4, bool)) is None
 
 
 def test_constraint_by_phase_refuses_an_unknown_multiplier_before_any_rollout(tmp_path):
