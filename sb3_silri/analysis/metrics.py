@@ -8,6 +8,8 @@ the first episode whose smoothed success over a full window reaches ``TARGET``.
 
 import csv
 import glob
+import itertools
+import math
 import pathlib
 from collections import defaultdict
 
@@ -144,3 +146,44 @@ def censored_median(values: list[float | None]) -> float:
     """Median of steps-to-90 % with "not reached" as +inf: a run that did not reach 90 % within its budget took
     longer than any that did. Finite only where more than half of the seeds reached 90 %."""
     return float(np.median([np.inf if value is None else value for value in values]))
+
+
+#: The most seed splits :func:`censored_rank_test` enumerates (C(20, 10) = 184,756: ten seeds against ten).
+MAX_RANK_TEST_SPLITS = 200_000
+
+
+def censored_rank_test(first: list[float | None], second: list[float | None]) -> tuple[float, float]:
+    """
+    Whether one method's steps to 90 % are shorter than another's beyond seed noise: the Mann–Whitney U with "not
+    reached" (None) as slower than every reached value and ties counted as halves, and its exact two-sided p under
+    the permutation null (every split of the pooled seeds into the two groups equally likely; no normal
+    approximation, which five seeds a side cannot carry).
+
+    :param first: Steps to 90 % per seed of one method (None: not reached)
+    :param second: The same for the other method
+    :return: U (the pairs where ``first`` is faster, of len(first)·len(second)) and the share of splits whose U lies
+        at least as far from its mean as the observed one
+    """
+    if not first or not second:
+        raise ValueError(f"censored_rank_test needs seeds on both sides, got {len(first)} and {len(second)}")
+    splits = math.comb(len(first) + len(second), len(first))
+    if splits > MAX_RANK_TEST_SPLITS:
+        raise ValueError(
+            f"censored_rank_test enumerates every split: {len(first)} against {len(second)} seeds is {splits:,} splits, "
+            f"more than {MAX_RANK_TEST_SPLITS:,}; compare fewer seeds"
+        )
+    pooled = np.array([np.inf if value is None else value for value in [*first, *second]], dtype=float)
+    # Midranks: each value's rank among the pooled seeds, ties (every "not reached" among them) sharing their mean.
+    ranks = np.array([np.sum(pooled < value) + (np.sum(pooled == value) + 1) / 2 for value in pooled])
+    n, m = len(first), len(second)
+
+    def first_faster(chosen: list[int]) -> float:
+        # A group's rank sum minus n(n + 1)/2 counts its slower pairs (ties as halves); the rest of n·m are faster.
+        return n * m - (float(ranks[chosen].sum()) - n * (n + 1) / 2)
+
+    observed = first_faster(list(range(n)))
+    distance = abs(observed - n * m / 2)
+    at_least_as_far = sum(
+        abs(first_faster(list(chosen)) - n * m / 2) >= distance - 1e-9 for chosen in itertools.combinations(range(n + m), n)
+    )
+    return float(observed), at_least_as_far / splits

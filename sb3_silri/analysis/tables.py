@@ -16,7 +16,7 @@ import numpy as np
 
 from sb3_silri.analysis import metrics
 from sb3_silri.analysis.grid import Run
-from sb3_silri.analysis.metrics import TARGET, WINDOW, censored_median, sliding_mean
+from sb3_silri.analysis.metrics import TARGET, WINDOW, censored_median, censored_rank_test, sliding_mean
 
 
 def time_to_target(result: dict) -> tuple[float | None, float | None]:
@@ -103,6 +103,27 @@ def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
     return lines
 
 
+def median_ratio(first: list[float | None], second: list[float | None], budget: float) -> tuple[str, float | None]:
+    """
+    One method's censored median steps to 90 % over another's. A median seed that did not reach 90 % took longer
+    than the budget, so the ratio is exact where both medians reached it and a bound where one did not.
+
+    :param first: Steps to 90 % per seed (None: not reached)
+    :param second: The same for the method divided by
+    :param budget: The runs' env-step budget
+    :return: ``("=", ratio)``; ``("<", bound)`` where only ``second``'s median lies beyond the budget; ``(">", bound)``
+        where only ``first``'s does; ``("undefined", None)`` where both do
+    """
+    first_median, second_median = censored_median(first), censored_median(second)
+    if np.isfinite(first_median) and np.isfinite(second_median):
+        return "=", float(first_median / second_median)
+    if np.isfinite(second_median):
+        return ">", float(budget / second_median)
+    if np.isfinite(first_median):
+        return "<", float(first_median / budget)
+    return "undefined", None
+
+
 def headline(groups: dict, profile: str = "unskilled") -> list[str]:
     """SiLRI's median steps to 90 % over HIL-SERL's, per task. A seed that did not reach 90 % counts as
     slower than the budget, so a median over more than half reached seeds is exact and otherwise a bound."""
@@ -115,21 +136,26 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
         silri = [time_to_target(r)[0] for r in silri_runs]
         hil_serl = [time_to_target(r)[0] for r in hil_serl_runs]
         budget = max(r["budget"] for r in silri_runs + hil_serl_runs)
-        silri_median, hil_serl_median = censored_median(silri), censored_median(hil_serl)
         seeds = (
             f"env steps to 90 %, median [min, max] over the seeds that reached it: SiLRI {reached_cell(silri)}; "
             f"HIL-SERL {reached_cell(hil_serl)}"
         )
-        if np.isfinite(silri_median) and np.isfinite(hil_serl_median):
-            ratio = f"**{silri_median / hil_serl_median:.2f}**;"
-        elif np.isfinite(hil_serl_median):
-            ratio = f"**> {budget / hil_serl_median:.2f}**, SiLRI's median seed did not reach 90 % in {budget:,.0f} steps;"
-        elif np.isfinite(silri_median):
-            ratio = f"**< {silri_median / budget:.2f}**, HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps;"
+        relation, value = median_ratio(silri, hil_serl, budget)
+        if relation == "=":
+            ratio = f"**{value:.2f}**;"
+        elif relation == ">":
+            ratio = f"**> {value:.2f}**, SiLRI's median seed did not reach 90 % in {budget:,.0f} steps;"
+        elif relation == "<":
+            ratio = f"**< {value:.2f}**, HIL-SERL's median seed did not reach 90 % in {budget:,.0f} steps;"
         else:
             ratio = "not defined, neither median seed reached 90 %;"
         label = task if variant == "silri" else f"{task}, {variant}"
-        lines.append(f"- {label}: {ratio} {seeds}")
+        faster, p_value = censored_rank_test(silri, hil_serl)
+        test = (
+            f"; SiLRI faster in {faster:g} of {len(silri) * len(hil_serl)} seed pairs, exact two-sided p = {p_value:.2f}"
+            " (Mann–Whitney, not reached as slowest)"
+        )
+        lines.append(f"- {label}: {ratio} {seeds}{test}")
     return [*lines, ""]
 
 

@@ -99,3 +99,22 @@ def test_constraint_by_phase_refuses_an_unknown_multiplier_before_any_rollout(tm
 
     with pytest.raises(ValueError, match="multiplier must be 'network' or 'actor'"):
         constraint_by_phase(tmp_path / "silri__FetchPush__unskilled__seed0", 1, 0, multiplier="effective")
+
+
+def test_censored_rank_test_by_hand():
+    from sb3_silri.analysis.metrics import censored_rank_test
+
+    # Five seeds all faster than five others: U = 25, and only that split and its mirror are as extreme, 2 of C(10, 5).
+    assert censored_rank_test([1, 2, 3, 4, 5], [6, 7, 8, 9, 10]) == (25.0, pytest.approx(2 / 252))
+    assert censored_rank_test([6, 7, 8, 9, 10], [1, 2, 3, 4, 5]) == (0.0, pytest.approx(2 / 252))
+    # "Not reached" is slower than any reached value, and two of them tie: 5 against (never, never) is 2 of 2 pairs;
+    # never against never is half a pair.
+    assert censored_rank_test([5], [None, None])[0] == 2.0
+    assert censored_rank_test([None], [None]) == (0.5, 1.0)
+    # Issue 15's skilled cell: the fifth variant against HIL-SERL (20 of 25 pairs; 38 of 252 splits as far out).
+    fifth, hil_serl = [16321, 10171, 8357, 5234, 10769], [14939, 14326, 15724, 11689, 13398]
+    assert censored_rank_test(fifth, hil_serl) == (20.0, pytest.approx(38 / 252))
+    with pytest.raises(ValueError, match="seeds on both sides"):
+        censored_rank_test([], [1.0])
+    with pytest.raises(ValueError, match="compare fewer seeds"):
+        censored_rank_test(list(range(11)), list(range(11)))

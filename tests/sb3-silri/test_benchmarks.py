@@ -53,6 +53,11 @@ def test_headline_ratio_counts_not_reached_as_slower_than_the_budget():
     assert "FetchPush: **0.58**" in lines
     assert "FetchPickAndPlace: **> 1.25**" in lines and "reached 1/3" in lines  # 300 / 240
     assert "FetchReach: not defined" in lines
+    # FetchPush: of the 6 ways to split the four seeds, the observed one and its mirror are as extreme: p = 2/6.
+    assert "SiLRI faster in 4 of 4 seed pairs, exact two-sided p = 0.33" in lines
+    # FetchPickAndPlace: 140 beats 240, 240, never (3); never against never counts half (2 × 0.5): 4 of 9. Every split
+    # of the midranks {1, 2.5, 2.5, 5, 5, 5} gives U in {9, 6.5, 5, 4, 2.5, 0}, none nearer the centre 4.5: p = 1.
+    assert "SiLRI faster in 4 of 9 seed pairs, exact two-sided p = 1.00" in lines
     assert metrics.censored_median([100, None, 300]) == 300
     assert metrics.censored_median([100, None]) == float("inf")
 
@@ -239,3 +244,47 @@ def test_critic_values_reads_a_real_event_file_and_monitor_and_flags_q_above_the
     assert json.loads(output.read_text())[run.name]["first_step_above_bound"] is None
     refused = subprocess.run([*command, "--return-bound", "0", "--output", str(output)], capture_output=True, text=True)
     assert refused.returncode != 0 and "--return-bound must be positive" in refused.stderr
+
+
+def test_compare_methods_cell_by_cell_from_two_folders(tmp_path):
+    def write(folder: pathlib.Path, method: str, seed: int, successes: list[int]) -> None:
+        folder.mkdir(exist_ok=True)
+        steps = 10 * len(successes)
+        updates = {"critic_updates": 2 * steps, "actor_updates": steps, "pretrain_updates": 0, "learner_seconds": 1.0}
+        result = {
+            "method": method,
+            "task": "FetchPush",
+            "profile": "unskilled",
+            "seed": seed,
+            "budget": 300,
+            "episodes": episodes(successes),
+            "robustness": {"with_disturbance": None, "without_disturbance": 0.5 + 0.1 * seed},
+            "updates": updates,
+        }
+        (folder / f"{method}__FetchPush__unskilled__seed{seed}.json").write_text(json.dumps(result))
+
+    # The method reaches 90 % at 140 and 150 env steps; the baseline (another folder) at 240 and never.
+    write(tmp_path / "a", "silri_spread_dual_ascent", 0, [0] * 5 + [1] * 10)
+    write(tmp_path / "a", "silri_spread_dual_ascent", 1, [0] * 6 + [1] * 10)
+    write(tmp_path / "b", "hil_serl", 0, [0] * 15 + [1] * 10)
+    write(tmp_path / "b", "hil_serl", 1, [0] * 30)
+    output = tmp_path / "compare.json"
+    script = str(ROOT / "benchmarks" / "compare_methods.py")
+    command = [sys.executable, script, str(tmp_path / "a"), str(tmp_path / "b"), "--method", "silri_spread_dual_ascent"]
+    subprocess.run([*command, "--against", "hil_serl", "conrft", "--output", str(output)], check=True, timeout=120)
+    cell = json.loads(output.read_text())["FetchPush, unskilled"]
+    assert cell["method"]["steps_to_90"] == [140, 150] and cell["method"]["censored_median"] == 145
+    assert cell["method"]["trials_without_disturbance_median"] == pytest.approx(0.55)
+    assert list(cell["against"]) == ["hil_serl"]  # no conrft runs: no row
+    row = cell["against"]["hil_serl"]
+    # HIL-SERL's median seed is beyond the budget: the ratio is a bound, 145 / 300.
+    assert (row["ratio_relation"], row["ratio"]) == ("<", pytest.approx(145 / 300))
+    # Both seeds faster than both of HIL-SERL's: 4 of 4 pairs, and 2 of the 6 splits are as extreme.
+    assert (row["faster_pairs"], row["pairs"], row["rank_test_p"]) == (4, 4, pytest.approx(1 / 3))
+    assert row["compute"].startswith("2.00 / 1.00 (+0)")
+    refused = subprocess.run(
+        [sys.executable, script, str(tmp_path / "b"), "--method", "silri", "--against", "hil_serl", "--output", str(output)],
+        capture_output=True,
+        text=True,
+    )
+    assert refused.returncode != 0 and "no runs of 'silri'" in refused.stderr and "hil_serl" in refused.stderr
