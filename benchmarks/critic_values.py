@@ -68,6 +68,8 @@ def main() -> None:
     for folder in args.runs:
         try:
             scalars = read_learner_scalars(folder, {"q_mean": "train/q_mean"})
+        except FileNotFoundError as error:
+            raise SystemExit(f"{error}: pass run folders of run_grid.py (each with tb/ and logs/)") from None
         except KeyError:
             print(f"{folder.name}: no train/q_mean (no critic, as HG-DAgger, or no learner step logged): skipped", flush=True)
             continue
@@ -86,7 +88,7 @@ def main() -> None:
             f"{summary['q_peak_step']} env steps, final {summary['q_final']:.2f}; "
             + (
                 f"above the bound from {crossed} env steps, {summary['share_above_bound']:.0%} of logs"
-                if crossed
+                if crossed is not None
                 else "never above the bound"
             )
             + f"; largest episode return {summary['largest_episode_return']}",

@@ -244,6 +244,13 @@ def test_critic_values_reads_a_real_event_file_and_monitor_and_flags_q_above_the
     assert json.loads(output.read_text())[run.name]["first_step_above_bound"] is None
     refused = subprocess.run([*command, "--return-bound", "0", "--output", str(output)], capture_output=True, text=True)
     assert refused.returncode != 0 and "--return-bound must be positive" in refused.stderr
+    (tmp_path / "not_a_run").mkdir()
+    refused = subprocess.run(
+        [*command[:2], str(tmp_path / "not_a_run"), "--return-bound", "1", "--output", str(output)],
+        capture_output=True,
+        text=True,
+    )
+    assert refused.returncode != 0 and "no TensorBoard event file" in refused.stderr and "Traceback" not in refused.stderr
 
 
 def test_compare_methods_cell_by_cell_from_two_folders(tmp_path):
