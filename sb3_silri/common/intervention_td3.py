@@ -13,7 +13,6 @@ from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, Schedule, TensorDict
-from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.td3 import TD3
 
 from sb3_silri.common.buffers import Samples
@@ -23,6 +22,7 @@ from sb3_silri.common.interventions import (
     validate_max_grad_norm,
 )
 from sb3_silri.common.policies import CnnPolicy, GripperNetwork, InterventionTD3Policy, MlpPolicy, MultiInputPolicy
+from sb3_silri.common.updates import Statistic, polyak_update
 
 #: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
 #: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
@@ -279,7 +279,7 @@ class InterventionTD3(InterventionMixin, TD3):
 
     # ------------------------------------------------------------------ learning
 
-    def _gripper_step(self, data: Samples) -> float:
+    def _gripper_step(self, data: Samples) -> Statistic:
         """
         One cross-entropy step of the discrete gripper head on a D_I batch.
 
@@ -289,7 +289,7 @@ class InterventionTD3(InterventionMixin, TD3):
         assert self.gripper is not None
         loss = gripper_bc_loss(self.gripper(data.observations), self.gripper.command_index(data.actions[:, -1]))
         self._optimize(loss, self.gripper.optimizer)
-        return loss.item()
+        return loss.detach()
 
     def _critic_td_loss(self, data: Samples) -> tuple[th.Tensor, tuple[th.Tensor, ...]]:
         """
@@ -308,13 +308,13 @@ class InterventionTD3(InterventionMixin, TD3):
         current_q_values = self.critic(data.observations, data.actions)
         return td_loss(current_q_values, next_q_values, data.rewards, data.dones, discounts), current_q_values
 
-    def _critic_step(self, data: Samples) -> float:
+    def _critic_step(self, data: Samples) -> Statistic:
         loss, _ = self._critic_td_loss(data)
         self._optimize(loss, self.critic.optimizer)
         self.n_critic_updates += 1
         if self.target_update == "critic_step":
             self._update_targets()
-        return loss.item()
+        return loss.detach()
 
     def _update_targets(self) -> None:
         """Polyak-average the target critic and actor (and copy their batch-norm statistics, if any)."""

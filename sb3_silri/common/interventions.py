@@ -36,6 +36,7 @@ from sb3_silri.common.intervention_replay import (  # noqa: F401  (re-exported: 
     unknown_takeover_keys,
     validate_info_keys,
 )
+from sb3_silri.common.updates import Statistic, statistic_means
 from sb3_silri.common.vision import augment_observations, image_keys
 from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
 
@@ -523,11 +524,11 @@ class InterventionMixin:
             next_observations=augment_observations(batch.next_observations, self._image_keys, pad),
         )
 
-    def _critic_step(self, data: Samples) -> float:
+    def _critic_step(self, data: Samples) -> Statistic:
         """One critic update on ``data``; each algorithm has its own TD target. :return: The critic loss"""
         raise NotImplementedError
 
-    def _critic_steps(self, n_steps: int, batch_size: int, losses: list[float]) -> Samples:
+    def _critic_steps(self, n_steps: int, batch_size: int, losses: list[Statistic]) -> Samples:
         """
         ``n_steps`` critic updates, each on a fresh D_R + D_I batch (the released code's update-to-data ratio).
 
@@ -541,12 +542,12 @@ class InterventionMixin:
             losses.append(self._critic_step(data))
         return data
 
-    def _record_train_stats(self, stats: dict[str, list[float]]) -> None:
+    def _record_train_stats(self, stats: dict[str, list[Statistic]]) -> None:
         """Log the learner step's statistics (means over the gradient steps) and both buffers' sizes."""
         logger = self.logger
         logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
         # Kept on the model as well: the metrics callback reads the last learner step's λ from here, not from the logger.
-        self.last_train_stats = {key: float(np.mean(values)) for key, values in stats.items()}
+        self.last_train_stats = statistic_means(stats)
         for key, value in self.last_train_stats.items():
             logger.record(f"train/{key}", value)
         replay_buffer = self.replay_buffer

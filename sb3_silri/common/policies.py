@@ -23,6 +23,8 @@ from stable_baselines3.td3.policies import Actor as TD3Actor
 from stable_baselines3.td3.policies import TD3Policy
 from torch import nn
 
+from sb3_silri.common.updates import fused_adam_kwargs
+
 
 def hidden_layer_modules(layer_norm: bool) -> list[type[nn.Module]] | None:
     """
@@ -251,7 +253,8 @@ class InterventionTD3Policy(TD3Policy):
     :param features_extractor_kwargs: Keyword arguments for the features extractor
     :param normalize_images: Whether to divide images by 255
     :param optimizer_class: Optimizer class of every network
-    :param optimizer_kwargs: Keyword arguments of the optimizers, excluding the learning rate
+    :param optimizer_kwargs: Keyword arguments of the optimizers, excluding the learning rate; Adam gets its fused
+        kernel unless ``fused`` or ``foreach`` is given
     :param n_critics: Number of critics
     :param share_features_extractor: Must stay False: every network has its own extractor
     :param behavior_net_arch: Hidden layer sizes of the behavior-cloning heads (the gripper head; SiLRI's β too);
@@ -311,7 +314,7 @@ class InterventionTD3Policy(TD3Policy):
             features_extractor_kwargs=features_extractor_kwargs,
             normalize_images=normalize_images,
             optimizer_class=optimizer_class,
-            optimizer_kwargs=optimizer_kwargs,
+            optimizer_kwargs=fused_adam_kwargs(optimizer_class, optimizer_kwargs),
             n_critics=n_critics,
             share_features_extractor=False,
         )

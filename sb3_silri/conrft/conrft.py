@@ -12,6 +12,7 @@ from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
+from sb3_silri.common.updates import Statistic, frozen, statistic_means
 from sb3_silri.conrft.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.policies import SiLRIPolicy
 from sb3_silri.silri.silri import squared_action_distance
@@ -175,7 +176,7 @@ class ConRFT(InterventionTD3):
             return {key: value.repeat_interleave(n, dim=0) for key, value in obs.items()}
         return obs.repeat_interleave(n, dim=0)
 
-    def _calql_critic_step(self, data: Samples, mc_returns: th.Tensor) -> dict[str, float]:
+    def _calql_critic_step(self, data: Samples, mc_returns: th.Tensor) -> dict[str, Statistic]:
         batch, n = data.actions.shape[0], self.cql_n_actions
         loss, q_data = self._critic_td_loss(data)
         repeated = self._repeat(data.observations, n)
@@ -188,18 +189,19 @@ class ConRFT(InterventionTD3):
         )
         total = loss + penalty
         self._optimize(total, self.critic.optimizer)
-        return {"critic_loss": loss.item(), "cql_penalty": penalty.item()}
+        return {"critic_loss": loss.detach(), "cql_penalty": penalty.detach()}
 
-    def _bc_q_actor_step(self, data: Samples, bc_weight: float, q_weight: float) -> dict[str, float]:
+    def _bc_q_actor_step(self, data: Samples, bc_weight: float, q_weight: float) -> dict[str, Statistic]:
         n_continuous = self.policy.n_continuous_actions
         actions = self.actor(data.observations)
         q_input = self.policy.with_gripper_command(actions, data.observations)
-        q_values = th.min(th.cat(self.critic(data.observations, q_input), dim=1), dim=1, keepdim=True).values
+        with frozen(self.critic, keep=self.actor):
+            q_values = th.min(th.cat(self.critic(data.observations, q_input), dim=1), dim=1, keepdim=True).values
         loss = bc_q_actor_loss(q_values, actions[:, :n_continuous], data.actions[:, :n_continuous], bc_weight, q_weight)
         self._optimize(loss, self.actor.optimizer)
         if self.gripper is not None:
             self._gripper_step(data)
-        return {"actor_loss": loss.item(), "q_mean": q_values.mean().item()}
+        return {"actor_loss": loss.detach(), "q_mean": q_values.detach().mean()}
 
     def pretrain_offline(self, gradient_steps: int) -> None:
         """
@@ -207,7 +209,7 @@ class ConRFT(InterventionTD3):
 
         :param gradient_steps: Number of learner steps
         """
-        stats: dict[str, list[float]] = defaultdict(list)
+        stats: dict[str, list[Statistic]] = defaultdict(list)
         for _ in range(gradient_steps):
             data, mc_returns = self._sample_demonstrations()
             for key, value in self._calql_critic_step(data, mc_returns).items():
@@ -216,8 +218,8 @@ class ConRFT(InterventionTD3):
                 stats[key].append(value)
             self._update_targets()
             self.n_pretrain_updates += 1
-        for key, values in stats.items():
-            self.logger.record(f"offline/{key}", float(np.mean(values)))
+        for key, value in statistic_means(stats).items():
+            self.logger.record(f"offline/{key}", value)
 
     @counts_learner_time
     def train(self, gradient_steps: int, batch_size: int = 128) -> None:
@@ -228,7 +230,7 @@ class ConRFT(InterventionTD3):
             self._offline_done = True
         if not self._has_learning_data():
             return
-        stats: dict[str, list[float]] = defaultdict(list)
+        stats: dict[str, list[Statistic]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self._critic_steps(self.critic_updates_per_step, batch_size, stats["critic_loss"])

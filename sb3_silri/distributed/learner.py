@@ -200,6 +200,10 @@ class Learner:
             self._checkpoint()
             return self.callback.latest_checkpoint() or ""
 
+    def ping(self) -> bool:
+        """:return: True, at once: the learner answers (it takes none of the locks that training holds)"""
+        return True
+
     def confirmed(self, actor_id: str) -> int:
         """:return: The last sequence number of ``actor_id`` that a checkpoint holds (0 for none)"""
         return self._confirmed.get(actor_id, 0)

@@ -106,7 +106,9 @@ class RayLearnerLink(LearnerLink):
 
         try:
             self._handle = ray.get_actor(self.name, namespace=NAMESPACE)
-            ray.get(self._handle.stats.remote(), timeout=self.timeout)
+            # ping, not stats: stats waits for the model lock, which a long burst (β's and the actor's pre-training, a
+            # checkpoint) holds for many seconds; the robot would hold its pose all that time.
+            ray.get(self._handle.ping.remote(), timeout=self.timeout)
         except Exception as error:  # not found yet, or found but not answering
             self._handle = None
             raise LearnerUnavailable(str(error)) from error

@@ -2,13 +2,13 @@
 
 from typing import Any, ClassVar
 
-import numpy as np
 import torch as th
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
+from sb3_silri.common.updates import statistic_means
 from sb3_silri.hg_dagger.policies import CnnPolicy, HGDAggerPolicy, MlpPolicy, MultiInputPolicy
 from sb3_silri.silri.policies import SiLRIPolicy
 from sb3_silri.silri.silri import squared_action_distance
@@ -85,11 +85,10 @@ class HGDAgger(InterventionTD3):
             loss = behavior_cloning_loss(self.actor(data.observations)[:, :n_continuous], data.actions[:, :n_continuous])
             self._optimize(loss, self.actor.optimizer)
             self.n_actor_updates += 1
-            losses.append(loss.item())
+            losses.append(loss.detach())
             if self.gripper is not None:
                 gripper_losses.append(self._gripper_step(data))
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
-        self.logger.record("train/bc_loss", float(np.mean(losses)))
-        if gripper_losses:
-            self.logger.record("train/gripper_loss", float(np.mean(gripper_losses)))
+        for key, value in statistic_means({"bc_loss": losses, "gripper_loss": gripper_losses}).items():
+            self.logger.record(f"train/{key}", value)
         self.logger.record("train/intervention_buffer_size", self.intervention_buffer.size())

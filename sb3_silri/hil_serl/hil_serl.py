@@ -12,7 +12,6 @@ from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.type_aliases import GymEnv, Schedule
-from stable_baselines3.common.utils import polyak_update
 from stable_baselines3.sac import SAC
 
 from sb3_silri.common.buffers import Samples
@@ -22,6 +21,7 @@ from sb3_silri.common.interventions import (
     validate_discount,
     validate_max_grad_norm,
 )
+from sb3_silri.common.updates import Statistic, frozen, polyak_update
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
 
 
@@ -247,7 +247,7 @@ class HILSERL(InterventionMixin, SAC):
             return th.exp(self.log_ent_coef.detach())
         return self.ent_coef_tensor
 
-    def _critic_step(self, data: Samples) -> float:
+    def _critic_step(self, data: Samples) -> Statistic:
         discounts = data.discounts if data.discounts is not None else self.gamma
         with th.no_grad():
             next_actions, next_log_prob = self.actor.action_log_prob(data.next_observations)
@@ -265,23 +265,24 @@ class HILSERL(InterventionMixin, SAC):
         self.n_critic_updates += 1
         polyak_update(self.critic.parameters(), self.critic_target.parameters(), self.tau)
         polyak_update(self.batch_norm_stats, self.batch_norm_stats_target, 1.0)
-        return loss.item()
+        return loss.detach()
 
-    def _actor_step(self, obs: Any) -> dict[str, float]:
+    def _actor_step(self, obs: Any) -> dict[str, Statistic]:
         actions, log_prob = self.actor.action_log_prob(obs)
         log_prob = log_prob.reshape(-1, 1)
-        stats = {}
+        stats: dict[str, Statistic] = {}
         if self.log_ent_coef is not None and self.ent_coef_optimizer is not None:
             assert isinstance(self.target_entropy, float)
             loss = temperature_loss(self.log_ent_coef, log_prob, self.target_entropy)
             self._optimize(loss, self.ent_coef_optimizer)
-            stats["ent_coef_loss"] = loss.item()
+            stats["ent_coef_loss"] = loss.detach()
         ent_coef = self._temperature()
-        q_values = self.critic(obs, actions)
+        with frozen(self.critic, keep=self.actor):
+            q_values = self.critic(obs, actions)
         loss = soft_actor_loss(q_values, log_prob, ent_coef, self.actor_critic_reduction)
         self._optimize(loss, self.actor.optimizer)
         self.n_actor_updates += 1
-        stats.update(actor_loss=loss.item(), ent_coef=ent_coef.item(), q_mean=th.cat(q_values, 1).mean().item())
+        stats.update(actor_loss=loss.detach(), ent_coef=ent_coef.detach(), q_mean=th.cat(q_values, 1).detach().mean())
         return stats
 
     @counts_learner_time
@@ -293,7 +294,7 @@ class HILSERL(InterventionMixin, SAC):
         self._update_learning_rate(optimizers)
         if not self._has_learning_data():
             return
-        stats: dict[str, list[float]] = defaultdict(list)
+        stats: dict[str, list[Statistic]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self._critic_steps(self.critic_actor_ratio, batch_size, stats["critic_loss"])

@@ -2,12 +2,14 @@
 
 from typing import Any
 
+import torch as th
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, NatureCNN
 from stable_baselines3.sac.policies import Actor, SACPolicy
 from torch import nn
 
 from sb3_silri.common.policies import LayerNormContinuousCritic, LayerNormSACActor
+from sb3_silri.common.updates import fused_adam_kwargs
 
 
 class HILSERLPolicy(SACPolicy):
@@ -20,12 +22,28 @@ class HILSERLPolicy(SACPolicy):
     :param args: The positional arguments of ``SACPolicy``
     :param layer_norm: Whether the actor's hidden layers are followed by a LayerNorm too
     :param activation_fn: Activation function of actor and critics
+    :param optimizer_class: Optimizer class of actor and critics
+    :param optimizer_kwargs: Its arguments; Adam gets its fused kernel unless ``fused`` or ``foreach`` is given
     :param kwargs: Every other argument of ``SACPolicy``
     """
 
-    def __init__(self, *args: Any, layer_norm: bool = True, activation_fn: type[nn.Module] = nn.SiLU, **kwargs: Any):
+    def __init__(
+        self,
+        *args: Any,
+        layer_norm: bool = True,
+        activation_fn: type[nn.Module] = nn.SiLU,
+        optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        **kwargs: Any,
+    ):
         self.layer_norm = layer_norm
-        super().__init__(*args, activation_fn=activation_fn, **kwargs)
+        super().__init__(
+            *args,
+            activation_fn=activation_fn,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=fused_adam_kwargs(optimizer_class, optimizer_kwargs),
+            **kwargs,
+        )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "layer_norm": self.layer_norm}

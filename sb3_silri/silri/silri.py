@@ -3,7 +3,6 @@
 from collections import defaultdict
 from typing import Any, ClassVar
 
-import numpy as np
 import torch as th
 import torch.nn.functional as F
 from stable_baselines3.common.buffers import ReplayBuffer
@@ -18,6 +17,7 @@ from sb3_silri.common.intervention_td3 import (  # noqa: F401  (TARGET_UPDATES, 
     td_loss,
 )
 from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
+from sb3_silri.common.updates import Statistic, frozen, masked_mean, statistic_means
 from sb3_silri.silri.policies import (
     BehaviorNetwork,
     CnnPolicy,
@@ -406,6 +406,7 @@ class SiLRI(InterventionTD3):
     RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (
         *InterventionMixin.RESUMED_COUNTERS,
         "n_behavior_updates",
+        "n_lagrange_updates",
         "_behavior_rounds_done",
         "_behavior_pretrain_pending",
         "_actor_pretrained",
@@ -528,6 +529,7 @@ class SiLRI(InterventionTD3):
         self.rl_term = rl_term
         # β-schedule state, saved with the model.
         self.n_behavior_updates = 0
+        self.n_lagrange_updates = 0
         self._behavior_rounds_done = 0
         self._behavior_pretrain_pending = False
         self._actor_pretrained = False
@@ -612,13 +614,12 @@ class SiLRI(InterventionTD3):
             mean, std = self.behavior(data.observations)
             loss = behavior_nll_loss(mean, std, data.actions[:, :n_continuous])
             self._optimize(loss, self.behavior.optimizer)
-            losses.append(loss.item())
+            losses.append(loss.detach())
             if self.gripper is not None:
                 gripper_losses.append(self._gripper_step(data))
             self.n_behavior_updates += 1
-        self.logger.record("train/behavior_loss", np.mean(losses))
-        if gripper_losses:
-            self.logger.record("train/gripper_loss", np.mean(gripper_losses))
+        for key, value in statistic_means({"behavior_loss": losses, "gripper_loss": gripper_losses}).items():
+            self.logger.record(f"train/{key}", value)
 
     def pretrain_actor(self, gradient_steps: int) -> None:
         """
@@ -635,12 +636,12 @@ class SiLRI(InterventionTD3):
             data = self.intervention_buffer.sample(self.behavior_batch_size, env=self._vec_normalize_env)
             loss = behavior_cloning_loss(self.actor(data.observations)[:, :n_continuous], data.actions[:, :n_continuous])
             self._optimize(loss, self.actor.optimizer)
-            losses.append(loss.item())
+            losses.append(loss.detach())
             self.n_pretrain_updates += 1
         self.actor_target.load_state_dict(self.actor.state_dict())
         self._actor_pretrained = True
-        if losses:
-            self.logger.record("train/actor_pretrain_loss", float(np.mean(losses)))
+        for key, value in statistic_means({"actor_pretrain_loss": losses}).items():
+            self.logger.record(f"train/{key}", value)
 
     def _train_behavior_on_schedule(self) -> None:
         if self.intervention_buffer.size() == 0:
@@ -677,7 +678,7 @@ class SiLRI(InterventionTD3):
         lagrange: th.Tensor | None,
         behavior_std: th.Tensor | None = None,
         tolerance: th.Tensor | float | None = None,
-    ) -> dict[str, float]:
+    ) -> dict[str, Statistic]:
         """
         One actor update (Eq. 10). Without imitation targets (β not fitted yet, or D_I empty) it is TD3's −Q.
 
@@ -692,8 +693,9 @@ class SiLRI(InterventionTD3):
         n_continuous = self.policy.n_continuous_actions
         policy_actions = self.actor(obs)
         q_input = self.policy.with_gripper_command(policy_actions, obs)
-        q_values = th.min(th.cat(self.critic(obs, q_input), dim=1), dim=1, keepdim=True).values
-        stats = {}
+        with frozen(self.critic, keep=self.actor):
+            q_values = th.min(th.cat(self.critic(obs, q_input), dim=1), dim=1, keepdim=True).values
+        stats: dict[str, Statistic] = {}
         if behavior_mean is None or lagrange is None:
             behavior_mean = policy_actions[:, :n_continuous].detach()
             behavior_std = th.ones_like(behavior_mean)
@@ -705,7 +707,7 @@ class SiLRI(InterventionTD3):
             lagrange = self._proportional_lagrange(
                 policy_actions[:, :n_continuous], lagrange, behavior_mean, behavior_std, tolerance
             )
-            stats["lambda_actor_mean"] = lagrange.mean().item()
+            stats["lambda_actor_mean"] = lagrange.mean()
         loss = actor_loss(
             q_values,
             policy_actions[:, :n_continuous],
@@ -717,7 +719,7 @@ class SiLRI(InterventionTD3):
         )
         self._optimize(loss, self.actor.optimizer)
         self.n_actor_updates += 1
-        return {**stats, "actor_loss": loss.item(), "q_mean": q_values.mean().item()}
+        return {**stats, "actor_loss": loss.detach(), "q_mean": q_values.detach().mean()}
 
     def _constraint_tolerance(self, behavior_std: th.Tensor) -> th.Tensor | float:
         """
@@ -762,8 +764,13 @@ class SiLRI(InterventionTD3):
             return proportional_lagrange(lagrange, (distance - tolerance) / tolerance, self.lagrange_proportional_gain)
 
     def _lagrange_step(
-        self, obs: Any, behavior_mean: th.Tensor, behavior_std: th.Tensor, tolerance: th.Tensor | float | None = None
-    ) -> dict[str, float]:
+        self,
+        obs: Any,
+        behavior_mean: th.Tensor,
+        behavior_std: th.Tensor,
+        tolerance: th.Tensor | float | None = None,
+        lagrange: th.Tensor | None = None,
+    ) -> dict[str, Statistic]:
         """
         One update of λ(s) (Eq. 11) against the actor as it is after its own update, as in Algorithm 1.
         Under ``fixed_lambda`` nothing is trained and only the constraint statistics are returned.
@@ -772,6 +779,7 @@ class SiLRI(InterventionTD3):
         :param behavior_mean: μβ(s)
         :param behavior_std: σβ(s)
         :param tolerance: The constraint's tolerance at these states (computed from σβ if None)
+        :param lagrange: λ(s) at ``obs`` with its graph, when the caller has it already (λ has not moved since)
         :return: Statistics to log
         """
         with th.no_grad():
@@ -782,12 +790,12 @@ class SiLRI(InterventionTD3):
                 tolerance = self._constraint_tolerance(behavior_std)
             slack = distance - tolerance
             violated = slack > 0
-        stats = {
-            "behavior_std_mean": std_mean.mean().item(),
-            "bc_distance": distance.mean().item(),
-            "constraint_slack": slack.mean().item(),
+        stats: dict[str, Statistic] = {
+            "behavior_std_mean": std_mean.mean(),
+            "bc_distance": distance.mean(),
+            "constraint_slack": slack.mean(),
             # Issue 15's question, batch by batch: is λ higher where the constraint is violated?
-            "violated_fraction": violated.float().mean().item(),
+            "violated_fraction": violated.float().mean(),
         }
         if self.fixed_lambda is not None:
             return stats
@@ -805,18 +813,19 @@ class SiLRI(InterventionTD3):
                 self.lagrange_step_bound,
             )
         else:
-            lagrange = self.lagrange(obs)
+            if lagrange is None:
+                lagrange = self.lagrange(obs)
             lagrange_before = lagrange.detach()
             if self.constraint_distance in ("standardized", "spread"):
                 loss = standardized_lagrange_loss(lagrange, distance, tolerance)
             else:
                 loss = lagrange_loss(lagrange, distance, std_mean, self.kappa_value, self.constraint_relaxation)
-        if violated.any():
-            stats["lambda_where_violated"] = lagrange_before[violated].mean().item()
-        if not violated.all():
-            stats["lambda_where_satisfied"] = lagrange_before[~violated].mean().item()
+        # NaN where no state of the batch is violated (satisfied): statistic_means leaves such updates out.
+        stats["lambda_where_violated"] = masked_mean(lagrange_before, violated)
+        stats["lambda_where_satisfied"] = masked_mean(lagrange_before, ~violated)
         self._optimize(loss, self.lagrange.optimizer)
-        stats["lagrange_loss"] = loss.item()
+        self.n_lagrange_updates += 1
+        stats["lagrange_loss"] = loss.detach()
         return stats
 
     @counts_learner_time
@@ -827,20 +836,30 @@ class SiLRI(InterventionTD3):
         if not self._has_learning_data():
             return
 
-        stats: dict[str, list[float]] = defaultdict(list)
+        stats: dict[str, list[Statistic]] = defaultdict(list)
         for _ in range(gradient_steps):
             self._n_updates += 1
             data = self._critic_steps(self.critic_updates_per_step, batch_size, stats["critic_loss"])
 
             imitation = self.imitation_ready and self.intervention_buffer.size() > 0
             if imitation:
-                behavior_mean, behavior_std, lagrange = self._imitation_targets(data.observations)
-                stats["lambda_mean"].append(lagrange.mean().item())
-                stats["lambda_max"].append(lagrange.max().item())
+                lagrange_graph = None
+                if self.fixed_lambda is None and self.lagrange_update == "gradient":
+                    # One forward of λ for the actor's weight and λ's own loss: the actor's update does not move λ.
+                    with th.no_grad():
+                        behavior_mean, behavior_std = self.behavior(data.observations)
+                    lagrange_graph = self.lagrange(data.observations)
+                    lagrange = lagrange_graph.detach()
+                else:
+                    behavior_mean, behavior_std, lagrange = self._imitation_targets(data.observations)
+                stats["lambda_mean"].append(lagrange.mean())
+                stats["lambda_max"].append(lagrange.max())
                 # β is fixed during the step, so its tolerance is computed once for the actor's and λ's updates.
                 tolerance = self._constraint_tolerance(behavior_std)
                 step_stats = self._actor_step(data.observations, behavior_mean, lagrange, behavior_std, tolerance)
-                step_stats.update(self._lagrange_step(data.observations, behavior_mean, behavior_std, tolerance))
+                step_stats.update(
+                    self._lagrange_step(data.observations, behavior_mean, behavior_std, tolerance, lagrange_graph)
+                )
             elif self.rl_term:
                 step_stats = self._actor_step(data.observations, None, None)
             else:
