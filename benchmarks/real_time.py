@@ -63,6 +63,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import gymnasium as gym
     import ray
 
+    import sb3_silri
     import silri_envs  # noqa: F401  (registers the silri/ ids)
     from sb3_silri.distributed.actor import RobotActor
     from sb3_silri.distributed.ray_backend import NAMESPACE, RayLearnerLink, init_local, model_factory
@@ -121,6 +122,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     online_seconds = time.monotonic() - started
     monitor.stop()
     learner_counters = ray.get(learner.counters.remote())
+    learner_package = ray.get(learner.package_file.remote())
     stats = ray.get(learner.stats.remote())
     ray.get(learner.stop.remote())
     ray.shutdown()
@@ -161,6 +163,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "summary": summarize_run(rows, period),
         "episodes": rows,
         "commit": subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip(),
+        "package": {"actor": sb3_silri.__file__, "learner": learner_package},
         "config": {key: repr(value) for key, value in model_kwargs.items()},
     }
 

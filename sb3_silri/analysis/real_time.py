@@ -66,6 +66,12 @@ class CountingLearner(Learner):
         with self._lock:
             return self.model.add_demonstrations(episodes)
 
+    def package_file(self) -> str:
+        """:return: Where this learner's process imported the package from (which tree a run measured)"""
+        import sb3_silri
+
+        return sb3_silri.__file__
+
     def counters(self) -> list[dict[str, float]]:
         """:return: The update counters noted at each stored episode so far, and the current ones last"""
         with self._lock:
