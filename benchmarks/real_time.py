@@ -209,7 +209,33 @@ def summarize(folder: pathlib.Path) -> dict[str, Any]:
                     )
     summary = {"methods": table, "silri_against": comparisons, "refused": refused}
     (folder / "summary.json").write_text(json.dumps(summary, indent=2))
+    (folder / "runs.md").write_text("\n".join(run_rows(results)) + "\n")
     return summary
+
+
+def run_rows(results: list[dict[str, Any]]) -> list[str]:
+    """:return: A markdown table with one row per run (refused runs too, with the reason)"""
+    lines = [
+        "| method | seed | counted | minutes to 90 % | operator minutes to 90 % | env steps to 90 % | critic updates / env "
+        "step at 90 % | over the run | learner steps / env step | final success | episodes | control period p99 (s) "
+        "| other processes (cores, mean) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(value: float | None, digits: int = 2) -> str:
+        return "not reached" if value is None else f"{value:,.{digits}f}"
+
+    for r in sorted(results, key=lambda r: (r["method"], r["seed"])):
+        s, to = r["summary"], r["summary"]["to_target"]
+        counted = "yes" if r["counted"] else f"no: {r['refusal']}"
+        lines.append(
+            f"| {NAMES.get(r['method'], r['method'])} | {r['seed']} | {counted} | {cell(to['minutes'])} | "
+            f"{cell(to['human_minutes'])} | {cell(to['env_steps'], 0)} | {cell(to['critic_updates_per_env_step'], 1)} | "
+            f"{s['critic_updates_per_env_step']:.1f} | {s['learner_steps_per_env_step']:.1f} | "
+            f"{s['final_autonomous_success']:.2f} | {s['episodes']} | {r['control_loop']['period_p99_s']:.4f} | "
+            f"{r['machine']['other_cores_mean']:.3f} |"
+        )
+    return lines
 
 
 def _cells(values: list[float | None]) -> str:

@@ -5,7 +5,8 @@
 
 Success is autonomous success (no human step in the episode), smoothed over each episode and its 9
 predecessors (spec §4); "steps to 90 %" is the env-step count of the first episode whose smoothed success
-over a full window reaches 0.9, "not reached" when none does. Figures are medians over seeds with the min–max band.
+over a full window reaches 0.9, "not reached" when none does; "human steps to 90 %" the env steps the human drove up
+to that episode (the operator's time at the controls). Figures are medians over seeds with the min–max band.
 """
 
 import argparse
@@ -17,6 +18,7 @@ from sb3_silri.analysis.tables import (
     figure,
     group,
     headline,
+    human_effort_table,
     load,
     rq1_table,
     rq2_table,
@@ -36,7 +38,10 @@ def main() -> None:
     if not results:
         raise SystemExit(f"no run results (*.json) in {args.folder}: run benchmarks/run_grid.py first")
     groups = group(results)
-    lines = [*headline(groups), *rq1_table(groups), "", *rq2_table(groups), "", *rq4_table(groups), ""]
+    lines = [*headline(groups), *rq1_table(groups), "", *human_effort_table(groups), ""]
+    if any(profile == "skilled" for (_, _, profile) in groups):
+        lines += [*human_effort_table(groups, "skilled"), ""]
+    lines += [*rq2_table(groups), "", *rq4_table(groups), ""]
     if args.compare is not None:
         lines += [*changes_table(groups, group(load(args.compare))), ""]
     figures = []

@@ -3,7 +3,8 @@
     python -m sb3_silri.plots RUN_DIR [RUN_DIR ...] --output plots/
 
 One figure per run (autonomous success, intervention ratio and episode length, 10-episode sliding means,
-against env steps and against wall-clock; λ batch mean against learner updates) and, for several runs, a
+against env steps and against wall-clock; λ batch mean against learner updates; the human-driven steps so far) and,
+for several runs, a
 comparison figure: runs whose folder names differ only by a trailing ``_<number>`` (rl-zoo's seeds) form
 one method, drawn as the mean over its runs with the min-max band.
 """
@@ -62,16 +63,23 @@ def plot_run(run: dict[str, np.ndarray], title: str, output: pathlib.Path, windo
         lam.set_yticks([])
     lam.set_xlabel(updates_label)
     lam.set_ylabel("λ batch mean")
-    axes[3, 1].axis("off")
+    effort = axes[3, 1]
+    if "intervention_steps" in run:
+        # The operator's time at the controls so far.
+        effort.plot(run["env_steps"], np.cumsum(run["intervention_steps"]), color="tab:green")
+    effort.set_xlabel("env steps")
+    effort.set_ylabel("human-driven steps so far")
     last = slice(-window, None)
-    axes[3, 1].text(
-        0.0,
-        0.5,
+    effort.text(
+        0.02,
+        0.98,
         f"episodes: {len(run['episode'])}\nenv steps: {int(run['env_steps'][-1])}\n"
         f"wall-clock: {run['wall_clock_s'][-1]:.0f} s\n"
         f"last {window} episodes: autonomous success {np.mean(run['autonomous_success'][last]):.2f}, "
         f"intervention ratio {np.mean(run['intervention_ratio'][last]):.2f}",
-        fontsize=10,
+        fontsize=8,
+        va="top",
+        transform=effort.transAxes,
     )
     figure.suptitle(title)
     figure.tight_layout()

@@ -22,6 +22,7 @@ def record_episodes(
     successful_only: bool = True,
     seed: int | None = None,
     max_attempts_factor: int = 5,
+    stop: Callable[[], bool] | None = None,
 ) -> list[dict[str, Any]]:
     """
     Roll out ``act`` and keep whole episodes (observations T + 1, actions T, rewards, terminations, truncations).
@@ -32,6 +33,8 @@ def record_episodes(
     :param successful_only: Keep only episodes that ended in success
     :param seed: Seed of the first reset; later resets continue the env's RNG
     :param max_attempts_factor: Give up after ``n_episodes * max_attempts_factor`` episodes
+    :param stop: Asked after every step: when it says True, recording ends there and the complete episodes so far are
+        returned (the unfinished one is dropped)
     :return: The episodes, as dicts
     :raises RuntimeError: When too few successful episodes were recorded
     """
@@ -59,6 +62,8 @@ def record_episodes(
             truncations.append(bool(truncated))
             success = success or bool(info.get(IS_SUCCESS, False))
             done = terminated or truncated
+            if stop is not None and stop():
+                return episodes
         if success or not successful_only:
             episodes.append(
                 dict(

@@ -8,11 +8,14 @@ Datasets go under ``MINARI_DATASETS_PATH`` (Minari's default: ~/.minari/datasets
 
 import argparse
 import dataclasses
+import signal
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
+from sb3_silri.common import interrupts
 from silri_envs.copilots.base import Copilot
 from silri_envs.episodes import record_episodes
 
@@ -34,6 +37,7 @@ def record_demonstrations(
     dataset_id: str | None = None,
     seed: int | None = 0,
     description: str | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> Any:
     """
     Record ``n_episodes`` successful episodes in which the env's copilot drives: the robot's own command
@@ -46,15 +50,19 @@ def record_demonstrations(
     :param dataset_id: Minari dataset id ("namespace/name-v0"); None returns the episodes only
     :param seed: Seed of the first reset
     :param description: Dataset description
-    :return: The Minari dataset, or the list of episodes without ``dataset_id``
+    :param stop: Asked after every step: True ends the recording there, keeping the complete episodes so far
+    :return: The Minari dataset (None when stopped before any episode was complete), or the list of episodes
+        without ``dataset_id``
     """
     assert isinstance(env.action_space, gym.spaces.Box)
     if dataset_id is not None:
         _refuse_existing_dataset(dataset_id)  # now, not after a whole recording session
     idle = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    episodes = record_episodes(env, lambda obs: idle, n_episodes, successful_only=True, seed=seed)
+    episodes = record_episodes(env, lambda obs: idle, n_episodes, successful_only=True, seed=seed, stop=stop)
     if dataset_id is None:
         return episodes
+    if not episodes:
+        return None
     import minari
     from minari.data_collector.episode_buffer import EpisodeBuffer
 
@@ -84,7 +92,7 @@ def record_demonstrations(
         observation_space=env.observation_space,
         action_space=env.action_space,
         algorithm_name="silri_envs.record",
-        description=description or f"{n_episodes} successful copilot episodes",
+        description=description or f"{len(episodes)} successful copilot episodes",
         data_format="hdf5",
     )
 
@@ -131,10 +139,25 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"{args.env_id} is a real arm: record with --device spacemouse, keyboard or gamepad")
     else:  # a real arm: the person drives, and their success key keeps an episode (their failure key drops it)
         env = gym.make(args.env_id, copilot_device=args.device, **env_kwargs)
+    # Ctrl-C or SIGTERM ends the session after the current step, and the complete episodes are written, not lost.
+    interrupts.install("keeping the complete episodes, writing them after the current step")
     try:
-        dataset = record_demonstrations(env, args.episodes, args.dataset_id, seed=args.seed)
+        dataset = record_demonstrations(
+            env, args.episodes, args.dataset_id, seed=args.seed, stop=lambda: interrupts.requested() is not None
+        )
     finally:
         env.close()  # a real arm: stop its motion and release the connection before the interpreter tears down
+    signum = interrupts.requested()
+    if signum is not None:
+        name = signal.Signals(signum).name
+        if dataset is None:
+            print(f"silri_envs.record: stopped by {name} before the first episode was complete: nothing recorded")
+        else:
+            print(
+                f"silri_envs.record: stopped by {name}: {dataset.total_episodes} complete episodes "
+                f"({dataset.total_steps} steps) written into Minari dataset {args.dataset_id}; the unfinished one dropped"
+            )
+        raise SystemExit(128 + signum)
     print(f"recorded {dataset.total_episodes} episodes ({dataset.total_steps} steps) into Minari dataset {args.dataset_id}")
 
 

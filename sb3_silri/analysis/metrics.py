@@ -137,6 +137,21 @@ def time_to_target(episodes: list[dict[str, float]]) -> tuple[float | None, floa
     return row["env_steps"], row["wall_clock_s"]
 
 
+def human_steps_to_target(episodes: list[dict[str, float]]) -> float | None:
+    """
+    :param episodes: A run's per-episode rows (:func:`read_metrics`)
+    :return: The env steps the human drove (``intervention_steps``) from the first episode up to and including the
+        one where the smoothed autonomous success first reaches ``TARGET`` over a full window (the operator's time at
+        the controls, in control periods), or None if it never does
+    """
+    success = sliding_mean(np.array([row["autonomous_success"] for row in episodes], dtype=float))
+    reached = np.flatnonzero(success >= TARGET)
+    reached = reached[reached >= WINDOW - 1]
+    if len(reached) == 0:
+        return None
+    return float(sum(row["intervention_steps"] for row in episodes[: int(reached[0]) + 1]))
+
+
 def final(episodes: list[dict[str, float]], key: str) -> float:
     """:return: The mean of ``key`` over the last ``WINDOW`` episodes"""
     return float(np.mean([row[key] for row in episodes[-WINDOW:]]))

@@ -196,6 +196,49 @@ def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") ->
     return lines
 
 
+def human_effort_table(groups: dict, profile: str = "unskilled", baseline: str = "hil_serl") -> list[str]:
+    """
+    The operator's time at the controls: env steps the human drove until 90 % (:func:`metrics.human_steps_to_target`),
+    per task and method, beside the env steps to 90 %; each method's censored median over ``baseline``'s with the
+    exact rank test. A seed that never reached 90 % counts as more effort than any that did.
+    """
+    lines = [
+        f"### Operator effort: env steps the human drove until 90 % ({profile} human)",
+        "",
+        f"Censored medians over seeds (not reached: more than any reached); ratio and rank test against {baseline}.",
+        "",
+        "| task | method | seeds | human steps to 90 % | env steps to 90 % | human steps in the whole run "
+        f"| human steps / {baseline}'s | rank test (pairs with less effort, p) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (task, method, run_profile), runs in sorted(groups.items()):
+        if run_profile != profile:
+            continue
+        effort = [metrics.human_steps_to_target(run["episodes"]) for run in runs]
+        steps = [time_to_target(run)[0] for run in runs]
+        whole = [float(sum(row["intervention_steps"] for row in run["episodes"])) for run in runs]
+        reference = groups.get((task, baseline, profile))
+        ratio, test = "–", "–"
+        if reference and method != baseline:
+            reference_effort = [metrics.human_steps_to_target(run["episodes"]) for run in reference]
+            first, second = censored_median(effort), censored_median(reference_effort)
+            if np.isfinite(first) and np.isfinite(second) and second > 0:
+                ratio = f"{first / second:.2f}"
+            elif np.isfinite(second):
+                ratio = "> (median seed not reached)"
+            elif np.isfinite(first):
+                ratio = f"< ({baseline}'s median seed not reached)"
+            else:
+                ratio = "undefined"
+            less, p_value = censored_rank_test(effort, reference_effort)
+            test = f"{less:g} of {len(effort) * len(reference_effort)}, p = {p_value:.2f}"
+        lines.append(
+            f"| {task} | {method} | {len(runs)} | {reached_cell(effort)} | {reached_cell(steps)} | {spread(whole, 0)} "
+            f"| {ratio} | {test} |"
+        )
+    return lines
+
+
 def rq2_table(groups: dict) -> list[str]:
     lines = [
         "### RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
@@ -239,9 +282,19 @@ def curve(runs: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
     return np.array(curves)
 
 
+def cumulative_curve(runs: list[dict], key: str, grid: np.ndarray) -> np.ndarray:
+    """Each run's running total of ``key`` against env steps, interpolated onto ``grid``: (runs, len(grid))."""
+    curves = []
+    for run in runs:
+        steps = np.array([row["env_steps"] for row in run["episodes"]])
+        totals = np.cumsum([row[key] for row in run["episodes"]], dtype=float)
+        curves.append(np.interp(grid, steps, totals, left=np.nan, right=np.nan))
+    return np.array(curves)
+
+
 def figure(groups: dict, task: str, selection: list[tuple[str, str]], path: pathlib.Path, title: str) -> None:
     keys = (("autonomous_success", "autonomous success"), ("intervention_ratio", "intervention ratio"))
-    fig, axes = plt.subplots(1, len(keys), figsize=(11, 4))
+    fig, axes = plt.subplots(1, len(keys) + 1, figsize=(16, 4))
     budget = max(run["budget"] for runs in groups.values() for run in runs)
     grid = np.linspace(0, budget, 200)
     for method, profile in selection:
@@ -259,6 +312,15 @@ def figure(groups: dict, task: str, selection: list[tuple[str, str]], path: path
             axis.set_ylabel(f"{label} ({WINDOW}-episode mean)")
             axis.set_ylim(-0.02, 1.02)
             axis.grid(alpha=0.3)
+        # The operator's time at the controls so far, in env steps the human drove.
+        values = cumulative_curve(runs, "intervention_steps", grid)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            axes[-1].plot(grid, np.nanmedian(values, 0), label=f"{method} ({profile})")
+            axes[-1].fill_between(grid, np.nanmin(values, 0), np.nanmax(values, 0), alpha=0.15)
+    axes[-1].set_xlabel("env steps")
+    axes[-1].set_ylabel("human-driven steps so far")
+    axes[-1].grid(alpha=0.3)
     axes[0].axhline(TARGET, color="grey", linestyle=":", linewidth=1)
     axes[0].legend(fontsize=7, loc="lower right")
     fig.suptitle(title)

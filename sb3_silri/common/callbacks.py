@@ -9,6 +9,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
+from sb3_silri.common import interrupts
 from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
 from sb3_silri.info_keys import EPISODE_STATS, IS_SUCCESS
 
@@ -70,6 +71,10 @@ class HILMetricsCallback(BaseCallback):
                 self.record_episode({"autonomous_success": success, **stats})
         return True
 
+    def _on_rollout_end(self) -> None:
+        # A stop asked for by SIGINT or SIGTERM (when the launcher handles them): here, after SB3 has stored the step.
+        interrupts.stop_if_requested()
+
     def record_episode(self, stats: dict[str, Any]) -> None:
         lambda_mean = getattr(self.model, "last_train_stats", {}).get("lambda_mean", float("nan"))
         row = {
@@ -106,6 +111,21 @@ class HILMetricsCallback(BaseCallback):
         return [float(np.mean(values[max(0, i - self.window + 1) : i + 1])) for i in range(len(values))]
 
 
+#: In a checkpoint folder: the process writing into it now, and the run it belongs to (id, algorithm, start time).
+RUN_LOCK = "run.lock"
+RUN_IDENTITY = "run.json"
+
+
+def _process_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, another user's
+        return True
+    return True
+
+
 class HILCheckpointCallback(HILMetricsCallback):
     """
     :class:`HILMetricsCallback` that also checkpoints, every ``save_freq`` env steps, everything a run needs
@@ -123,6 +143,8 @@ class HILCheckpointCallback(HILMetricsCallback):
     :param save_freq: Env steps between checkpoints
     :param resume: Restore the latest checkpoint at the start of training, if there is one
     :param keep: How many checkpoints to keep
+    :param allow_pickle: Whether resuming may load pickles from ``checkpoint_dir`` (checkpoints written before 0.2.0):
+        only for a folder nobody else could write to
     :param csv_path: As for :class:`HILMetricsCallback`
     :param window: As for :class:`HILMetricsCallback`
     :param verbose: Verbosity
@@ -134,11 +156,14 @@ class HILCheckpointCallback(HILMetricsCallback):
         save_freq: int,
         resume: bool = False,
         keep: int = 2,
+        allow_pickle: bool = False,
         csv_path: str | None = None,
         window: int = 10,
         verbose: int = 0,
     ):
         super().__init__(csv_path=csv_path, window=window, verbose=verbose)
+        self.allow_pickle = allow_pickle
+        self._run_id: str | None = None
         if save_freq < 1:
             raise ValueError(f"save_freq must be >= 1 env step, got {save_freq}")
         self.checkpoint_dir = checkpoint_dir
@@ -148,6 +173,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         self._last_saved = 0
 
     def _on_training_start(self) -> None:
+        self._claim_folder()
         if self.resume:
             self._restore_latest()
         super()._on_training_start()
@@ -155,9 +181,91 @@ class HILCheckpointCallback(HILMetricsCallback):
             self._rewrite_csv()
         self._last_saved = self.num_timesteps = self.model.num_timesteps
 
+    def _on_training_end(self) -> None:
+        self._release_folder()
+
+    def _claim_folder(self) -> None:
+        """
+        A checkpoint folder belongs to one run: a second run into it without ``resume`` would overwrite the first's
+        checkpoints and turn its ``latest.json`` to itself, and two runs at once would interleave theirs.
+
+        :raises FileExistsError: If the folder holds another run's checkpoints and this run does not resume, or
+            another live process is writing into it
+        """
+        import json
+
+        os.makedirs(self.checkpoint_dir, exist_ok=True)
+        lock = os.path.join(self.checkpoint_dir, RUN_LOCK)
+        try:
+            descriptor = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            with open(lock) as file:
+                text = file.read().strip()
+            owner = int(text) if text.isdigit() else None
+            if owner is not None and owner != os.getpid() and _process_alive(owner):
+                raise FileExistsError(
+                    f"another run (process {owner}) is writing checkpoints into {self.checkpoint_dir}: wait for it to end, "
+                    "or give this run another folder"
+                ) from None
+            descriptor = os.open(lock, os.O_WRONLY | os.O_TRUNC)  # a crashed run's lock, or this process's own
+        with os.fdopen(descriptor, "w") as file:
+            file.write(str(os.getpid()))
+        identity = os.path.join(self.checkpoint_dir, RUN_IDENTITY)
+        latest = self.latest_checkpoint()
+        if self._run_id is not None and os.path.exists(identity):
+            with open(identity) as file:
+                if json.load(file).get("run_id") == self._run_id:
+                    return  # this callback's own run, continued (learn(..., reset_num_timesteps=False))
+        if latest is not None and not self.resume:
+            self._release_folder()
+            raise FileExistsError(
+                f"{self.checkpoint_dir} holds another run's checkpoints (the latest {os.path.basename(latest)}): add "
+                "--resume (resume=True) to continue that run, or give a new --checkpoint-dir"
+            )
+        if os.path.exists(identity) and latest is not None:
+            with open(identity) as file:
+                owner_run = json.load(file)
+            algorithm = type(self.model).__name__
+            if owner_run.get("algorithm") not in (None, algorithm):
+                self._release_folder()
+                raise FileExistsError(
+                    f"{self.checkpoint_dir} holds a {owner_run['algorithm']} run, this one is {algorithm}: resume it with "
+                    f"--algo of that run, or give a new --checkpoint-dir"
+                )
+            self._run_id = owner_run.get("run_id")
+            return
+        import datetime
+        import uuid
+
+        self._run_id = uuid.uuid4().hex
+        with open(identity + ".tmp", "w") as file:
+            json.dump(
+                {
+                    "run_id": self._run_id,
+                    "algorithm": type(self.model).__name__,
+                    "started": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+                    "pid": os.getpid(),
+                },
+                file,
+            )
+        os.replace(identity + ".tmp", identity)
+
+    def _release_folder(self) -> None:
+        lock = os.path.join(self.checkpoint_dir, RUN_LOCK)
+        try:
+            with open(lock) as file:
+                mine = file.read().strip() == str(os.getpid())
+            if mine:
+                os.remove(lock)
+        except FileNotFoundError:
+            pass
+
     def _on_rollout_end(self) -> None:
         # Not in _on_step: SB3 stores a step's transition after the step callbacks, so a checkpoint taken
         # there would miss it.
+        if interrupts.requested() is not None:
+            interrupts.note_saved(self.save_checkpoint(), self.model.num_timesteps)
+            interrupts.stop_if_requested()
         if self.checkpoint_due():
             self.save_checkpoint()
 
@@ -227,7 +335,7 @@ class HILCheckpointCallback(HILMetricsCallback):
                 print(f"no checkpoint in {self.checkpoint_dir}: starting afresh")
             return
         model = self._off_policy_model()
-        load_model_checkpoint(model, folder)
+        load_model_checkpoint(model, folder, allow_pickle=self.allow_pickle)
         with open(os.path.join(folder, "state.json")) as file:
             state = json.load(file)
         self.history = state["history"]

@@ -6,8 +6,10 @@ every step; it fills D_I with demonstrations, saves and loads D_I, and draws the
 """
 
 import functools
+import os
 import pathlib
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, ClassVar, TypeVar, cast
 
@@ -59,6 +61,14 @@ def validate_discount(gamma: float) -> None:
     """:raises ValueError: Unless 0 <= γ <= 1 (a larger γ makes every return diverge)"""
     if not 0.0 <= gamma <= 1.0:
         raise ValueError(f"gamma must be a discount factor in [0, 1], got {gamma}")
+
+
+def _intervention_path_beside(path: Any) -> str | None:
+    """:return: Where D_I goes beside SB3's replay-buffer pickle at ``path`` (None for a file object)"""
+    if not isinstance(path, str | os.PathLike):
+        return None
+    text = os.fspath(path)
+    return (text[: -len(".pkl")] if text.endswith(".pkl") else text) + ".intervention.npz"
 
 
 def counts_learner_time(train: TrainMethod) -> TrainMethod:
@@ -157,6 +167,12 @@ class InterventionMixin:
 
     def _setup_intervention_buffer(self) -> None:
         assert isinstance(self.action_space, spaces.Box)
+        if len(self.action_space.shape) != 1:
+            # A takeover's action is checked against this shape; a 2-D Box would fail at the first one, blaming it.
+            raise ValueError(
+                f"the action space must be a 1-D Box (one vector of commands), got shape {self.action_space.shape}: "
+                "flatten it with a gymnasium ActionWrapper before building the model"
+            )
         self._image_keys = image_keys(self.observation_space)
         if self.image_augmentation_pad < 0:
             pad = self.image_augmentation_pad
@@ -230,9 +246,28 @@ class InterventionMixin:
         finally:
             del self.__dict__["n_intervened_transitions"]
 
+    def save_replay_buffer(self, path: Any) -> None:
+        """
+        SB3's ``save_replay_buffer`` (D_R as a pickle), and D_I beside it (:meth:`save_intervention_buffer`, in
+        ``<path>.intervention.npz``): SB3's resume recipe (``CheckpointCallback(save_replay_buffer=True)``, then
+        ``load`` and ``load_replay_buffer``) keeps the human's data. :meth:`save_checkpoint` keeps everything a run
+        needs, without pickle.
+
+        :param path: Where SB3 writes D_R (a path; a file object gets D_R only, with a warning)
+        """
+        super().save_replay_buffer(path)  # type: ignore[misc]
+        beside = _intervention_path_beside(path)
+        if beside is None:
+            warnings.warn(
+                "save_replay_buffer to a file object writes D_R only: save D_I with save_intervention_buffer()", stacklevel=2
+            )
+            return
+        self.save_intervention_buffer(beside)
+
     def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
         """
-        SB3's ``load_replay_buffer`` (D_R); D_I's writer then stores into the loaded buffer.
+        SB3's ``load_replay_buffer`` (D_R), and D_I from beside it when :meth:`save_replay_buffer` wrote it there;
+        D_I's writer then stores into the loaded buffer.
 
         :param path: The pickled D_R
         :param truncate_last_traj: As SB3's (only for ``optimize_memory_usage``)
@@ -240,6 +275,16 @@ class InterventionMixin:
         super().load_replay_buffer(path, truncate_last_traj)  # type: ignore[misc]
         assert self.replay_buffer is not None
         self.intervention_replay.replace_online(self.replay_buffer)
+        beside = _intervention_path_beside(path)
+        if beside is not None and os.path.exists(beside):
+            self.load_intervention_buffer(beside)
+        elif self.intervention_buffer.size() == 0 and self.n_intervened_transitions + self.n_demonstration_transitions > 0:
+            warnings.warn(
+                f"D_I stays empty: no {beside or 'intervention buffer'} beside {path}, although this model recorded "
+                f"{self.n_intervened_transitions} intervened and {self.n_demonstration_transitions} demonstration "
+                "transitions; load it with load_intervention_buffer(), or checkpoint with save_checkpoint()",
+                stacklevel=2,
+            )
 
     def _optimize(self, loss: th.Tensor, optimizer: th.optim.Optimizer) -> None:
         """
@@ -345,14 +390,23 @@ class InterventionMixin:
         infos: list[dict[str, Any]],
     ) -> None:
         self._check_finite(new_obs, reward)
+        for done, info in zip(dones, infos, strict=True):
+            # At an episode's end new_obs is already the next episode's first observation: the episode's last one,
+            # which SB3 stores as this step's next observation, is in the info.
+            if done and info.get("terminal_observation") is not None:
+                self._check_finite(info["terminal_observation"], reward, "final ")
         # SB3 restores terminal observations and undoes VecNormalize, then hands the step to D_I's writer, which
         # stores it in D_R (the human's action where he took over) and the takeovers in D_I.
         super()._store_transition(self.intervention_replay, buffer_action, new_obs, reward, dones, infos)  # type: ignore[misc]
 
-    def _check_finite(self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray) -> None:
+    def _check_finite(self, new_obs: np.ndarray | dict[str, np.ndarray], reward: np.ndarray, which: str = "") -> None:
         """
         A NaN or inf in an observation or a reward would enter both buffers and, at the next update, every
         weight: refuse it before it is stored, naming what and when.
+
+        :param new_obs: The step's observation
+        :param reward: The step's reward
+        :param which: What the observation is, in the message ("final " for an episode's last)
         """
         num_timesteps = self.num_timesteps
         if not np.all(np.isfinite(reward)):
@@ -365,7 +419,7 @@ class InterventionMixin:
             array = np.asarray(value)
             if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
                 raise ValueError(
-                    f"the env returned a non-finite {key!r} at env step {num_timesteps}: nothing was stored; "
+                    f"the env returned a non-finite {which}{key!r} at env step {num_timesteps}: nothing was stored; "
                     f"fix the sensor or env that produced it"
                 )
 

@@ -14,6 +14,7 @@ one already running under that name, and then drives the robot in this process.
 
 import argparse
 import json
+import socket
 import sys
 from typing import Any
 
@@ -40,23 +41,51 @@ def check_reachable(address: str, timeout_s: float) -> None:
 
     :param address: ``--address`` as given: ``auto`` and ``ray://`` client addresses are left to Ray
     :param timeout_s: How long a TCP connection to the head's port may take
-    :raises SystemExit: Naming the address and the fix, when nothing accepts the connection in time
+    :raises SystemExit: Naming the address and the fix, when nothing accepts the connection in time, or when what
+        answers is not a Ray head
     """
-    import socket
-
     if address == "auto" or "://" in address:
         return
     host, _, port = address.rpartition(":")
     if not host or not port.isdigit():
         raise SystemExit(f"--address {address!r} is not host:port (the head's GCS port, 6379 by default) or auto")
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout_s):
-            pass
+        with socket.create_connection((host, int(port)), timeout=timeout_s) as connection:
+            # Ray's head (its GCS) is a gRPC server: it answers HTTP/2's connection preface with a SETTINGS frame.
+            # Another service on that port (a web server, ...) would leave ray.init retrying for minutes.
+            connection.sendall(HTTP2_PREFACE)
+            answer = _read_some(connection, 9)
     except OSError as error:
         raise SystemExit(
             f"no Ray head answers at {address} within {timeout_s:g} s ({error.strerror or error}): start it there with "
             f"`ray start --head --port {port}`, or fix --address"
         ) from None
+    if len(answer) < 9 or answer[3] != HTTP2_SETTINGS:
+        heard = answer[:20].decode("latin-1").splitlines()[0] if answer else "nothing"
+        raise SystemExit(
+            f"{address} is not a Ray head (it answered {heard!r}, not gRPC): give the head's GCS port "
+            "(6379 unless `ray start --head --port` says otherwise), or fix --address"
+        )
+
+
+#: HTTP/2's client connection preface: the magic string and an empty SETTINGS frame.
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+HTTP2_SETTINGS = 4
+
+
+def _read_some(connection: socket.socket, n_bytes: int) -> bytes:
+    """:return: Up to ``n_bytes`` the peer sends before it closes or the connection's timeout passes"""
+
+    answer = b""
+    try:
+        while len(answer) < n_bytes:
+            chunk = connection.recv(n_bytes - len(answer))
+            if not chunk:
+                break
+            answer += chunk
+    except (TimeoutError, ConnectionResetError):
+        pass
+    return answer
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -1,5 +1,6 @@
 """What the launcher adds to rl_zoo3's command line: our config file, checkpointing, copilot-free evaluation."""
 
+import ast
 import os
 from typing import Any
 
@@ -8,6 +9,66 @@ from sb3_silri.zoo.config import config_callbacks, default_config
 
 #: The per-episode metrics callback of the configs, which ``--checkpoint-dir``'s callback replaces (it subclasses it).
 METRICS_CALLBACK = "sb3_silri.common.callbacks.HILMetricsCallback"
+CHECKPOINT_CALLBACK = "sb3_silri.common.callbacks.HILCheckpointCallback"
+#: Options whose ``--flag=value`` form is split into two tokens before the launcher reads or completes them.
+EQUALS_OPTIONS = ("--eval-env-kwargs", "--env-kwargs", "-params", "--hyperparams", "-n", "--n-timesteps")
+PARAMS_FLAGS = ("-params", "--hyperparams")
+
+
+def split_equals(argv: list[str]) -> list[str]:
+    """:return: ``argv`` with ``--eval-env-kwargs=a:1`` (and the other :data:`EQUALS_OPTIONS`) as ``--eval-env-kwargs a:1``"""
+    split = []
+    for token in argv:
+        flag, equals, value = token.partition("=")
+        split += [flag, value] if equals and flag in EQUALS_OPTIONS else [token]
+    return split
+
+
+def _check_budget(argv: list[str]) -> None:
+    value = option_value(argv, "-n", "--n-timesteps")
+    if value is None:
+        return
+    try:
+        steps = int(float(value))
+    except ValueError:
+        steps = 0
+    if steps < 1:
+        raise SystemExit(
+            f"sb3-silri-zoo: -n must be a positive number of env steps, got {value!r}; leave it out to train the "
+            "config's n_timesteps"
+        )
+
+
+def _pop_user_callbacks(argv: list[str]) -> list[Any] | None:
+    """
+    :param argv: rl_zoo3 arguments
+    :return: The callbacks of a ``callback:`` entry in the user's ``-params`` (removed from ``argv``), or None
+    :raises SystemExit: If the entry is not a literal list of callbacks, or already holds the checkpoint callback
+    """
+    for flag in PARAMS_FLAGS:
+        if flag not in argv:
+            continue
+        index = argv.index(flag) + 1
+        while index < len(argv) and not argv[index].startswith("-"):
+            if argv[index].startswith("callback:"):
+                text = argv.pop(index).split(":", 1)[1]
+                try:
+                    callbacks = ast.literal_eval(text)
+                except (ValueError, SyntaxError):
+                    raise SystemExit(
+                        f"sb3-silri-zoo: -params callback:{text} is not a list of callback names or {{name: kwargs}} "
+                        "dicts written as a Python literal"
+                    ) from None
+                callbacks = callbacks if isinstance(callbacks, list) else [callbacks]
+                names = [c if isinstance(c, str) else next(iter(c), None) for c in callbacks]
+                if CHECKPOINT_CALLBACK in names:
+                    raise SystemExit(
+                        f"sb3-silri-zoo: -params callback has a {CHECKPOINT_CALLBACK.rsplit('.', 1)[1]} and --checkpoint-dir "
+                        "adds one: give one of the two"
+                    )
+                return callbacks
+            index += 1
+    return None
 
 
 def option_value(argv: list[str], *flags: str) -> str | None:
@@ -44,9 +105,10 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
     checkpoint_dir = pop_option(argv, "--checkpoint-dir")
     frequency = pop_option(argv, "--checkpoint-freq")
     resume = pop_option(argv, "--resume", has_value=False) is not None
+    allow_pickle = pop_option(argv, "--allow-pickle", has_value=False) is not None
     if checkpoint_dir is None:
-        if frequency is not None or resume:
-            raise SystemExit("sb3-silri-zoo: --checkpoint-freq and --resume need --checkpoint-dir DIR")
+        if frequency is not None or resume or allow_pickle:
+            raise SystemExit("sb3-silri-zoo: --checkpoint-freq, --resume and --allow-pickle need --checkpoint-dir DIR")
         return argv
     try:
         save_freq = int(frequency or 10_000)
@@ -62,6 +124,8 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
     except OSError as error:
         raise SystemExit(f"sb3-silri-zoo: --checkpoint-dir {checkpoint_dir} is not writable ({error.strerror})") from None
     checkpoint_kwargs: dict[str, Any] = {"checkpoint_dir": checkpoint_dir, "save_freq": save_freq, "resume": resume}
+    if allow_pickle:
+        checkpoint_kwargs["allow_pickle"] = True
     # rl_zoo3's -params replaces the config's callback list: keep the configured callbacks (the initial
     # demonstrations, ...) and add the checkpointing. The checkpoint callback is itself the HIL metrics callback:
     # it takes the configured one's place and arguments, or two would write every episode into the same CSV.
@@ -72,7 +136,7 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
             checkpoint_kwargs.update({} if isinstance(configured, str) else configured[name] or {})
         else:
             kept.append(configured)
-    callback = {"sb3_silri.common.callbacks.HILCheckpointCallback": {**checkpoint_kwargs, "verbose": 1}}
+    callback = {CHECKPOINT_CALLBACK: {**checkpoint_kwargs, "verbose": 1}}
     return with_hyperparameter(argv, f"callback:{[*kept, callback]!r}")
 
 
@@ -114,7 +178,7 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
         (env steps) and ``--resume`` (continue from the latest checkpoint in DIR)
     :return: The arguments completed with our defaults
     """
-    argv = list(argv)
+    argv = split_equals(list(argv))
     algo = option_value(argv, "--algo")
     env_id = option_value(argv, "--env") or ""
     if command == "train" and option_value(argv, "--conf-file", "-conf") is None:
@@ -125,7 +189,12 @@ def prepare_arguments(command: str, argv: list[str]) -> list[str]:
             argv = [zoo_algo if token == algo else token.replace(f"={algo}", f"={zoo_algo}") for token in argv]
             argv += ["--conf-file", default_config(config)]
     if command == "train":
-        argv = _checkpoint_arguments(argv, config_callbacks(option_value(argv, "--conf-file", "-conf"), env_id))
+        _check_budget(argv)
+        # The user's -params callback list replaces the config's (rl_zoo3's rule); --checkpoint-dir's callback joins it.
+        user_callbacks = _pop_user_callbacks(argv) if option_value(argv, "--checkpoint-dir") is not None else None
+        if user_callbacks is None:
+            user_callbacks = config_callbacks(option_value(argv, "--conf-file", "-conf"), env_id)
+        argv = _checkpoint_arguments(argv, user_callbacks)
     if command == "train" and env_id.startswith("silri/"):
         argv = _copilot_free_evaluation(argv)
     if command in ("enjoy", "record_video") and env_id.startswith("silri/") and option_value(argv, "--env-kwargs") is None:

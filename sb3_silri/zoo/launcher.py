@@ -3,9 +3,11 @@
 import os
 import pathlib
 import runpy
+import signal
 import sys
 import time
 
+from sb3_silri.common import interrupts
 from sb3_silri.zoo.arguments import option_value, pop_option, prepare_arguments
 from sb3_silri.zoo.search import register_algorithms
 
@@ -28,6 +30,31 @@ def _report_outputs(argv: list[str], started: float) -> None:
         print(f"sb3-silri-zoo: per-episode metrics {os.path.abspath(path)}, plots {os.path.abspath(png)}")
 
 
+def _exit_if_stopped(argv: list[str]) -> None:
+    """
+    After a run that SIGINT or SIGTERM stopped: one line that says what was saved and how to go on, and the exit
+    status a shell gives a process the signal ended (128 + its number), never 0.
+
+    :param argv: The user's train arguments
+    """
+    signum = interrupts.requested()
+    if signum is None:
+        return
+    name = signal.Signals(signum).name
+    saved = interrupts.saved()
+    if saved is not None:
+        folder, steps = saved
+        what = f"checkpoint at {steps:,} env steps in {folder}; continue with the same command and --resume"
+    else:
+        log_folder = option_value(argv, "--log-folder", "-f") or "logs"
+        what = (
+            f"no --checkpoint-dir, so only rl_zoo3's model under {log_folder} was saved, without its buffers (the human's "
+            "data): give --checkpoint-dir DIR to keep everything"
+        )
+    print(f"sb3-silri-zoo train: stopped by {name}: {what}", file=sys.stderr)
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> None:
     """
     :param argv: ``[command, *rl_zoo3 arguments]``; ``sys.argv[1:]`` when None
@@ -39,6 +66,7 @@ def main(argv: list[str] | None = None) -> None:
         "  ours (train): --checkpoint-dir DIR  checkpoint model, buffers and schedule atomically into DIR\n"
         "                --checkpoint-freq N  every N env steps (default 10000)\n"
         "                --resume             continue from the latest checkpoint in DIR to the same budget\n"
+        "                --allow-pickle       let --resume load pickles (checkpoints written before 0.2.0) from DIR\n"
         "  ours (all):   --traceback          the whole trace of an error instead of its one line"
     )
     if argv and argv[0] in ("-h", "--help"):
@@ -52,13 +80,17 @@ def main(argv: list[str] | None = None) -> None:
     import silri_envs  # noqa: F401  (registers the silri/ ids)
 
     register_algorithms()
-    sys.argv = [f"sb3-silri-zoo {command}", *prepare_arguments(command, rest)]
     started = time.time()
     try:
+        # Inside the handler: a YAML error in the config file is one line too.
+        sys.argv = [f"sb3-silri-zoo {command}", *prepare_arguments(command, rest)]
+        if command == "train":
+            interrupts.install()
         # train and enjoy are functions; record_video is a script: run it as its own __main__.
         runpy.run_module(COMMANDS[command], run_name="__main__")
         if command == "train":
             _report_outputs(sys.argv[1:], started)
+            _exit_if_stopped(rest)
     except Exception as error:
         if show_traceback:
             raise

@@ -118,3 +118,53 @@ def test_censored_rank_test_by_hand():
         censored_rank_test([], [1.0])
     with pytest.raises(ValueError, match="compare fewer seeds"):
         censored_rank_test(list(range(11)), list(range(11)))
+
+
+def _episodes(successes: list[int], human: list[int]) -> list[dict]:
+    return [
+        {
+            "episode": i + 1,
+            "env_steps": 50 * (i + 1),
+            "wall_clock_s": 5.0 * (i + 1),
+            "autonomous_success": float(s),
+            "intervention_steps": h,
+            "intervention_ratio": h / 50,
+            "episode_length": 50,
+            "success": 1.0,
+            "lambda_mean": 0.0,
+        }
+        for i, (s, h) in enumerate(zip(successes, human, strict=True))
+    ]
+
+
+def test_human_steps_to_90_sum_the_operators_steps_up_to_the_first_full_window():
+    from sb3_silri.analysis.metrics import human_steps_to_target
+
+    # Episodes 1..8 succeed (no full window yet), 9..10 fail, 11.. succeed: the first full window at 90 % is
+    # episodes 10..19 (index 18; 9 of 10); the human drove 30 steps in each of the first 10 episodes, 5 in 11..12.
+    successes = [1] * 8 + [0, 0] + [1] * 12
+    human = [30] * 10 + [5, 5] + [0] * 10
+    assert human_steps_to_target(_episodes(successes, human)) == 30 * 10 + 5 + 5
+    assert human_steps_to_target(_episodes([1] * 9, [0] * 9)) is None  # no full window
+
+
+def test_human_effort_table_against_hil_serl_by_hand():
+    from sb3_silri.analysis.tables import human_effort_table
+
+    reached = [1] * 8 + [0, 0] + [1] * 12
+    groups = {
+        ("FetchReach", "hil_serl", "unskilled"): [
+            {"episodes": _episodes(reached, [40] * 10 + [0] * 12), "budget": 2000} for _ in range(2)
+        ],
+        ("FetchReach", "silri", "unskilled"): [
+            {"episodes": _episodes(reached, [10] * 10 + [0] * 12), "budget": 2000},
+            {"episodes": _episodes(reached, [20] * 10 + [0] * 12), "budget": 2000},
+        ],
+    }
+    lines = human_effort_table(groups)
+    silri = next(line for line in lines if "| silri |" in line)
+    # SiLRI: 100 and 200 human steps (median 150) against HIL-SERL's 400 and 400: 0.38; less effort in all 4 pairs,
+    # and of the C(4, 2) = 6 splits only the observed one and its mirror are as extreme: p = 2/6.
+    assert "| 150 [100, 200] |" in silri and "| 0.38 |" in silri and "4 of 4, p = 0.33" in silri
+    hil_serl = next(line for line in lines if "| hil_serl |" in line)
+    assert hil_serl.endswith("| – | – |")

@@ -91,9 +91,9 @@ def test_resume_without_the_normalisers_statistics_is_refused(tmp_path):
 
     model = SiLRI("MlpPolicy", make(), learning_starts=5, seed=0)
     model.learn(20, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=20))
-    (next((tmp_path / "ckpt").glob("step_*")) / "vecnormalize.pkl").unlink()
+    (next((tmp_path / "ckpt").glob("step_*")) / "vecnormalize.npz").unlink()
     resumed = SiLRI("MlpPolicy", make(), learning_starts=5, seed=1)
-    with pytest.raises(FileNotFoundError, match=r"no vecnormalize\.pkl but this run normalises observations"):
+    with pytest.raises(FileNotFoundError, match=r"no vecnormalize\.npz but this run normalises observations"):
         resumed.learn(25, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True))
 
 

@@ -207,3 +207,25 @@ def test_a_wrong_cluster_address_fails_fast_with_the_fix():
     assert time.monotonic() - started < 5
     with pytest.raises(SystemExit, match="is not host:port"):
         main(["--env", "silri/FetchReach-v0", "--checkpoint-dir", "unused", "--address", "my-server"])
+
+
+def test_an_address_that_is_not_a_ray_head_fails_within_the_connect_timeout():
+    import http.server
+    import threading
+    import time
+
+    from sb3_silri.distributed.launch import main
+
+    # A real web server on the port: it accepts the connection, so only the protocol can tell it from Ray's GCS.
+    server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    port = server.server_address[1]
+    started = time.monotonic()
+    try:
+        with pytest.raises(SystemExit, match=rf"127\.0\.0\.1:{port} is not a Ray head \(it answered '.+', not gRPC\)"):
+            main(["--env", "silri/FetchReach-v0", "--checkpoint-dir", "unused", "--address", f"127.0.0.1:{port}",
+                  "--connect-timeout", "2"])  # fmt: skip
+    finally:
+        server.shutdown()
+        server.server_close()
+    assert time.monotonic() - started < 5

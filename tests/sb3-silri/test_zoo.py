@@ -209,3 +209,52 @@ def test_help_checkpoint_freq_with_equals_and_an_unwritable_checkpoint_dir(tmp_p
         prepare_arguments(
             "train", ["--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", str(blocked / "ckpt")]
         )
+
+
+def test_a_users_callbacks_are_merged_with_the_checkpoint_callback_never_replacing_it(tmp_path):
+    import ast
+
+    from sb3_silri.zoo import prepare_arguments
+
+    base = ["--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", str(tmp_path / "ckpt")]
+    user = "callback:['my_package.Logger', {'sb3_silri.common.callbacks.HILMetricsCallback': {'window': 5}}]"
+    argv = prepare_arguments("train", [*base, "-params", "learning_rate:0.001", user])
+    entries = [token for token in argv if token.startswith("callback:")]
+    assert len(entries) == 1  # rl_zoo3 keeps the last of several: one list, the user's and ours
+    callbacks = ast.literal_eval(entries[0].split(":", 1)[1])
+    assert callbacks[0] == "my_package.Logger"
+    checkpoint = callbacks[1]["sb3_silri.common.callbacks.HILCheckpointCallback"]
+    assert checkpoint["window"] == 5 and checkpoint["checkpoint_dir"] == str(tmp_path / "ckpt")
+    assert "learning_rate:0.001" in argv
+    # The user's list replaces the config's (rl_zoo3's rule): no demonstrations callback unless they name it.
+    assert not any("InitialDemonstrations" in str(c) for c in callbacks)
+    both = "callback:['sb3_silri.common.callbacks.HILCheckpointCallback']"
+    with pytest.raises(SystemExit, match="--checkpoint-dir adds one: give one of the two"):
+        prepare_arguments("train", [*base, "-params", both])
+    with pytest.raises(SystemExit, match="is not a list of callback names"):
+        prepare_arguments("train", [*base, "-params", "callback:[open('x')]"])
+
+
+def test_equals_forms_and_a_non_positive_budget():
+    from sb3_silri.zoo import prepare_arguments
+
+    base = ["--algo", "silri", "--env", "silri/FetchReach-v0"]
+    argv = prepare_arguments("train", [*base, "--eval-env-kwargs=disturbance:True"])
+    start = argv.index("--eval-env-kwargs")
+    assert argv[start + 1 : start + 3] == ["disturbance:True", "copilot_profile:None"]
+    for budget in (["-n", "-5"], ["-n=-5"], ["-n", "0"], ["--n-timesteps", "ten"]):
+        with pytest.raises(SystemExit, match="-n must be a positive number of env steps"):
+            prepare_arguments("train", [*base, *budget])
+    assert "500" in prepare_arguments("train", [*base, "-n", "500"])
+
+
+def test_a_broken_config_file_is_one_line(tmp_path, capsys):
+    from sb3_silri.zoo import main
+
+    broken = tmp_path / "broken.yml"
+    broken.write_text("silri/FetchReach-v0:\n  n_timesteps: [1\n")
+    with pytest.raises(SystemExit) as exit_info:
+        main(["train", "--algo", "silri", "--env", "silri/FetchReach-v0", "--conf-file", str(broken)])
+    assert exit_info.value.code == 1
+    (line,) = capsys.readouterr().err.strip().splitlines()
+    assert line.startswith("sb3-silri-zoo train: ") and line.endswith("(add --traceback for details)")
