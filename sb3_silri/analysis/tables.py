@@ -301,7 +301,7 @@ def figure(groups: dict, task: str, selection: list[tuple[str, str]], path: path
         runs = groups.get((task, method, profile))
         if not runs:
             continue
-        for axis, (key, label) in zip(axes, keys, strict=True):
+        for axis, (key, label) in zip(axes[:-1], keys, strict=True):
             values = curve(runs, key, grid)
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # before a run's first episode: NaN columns

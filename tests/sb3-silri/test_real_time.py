@@ -161,14 +161,19 @@ def test_descendants_follow_the_process_tree():
     assert descendants(10, FakeMachine().parents()) == {10, 11, 12}
 
 
-def test_an_idle_machine_is_counted():
+def _verdict(seconds: int, own: float, stranger) -> dict:
+    """:param stranger: The other process's cores in each second :return: The monitor's verdict over the run"""
     machine = FakeMachine()
     monitor = machine.monitor()
     monitor.sample()
-    for _ in range(100):
-        machine.advance(1.0, own=1.9, stranger=0.02)
+    for second in range(seconds):
+        machine.advance(1.0, own=own, stranger=stranger(second))
         monitor.sample()
-    verdict = monitor.verdict()
+    return monitor.verdict()
+
+
+def test_an_idle_machine_is_counted():
+    verdict = _verdict(100, own=1.9, stranger=lambda second: 0.02)
     assert not verdict["busy"] and "reason" not in verdict
     assert verdict["other_cores_mean"] == pytest.approx(0.02)
     assert verdict["own_cores_mean"] == pytest.approx(1.9)
@@ -176,27 +181,15 @@ def test_an_idle_machine_is_counted():
 
 
 def test_a_run_that_shared_the_machine_is_refused_with_its_reason():
-    machine = FakeMachine()
-    monitor = machine.monitor()
-    monitor.sample()
     # 90 quiet seconds, then ten in which another job took a whole core: 10 % of the seconds over half a core.
-    for second in range(100):
-        machine.advance(1.0, own=1.9, stranger=1.0 if second >= 90 else 0.0)
-        monitor.sample()
-    verdict = monitor.verdict()
+    verdict = _verdict(100, own=1.9, stranger=lambda second: 1.0 if second >= 90 else 0.0)
     assert verdict["busy"]
     assert "more than 0.5 core in 10% of the seconds" in verdict["reason"]
     assert "on average" not in verdict["reason"]  # 0.1 cores on average is under the mean limit
 
 
 def test_a_steady_stranger_is_refused_on_its_mean():
-    machine = FakeMachine()
-    monitor = machine.monitor()
-    monitor.sample()
-    for _ in range(50):
-        machine.advance(1.0, own=1.0, stranger=0.3)
-        monitor.sample()
-    assert "took 0.30 cores on average" in monitor.verdict()["reason"]
+    assert "took 0.30 cores on average" in _verdict(50, own=1.0, stranger=lambda second: 0.3)["reason"]
 
 
 def test_no_samples_is_refused():
