@@ -60,10 +60,7 @@ class ExportableActor(nn.Module):
 
     def example_inputs(self, batch: int = 1) -> tuple[th.Tensor, ...]:
         """:return: Zeros of each input's shape and dtype (what tracing and ONNX export need)"""
-        return tuple(
-            th.zeros((batch, *self.spaces[key].shape), dtype=th.from_numpy(np.zeros(0, self.spaces[key].dtype)).dtype)
-            for key in self.keys
-        )
+        return tuple(th.as_tensor(np.zeros((batch, *self.spaces[key].shape), self.spaces[key].dtype)) for key in self.keys)
 
     def forward(self, *observations: th.Tensor) -> th.Tensor:
         """

@@ -212,19 +212,19 @@ class HILCheckpointCallback(HILMetricsCallback):
             file.write(str(os.getpid()))
         identity = os.path.join(self.checkpoint_dir, RUN_IDENTITY)
         latest = self.latest_checkpoint()
-        if self._run_id is not None and os.path.exists(identity):
+        owner_run: dict[str, Any] = {}
+        if os.path.exists(identity):
             with open(identity) as file:
-                if json.load(file).get("run_id") == self._run_id:
-                    return  # this callback's own run, continued (learn(..., reset_num_timesteps=False))
+                owner_run = json.load(file)
+        if self._run_id is not None and owner_run.get("run_id") == self._run_id:
+            return  # this callback's own run, continued (learn(..., reset_num_timesteps=False))
         if latest is not None and not self.resume:
             self._release_folder()
             raise FileExistsError(
                 f"{self.checkpoint_dir} holds another run's checkpoints (the latest {os.path.basename(latest)}): add "
                 "--resume (resume=True) to continue that run, or give a new --checkpoint-dir"
             )
-        if os.path.exists(identity) and latest is not None:
-            with open(identity) as file:
-                owner_run = json.load(file)
+        if owner_run and latest is not None:
             algorithm = type(self.model).__name__
             if owner_run.get("algorithm") not in (None, algorithm):
                 self._release_folder()
