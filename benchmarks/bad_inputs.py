@@ -195,18 +195,139 @@ def _franka_action(action: object) -> None:
     checked_action(action, gym.spaces.Box(-1.0, 1.0, (7,), np.float32), "the policy (FrankaEnv.step)")
 
 
+def _train_into(folder: str, *extra: str, algo: str = "silri") -> str:
+    return _zoo("train", "--algo", algo, "--env", "silri/FetchReach-v0", "-n", "30", "--eval-freq", "-1", "--checkpoint-dir", folder, "--checkpoint-freq", "30", *extra)  # fmt: skip
+
+
+def _reused_checkpoint_folder() -> str:
+    folder = tempfile.mkdtemp()
+    _train_into(folder)
+    return _train_into(folder)
+
+
+def _resume_with_another_algorithm() -> str:
+    folder = tempfile.mkdtemp()
+    _train_into(folder)
+    return _train_into(folder, "--resume", algo="hil_serl")
+
+
+def _crafted_normaliser_pickle() -> str:
+    import pickle
+
+    folder = tempfile.mkdtemp()
+    _train_into(folder)
+    checkpoint = sorted(pathlib.Path(folder).glob("step_*"))[-1]
+    marker = pathlib.Path(folder) / "the_pickle_ran"
+    (checkpoint / "vecnormalize.npz").unlink(missing_ok=True)
+
+    class Payload:
+        def __reduce__(self):
+            return (pathlib.Path.touch, (marker,))
+
+    (checkpoint / "vecnormalize.pkl").write_bytes(pickle.dumps(Payload()))
+    try:
+        return _train_into(folder, "--resume")
+    finally:
+        if marker.exists():
+            raise _Traceback("the crafted vecnormalize.pkl ran its code")
+
+
+def _checkpoint_missing(name: str) -> None:
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    folder = tempfile.mkdtemp()
+    _model().learn(20, callback=HILCheckpointCallback(folder, save_freq=20))
+    checkpoint = next(pathlib.Path(folder).glob("step_*"))
+    (checkpoint / name).unlink()
+    _model().load_checkpoint(str(checkpoint))
+
+
+class _NaNTerminal(gym.Wrapper):
+    """The observation that ends each episode holds a NaN (a sensor that fails as the episode ends)."""
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated or truncated:
+            obs = np.full_like(obs, np.nan)
+        return obs, reward, terminated, truncated, info
+
+
+class _MatrixActions(gym.Env):
+    observation_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+    action_space = gym.spaces.Box(-1.0, 1.0, (2, 2), np.float32)
+
+    def reset(self, seed=None, options=None):
+        return np.zeros(3, np.float32), {}
+
+    def step(self, action):
+        return np.zeros(3, np.float32), 0.0, False, False, {}
+
+
+def _another_algorithms_zip() -> None:
+    from sb3_silri import HGDAgger
+
+    path = pathlib.Path(tempfile.mkdtemp()) / "hg_dagger"
+    HGDAgger("MlpPolicy", _pendulum(), seed=0).save(path)
+    SiLRI.load(f"{path}.zip")
+
+
+def _damaged_minari_dataset() -> None:
+    from silri_envs.copilots.simulated import SimulatedCopilot
+    from silri_envs.record import record_demonstrations
+
+    root = tempfile.mkdtemp()
+    os.environ["MINARI_DATASETS_PATH"] = root
+    env = gym.make("silri/FetchReach-v0", copilot=SimulatedCopilot("FetchReach", "skilled", "always", seed=0))
+    record_demonstrations(env, n_episodes=1, dataset_id="silri/damaged-v0", seed=0)
+    for data in pathlib.Path(root).rglob("*.hdf5"):
+        data.write_bytes(data.read_bytes()[:512])
+    SiLRI("MultiInputPolicy", gym.make("silri/FetchReach-v0", copilot_profile=None)).add_minari_dataset("silri/damaged-v0")
+
+
+def _plots_of_an_empty_run() -> None:
+    from sb3_silri.plots import main as plots_main
+
+    folder = pathlib.Path(tempfile.mkdtemp()) / "silri_1"
+    folder.mkdir()
+    (folder / "hil_metrics.csv").write_text("episode,env_steps,autonomous_success\n")
+    plots_main([str(folder.parent), "--output", tempfile.mkdtemp()])
+
+
+def _record(*arguments: str) -> str:
+    completed = subprocess.run(
+        [sys.executable, "-m", "silri_envs.record", *arguments], capture_output=True, text=True, timeout=300,
+        cwd=tempfile.mkdtemp(), env={**os.environ, "MUJOCO_GL": "egl", "SDL_VIDEODRIVER": "dummy", "MINARI_DATASETS_PATH": tempfile.mkdtemp()},
+    )  # fmt: skip
+    return _cli_result(completed)
+
+
+def _distributed_at_http_server() -> str:
+    import http.server
+    import threading
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        port = server.server_address[1]
+        return _distributed("--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--address", f"127.0.0.1:{port}", "--connect-timeout", "10")
+    finally:
+        server.shutdown()
+
+
 def cases(yaml_dir: pathlib.Path) -> list[Case]:
     from silri_envs.fetch_tasks import make_task
 
     entry = "silri/FetchReach-v0:\n  policy: MultiInputPolicy\n  n_timesteps: 10\n"
-    bad_yaml = _write(yaml_dir / "bad.yml", entry + "  kappa: lots\n")
+    bad_yaml = _write(yaml_dir / "bad.yml", entry + "  constraint_kwargs: {kappa: lots}\n")
     typo_yaml = _write(yaml_dir / "typo.yml", entry + "  constraint_relaxaton: 0.2\n")
     no_budget_yaml = _write(yaml_dir / "no_budget.yml", "silri/FetchReach-v0:\n  policy: MultiInputPolicy\n")
     return [
         # ---------------------------------------------------------------- API: constructor arguments
-        Case("API", "`kappa='lots'`", lambda: _model(kappa="lots")),
-        Case("API", "`kappa=-1`", lambda: _model(kappa=-1.0)),
-        Case("API", "`constraint_distance='cubic'`", lambda: _model(constraint_distance="cubic")),
+        Case("API", "`constraint_kwargs=dict(kappa='lots')`", lambda: _model(constraint_kwargs=dict(kappa="lots"))),
+        Case("API", "`constraint_kwargs=dict(kappa=-1)`", lambda: _model(constraint_kwargs=dict(kappa=-1.0))),
+        Case("API", "`constraint='cubic'`", lambda: _model(constraint="cubic")),
+        Case("API", "`constraint_kwargs=dict(step_size=0.1)` with the gradient update", lambda: _model(constraint_kwargs=dict(step_size=0.1))),
+        Case("API", "`behavior_kwargs=dict(steps=3)`", lambda: _model(behavior_kwargs=dict(steps=3))),
         Case("API", "`target_update='sometimes'`", lambda: _model(target_update="sometimes")),
         Case("API", "`max_grad_norm=-1`", lambda: _model(max_grad_norm=-1.0)),
         Case("API", "`gamma=1.5`", lambda: _model(gamma=1.5)),
@@ -262,6 +383,36 @@ def cases(yaml_dir: pathlib.Path) -> list[Case]:
         Case("split", "`sb3-silri-distributed --address` nobody answers at", lambda: _distributed("--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--address", "127.0.0.1:9")),
         Case("split", "`--address my-server` (no port)", lambda: _distributed("--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--address", "my-server")),
         Case("split", "`--algo silri_typo`", lambda: _distributed("--algo", "silri_typo", "--env", "silri/FetchReach-v0", "--checkpoint-dir", "c")),
+        # ---------------------------------------------------------------- issue 28: constraint, presets, behavior settings
+        Case("API", "`constraint_kwargs=dict(quantile=0.5)` with the paper's constraint", lambda: _model(constraint_kwargs=dict(quantile=0.5))),
+        Case("API", "`lagrange_update='pid'`", lambda: _model(lagrange_update="pid")),
+        Case("API", "`lagrange_update='constant'` with λ = −1", lambda: _model(lagrange_update="constant", constraint_kwargs=dict(value=-1.0))),
+        Case("API", "`lagrange_update='dual_ascent'` with floor 0", lambda: _model(lagrange_update="dual_ascent", constraint_kwargs=dict(floor=0.0))),
+        Case("API", "`constraint='standardized'` with quantile 1.5", lambda: _model(constraint="standardized", constraint_kwargs=dict(quantile=1.5))),
+        Case("API", "`behavior_kwargs=dict(batch_size=0)`", lambda: _model(behavior_kwargs=dict(batch_size=0))),
+        Case("API", "`preset('fast')`", lambda: __import__("sb3_silri.silri", fromlist=["x"]).preset("fast")),
+        Case("CLI", "`--preset fastest`", lambda: _zoo("train", "--algo", "silri", "--preset", "fastest", "--env", "silri/FetchReach-v0", "-n", "10")),
+        Case("CLI", "`--algo hil_serl --preset printed`", lambda: _zoo("train", "--algo", "hil_serl", "--preset", "printed", "--env", "silri/FetchReach-v0", "-n", "10")),
+        Case("YAML", "`policy_kwargs` string with a call in it (read without eval)", lambda: __import__("sb3_silri.zoo.config", fromlist=["x"]).parse_policy_kwargs("dict(net_arch=open('x'))")),
+        # ---------------------------------------------------------------- issue 29: a person's session
+        Case("CLI", "`-n -5`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "-5")),
+        Case("CLI", "`-params callback:[...]` naming the checkpoint callback beside `--checkpoint-dir`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "--checkpoint-dir", "ck", "-params", "callback:['sb3_silri.common.callbacks.HILCheckpointCallback']")),
+        Case("CLI", "`-params callback:` that is not a list literal", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "--checkpoint-dir", "ck", "-params", "callback:[oops")),
+        Case("CLI", "a second run into a used `--checkpoint-dir` without `--resume`", _reused_checkpoint_folder),
+        Case("CLI", "`--resume` with another algorithm's checkpoint folder", _resume_with_another_algorithm),
+        Case("files", "`--resume` from a folder holding a crafted `vecnormalize.pkl`", _crafted_normaliser_pickle),
+        Case("files", "`load_checkpoint` with `replay_buffer.npz` missing", lambda: _checkpoint_missing("replay_buffer.npz")),
+        Case("files", "`load_checkpoint` with `model_state.json` missing", lambda: _checkpoint_missing("model_state.json")),
+        Case("files", "`SiLRI.load` of HG-DAgger's zip", _another_algorithms_zip),
+        Case("files", "a damaged Minari dataset", _damaged_minari_dataset),
+        Case("files", "`python -m sb3_silri.plots` on a folder whose one run has no episode", _plots_of_an_empty_run),
+        Case("API", "a NaN in the observation that ends each episode", lambda: SiLRI("MlpPolicy", _NaNTerminal(_pendulum()), learning_starts=5, seed=0).learn(45)),
+        Case("API", "takeover flag with `intervene_action=None`", lambda: SiLRI("MlpPolicy", _Reporter(_pendulum(), {"intervened": True, "intervene_action": None}), seed=0).learn(5)),
+        Case("API", "a 2×2 Box action space", lambda: SiLRI("MlpPolicy", _MatrixActions())),
+        Case("API", "SB3's resume recipe: `load_replay_buffer` of a file without D_I beside it", lambda: _model().load_replay_buffer(_pickle_file())),
+        Case("CLI", "`python -m silri_envs.record --device gamepad` with no gamepad", lambda: _record("--env-id", "silri/FetchReach-v0", "--device", "gamepad", "--episodes", "1", "--dataset-id", "x/y-v0")),
+        Case("CLI", "`python -m silri_envs.record --device spacemouse` with no SpaceMouse", lambda: _record("--env-id", "silri/FetchReach-v0", "--device", "spacemouse", "--episodes", "1", "--dataset-id", "x/y-v0")),
+        Case("split", "`--address` of a service that is not Ray (an HTTP server)", lambda: _distributed_at_http_server()),
     ]  # fmt: skip
 
 

@@ -30,7 +30,7 @@ def main() -> None:
         "--multiplier",
         choices=("network", "actor"),
         default="network",
-        help="λ(s) itself, or the multiplier the actor uses (differs with lagrange_proportional_gain)",
+        help="λ(s) itself, or the multiplier the actor uses (differs with a proportional_gain)",
     )
     parser.add_argument("--output", type=pathlib.Path, default=None)
     args = parser.parse_args()

@@ -44,7 +44,7 @@ def updates_per_second(setting: str, updates: int, collect: int, seed: int) -> d
         buffer_size=2_000,
         intervention_buffer_size=2_000,
         learning_starts=10**9,  # collect only; the timed updates come after
-        behavior_pretrain_steps=0,
+        behavior_kwargs=dict(pretrain_steps=0),
         actor_pretrain_steps=0,
         seed=seed,
         policy_kwargs=dict(net_arch=[256, 256], **SETTINGS[setting]),

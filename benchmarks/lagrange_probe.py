@@ -104,10 +104,10 @@ def multiplier_range(trace: dict[str, np.ndarray]) -> tuple[float, float]:
     (issue 15's, at 78e586d) come from configs that leave both at SiLRI's defaults."""
     if "lagrange_floor" in trace:
         return float(trace["lagrange_floor"]), float(trace["lagrange_ceiling"])
-    from sb3_silri import SiLRI
+    from sb3_silri.silri.constraints import DualAscentLagrangeUpdate
 
-    defaults = inspect.signature(SiLRI).parameters
-    return defaults["lagrange_floor"].default, defaults["lagrange_ceiling"].default
+    defaults = inspect.signature(DualAscentLagrangeUpdate).parameters
+    return defaults["floor"].default, defaults["ceiling"].default
 
 
 def summarize(args: argparse.Namespace) -> None:

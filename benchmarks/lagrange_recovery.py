@@ -23,7 +23,7 @@ import pathlib
 import torch as th
 
 from sb3_silri.analysis.constraint import visit_states
-from sb3_silri.silri.silri import lagrange_loss
+from sb3_silri.silri.losses import lagrange_loss
 
 
 def train_multiplier(
@@ -73,13 +73,8 @@ def train_multiplier(
         if update == updates:
             break
         batch = th.randint(count, (batch_size,), generator=generator)
-        loss = lagrange_loss(
-            network({key: value[batch] for key, value in observations.items()}),
-            distance[batch].unsqueeze(1),
-            behavior_std_mean[batch].unsqueeze(1),
-            kappa,
-            relaxation,
-        )
+        slack = distance[batch].unsqueeze(1) - kappa * behavior_std_mean[batch].unsqueeze(1) - relaxation
+        loss = lagrange_loss(network({key: value[batch] for key, value in observations.items()}), slack)
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -104,7 +99,7 @@ def main() -> None:
         observations = {key: th.as_tensor(value) for key, value in visited.observations.items()}
         distance = th.as_tensor(visited.distance, dtype=th.float32)
         behavior_std_mean = th.as_tensor(visited.behavior_std_mean, dtype=th.float32)
-        constraint = (visited.model.kappa_value, visited.model.constraint_relaxation)
+        constraint = (visited.model.constraint.kappa, visited.model.constraint.relaxation)
         violated = th.as_tensor(visited.slack > 0)
         violated_fraction = float((visited.slack > 0).mean())
         trained = visited.model.policy.lagrange

@@ -42,7 +42,7 @@ def constraint_settings(run_folder: pathlib.Path) -> tuple[float, float, str]:
 
     path = next(p for p in glob.glob(str(run_folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
     model = SiLRI.load(path, device="cpu")
-    return model.kappa_value, float(model.constraint_relaxation), model.constraint_distance
+    return model.constraint.kappa, float(model.constraint.relaxation), model.constraint.kind
 
 
 def regime(scalars: dict[str, np.ndarray], kappa: float, relaxation: float) -> dict:

@@ -50,6 +50,27 @@ def _demonstration_env(env_id: str, env_kwargs: dict[str, Any], profile: str, se
     return gym.make(env_id, **{**env_kwargs, "copilot": copilot, "copilot_profile": profile})
 
 
+def copilot_free_trials(actor: Any, env_id: str, env_kwargs: dict[str, Any], episodes: int, seed: int) -> dict[str, Any]:
+    """
+    The trained policy alone, after the clock stopped: ``episodes`` copilot-free episodes of the task (seeds from
+    100,000, as the step-based grid's trials), deterministic actions, the learner's observation statistics.
+
+    :return: The success rate and the episodes, or a reason where the task has no copilot-free form here
+    """
+    import gymnasium as gym
+
+    from silri_envs.evaluation import success_rate
+
+    if episodes <= 0 or not env_id.startswith("silri/"):
+        return {"success_rate": None, "episodes": 0, "reason": "no copilot-free form of this env id" if episodes else "off"}
+    kwargs = {key: value for key, value in env_kwargs.items() if key not in ("copilot_profile", "gating")}
+    env = gym.make(env_id, **kwargs, copilot_profile=None, copilot_seed=seed)
+    normalize_obs = None if actor.normalizer is None else actor.normalizer.normalize_obs
+    rate = success_rate(actor.model, env, episodes, seed=100_000, normalize_obs=normalize_obs)
+    env.close()
+    return {"success_rate": rate, "episodes": episodes, "policy_version": actor.version}
+
+
 def idle_check(seconds: float) -> dict[str, Any]:
     """:return: The machine monitor's verdict over ``seconds`` before anything of the run starts"""
     monitor = MachineMonitor(period=0.5)
@@ -124,8 +145,15 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     learner_counters = ray.get(learner.counters.remote())
     learner_package = ray.get(learner.package_file.remote())
     stats = ray.get(learner.stats.remote())
+    # The policy the learner held when the clock stopped: a published copy is made on request, between two bursts.
+    ray.get(learner.get_parameters.remote(actor.version))
+    time.sleep(1.0)
+    version, parameters = ray.get(learner.get_parameters.remote(actor.version))
+    if parameters is not None:
+        actor._load_parameters(version, parameters)
     ray.get(learner.stop.remote())
     ray.shutdown()
+    trials = copilot_free_trials(actor, env_id, env_kwargs, args.trials, args.seed)
 
     rows = merge_rows(env.rows, learner_counters[:-1])
     periods = np.array(actor.periods)
@@ -161,6 +189,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "actor_counters": counters,
         "learner_totals": {**learner_counters[-1], **{key: stats[key] for key in ("num_timesteps", "intervention_buffer")}},
         "summary": summarize_run(rows, period),
+        "copilot_free_trials": trials,
         "episodes": rows,
         "commit": subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip(),
         "package": {"actor": sb3_silri.__file__, "learner": learner_package},
@@ -188,6 +217,7 @@ def summarize(folder: pathlib.Path) -> dict[str, Any]:
             "env_steps_to_90": [t["env_steps"] for t in to],
             "critic_updates_per_env_step": [s["critic_updates_per_env_step"] for s in summaries],
             "final_autonomous_success": [s["final_autonomous_success"] for s in summaries],
+            "copilot_free_trials": [(r.get("copilot_free_trials") or {}).get("success_rate") for r in runs],
         }
         print(
             f"  {NAMES.get(method, method):18s} minutes to 90 % {_cells(table[method]['minutes_to_90'])}  "
@@ -218,8 +248,8 @@ def run_rows(results: list[dict[str, Any]]) -> list[str]:
     lines = [
         "| method | seed | counted | minutes to 90 % | operator minutes to 90 % | env steps to 90 % | critic updates / env "
         "step at 90 % | over the run | learner steps / env step | final success | episodes | control period p99 (s) "
-        "| other processes (cores, mean) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| other processes (cores, mean) | copilot-free trials |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def cell(value: float | None, digits: int = 2) -> str:
@@ -233,9 +263,14 @@ def run_rows(results: list[dict[str, Any]]) -> list[str]:
             f"{cell(to['human_minutes'])} | {cell(to['env_steps'], 0)} | {cell(to['critic_updates_per_env_step'], 1)} | "
             f"{s['critic_updates_per_env_step']:.1f} | {s['learner_steps_per_env_step']:.1f} | "
             f"{s['final_autonomous_success']:.2f} | {s['episodes']} | {r['control_loop']['period_p99_s']:.4f} | "
-            f"{r['machine']['other_cores_mean']:.3f} |"
+            f"{r['machine']['other_cores_mean']:.3f} | {_trials(r)} |"
         )
     return lines
+
+
+def _trials(result: dict[str, Any]) -> str:
+    trials = result.get("copilot_free_trials") or {}
+    return "not run" if trials.get("success_rate") is None else f"{trials['success_rate']:.2f} of {trials['episodes']}"
 
 
 def _cells(values: list[float | None]) -> str:
@@ -254,6 +289,7 @@ def main() -> None:
     parser.add_argument("--learner-threads", type=int, default=2, help="torch threads of the learner")
     parser.add_argument("--demonstrations", type=int, default=20, help="episodes recorded before the clock starts")
     parser.add_argument("--conrft-offline-steps", type=int, default=2000)
+    parser.add_argument("--trials", type=int, default=15, help="copilot-free episodes of the final policy (0: none)")
     parser.add_argument("--idle-seconds", type=float, default=5.0, help="the idle check before the run")
     parser.add_argument("--force", action="store_true", help="run even when the idle check finds the machine busy")
     parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("benchmarks/results/real_time"))

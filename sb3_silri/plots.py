@@ -125,13 +125,21 @@ def plot_runs(folders: list[pathlib.Path], output: pathlib.Path, window: int = 1
     :return: The PNGs written
     """
     output.mkdir(parents=True, exist_ok=True)
-    written, by_method = [], defaultdict(list)
+    written, by_method, plotted = [], defaultdict(list), 0
     for path in find_runs(folders):
-        run = read_run(path)
+        try:
+            run = read_run(path)
+        except ValueError as error:
+            # A run that has not finished an episode yet (or was stopped before one) is skipped, not fatal.
+            print(f"plots: skipped {path}: {error}")
+            continue
         name = path.parent.name
         written.append(plot_run(run, name, output / f"{name}.png", window))
         by_method[method_name(path)].append(run)
-    if len(find_runs(folders)) > 1:
+        plotted += 1
+    if plotted == 0:
+        raise ValueError(f"no run under {', '.join(map(str, folders))} has finished an episode yet: nothing to plot")
+    if plotted > 1:
         written.append(plot_comparison(by_method, output / "comparison.png", window))
     return written
 

@@ -1,9 +1,7 @@
-# SiLRI, the package's default: the authors' released code where the paper is silent or differs (SILRI_PRESETS
-# ['released'], chosen over the printed setting by the round-2 FetchReach measurement, docs/results.md): ‖π − μβ‖ in
-# Eq. (10)/(11), c = 0.2, Linear → LayerNorm → SiLU in actor, critics, β and λ, λ's output layer orthogonal, β batch
-# 256, 500 actor BC steps before online learning, every gradient clipped at norm 40, 2 critic steps per actor step
-# with the targets after each; the paper's Table "Training Details" for the rest (λ lr 3e-6, κ = continuous action
-# dims, β pre-trained 500 steps then 50 steps per 50 interventions).
+# SiLRI, every preset (sb3-silri-zoo train --algo silri --preset printed, or --algo silri_printed): the settings of
+# each task, once. The algorithm's own settings (κ, c, the distance, β's schedule, the released code's choices) are
+# SiLRI's defaults, the "released" preset; a preset sets its own over them (sb3_silri.silri.SILRI_PRESETS), so they are
+# not repeated here: a key written here would override every preset's.
 # Every config of this package shares the paper's settings where the paper says the methods share them
 # ("HIL-SERL, HG-Dagger and SiLRI share identical network architectures and hyperparameter settings"):
 # [256, 256] networks, Adam 3e-4, γ 0.97, 128 online + 128 intervention transitions per batch, 20 initial
@@ -25,20 +23,9 @@ default: &silri-state
   gamma: 0.97
   normalize: "{'norm_obs': True, 'norm_reward': False}"
   tau: 0.005
-  kappa: auto
-  constraint_relaxation: 0.2
-  constraint_distance: norm
-  critic_updates_per_step: 2
-  target_update: critic_step
-  actor_pretrain_steps: 500
-  max_grad_norm: 40.0
-  behavior_batch_size: 256
-  behavior_pretrain_steps: 500
-  behavior_update_interval: 50
-  behavior_gradient_steps: 50
   exploration_noise_std: 0.05
   target_policy_noise: 0.05
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal')"
+  policy_kwargs: "dict(net_arch=[256, 256])"
   # A copilot takes over: a run whose env never reports a takeover says so after 1,000 steps.
   expect_interventions: True
   env_kwargs:
@@ -86,7 +73,7 @@ silri/FetchPickAndPlaceImage-v0:
 # scope, hence __import__). No DrQ shift: the pixels are gone by the time a batch is drawn.
 silri/FetchReachFeatures-v0: &silri-state-image-features
   <<: *silri-state-image
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal', features_extractor_class=__import__('sb3_silri.common.vision', fromlist=['_']).CachedFeaturesExtractor)"
+  policy_kwargs: "dict(net_arch=[256, 256], features_extractor_class=__import__('sb3_silri.common.vision', fromlist=['_']).CachedFeaturesExtractor)"
 
 silri/FetchPushFeatures-v0:
   <<: *silri-state-image-features
@@ -107,7 +94,7 @@ silri/Franka-v0: &silri-state-arm
   <<: *silri-state
   n_timesteps: !!float 2e4
   normalize: false
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, discrete_gripper=True, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal')"
+  policy_kwargs: "dict(net_arch=[256, 256], discrete_gripper=True)"
   env_kwargs:
     hostname: 127.0.0.1
     copilot_device: spacemouse
@@ -133,7 +120,7 @@ silri/UR-v0:
 gym_hil/PandaPickCube-v0:
   <<: *silri-state
   n_timesteps: !!float 2e4
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal', discrete_gripper=True, gripper_commands=(-1.0, 0.0, 1.0))"
+  policy_kwargs: "dict(net_arch=[256, 256], discrete_gripper=True, gripper_commands=(-1.0, 0.0, 1.0))"
   env_kwargs:
     reset_delay_seconds: 0.0
   env_wrapper:
@@ -144,7 +131,7 @@ gym_hil/PandaPickCube-v0:
 silri/PandaPickCube-v0:
   <<: *silri-state
   n_timesteps: !!float 2e4
-  policy_kwargs: "dict(net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='orthogonal', discrete_gripper=True, gripper_commands=(-1.0, 0.0, 1.0))"
+  policy_kwargs: "dict(net_arch=[256, 256], discrete_gripper=True, gripper_commands=(-1.0, 0.0, 1.0))"
   env_kwargs:
     copilot_profile: unskilled
     gating: sop

@@ -133,12 +133,16 @@ def main(argv: list[str] | None = None) -> None:
 
     spec = gym.spec(args.env_id)
     env_kwargs = json.loads(args.env_kwargs)
-    if "task" in spec.kwargs:  # a simulated Fetch task: any copilot, success from the simulator
-        env = gym.make(args.env_id, copilot=_copilot_for(args, spec.kwargs["task"]), **env_kwargs)
-    elif args.device == "simulated":
+    if "task" not in spec.kwargs and args.device == "simulated":
         raise SystemExit(f"{args.env_id} is a real arm: record with --device spacemouse, keyboard or gamepad")
-    else:  # a real arm: the person drives, and their success key keeps an episode (their failure key drops it)
-        env = gym.make(args.env_id, copilot_device=args.device, **env_kwargs)
+    try:
+        if "task" in spec.kwargs:  # a simulated Fetch task: any copilot, success from the simulator
+            env = gym.make(args.env_id, copilot=_copilot_for(args, spec.kwargs["task"]), **env_kwargs)
+        else:  # a real arm: the person drives, and their success key keeps an episode (their failure key drops it)
+            env = gym.make(args.env_id, copilot_device=args.device, **env_kwargs)
+    except (RuntimeError, OSError) as error:
+        # A device that is not plugged in, or an arm that does not answer: one line, not the driver's traceback.
+        raise SystemExit(f"silri_envs.record: {error}") from None
     # Ctrl-C or SIGTERM ends the session after the current step, and the complete episodes are written, not lost.
     interrupts.install("keeping the complete episodes, writing them after the current step")
     try:

@@ -28,7 +28,6 @@ import torch as th
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
 from sb3_silri.analysis.grid import Run
-from sb3_silri.silri.silri import constraint_distance
 from silri_envs.copilots.simulated import SimulatedCopilot
 
 
@@ -102,10 +101,10 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
         tensor, _ = policy.obs_to_tensor(normalized)
         mean, std = policy.behavior(tensor)
         actions = policy.actor(tensor)[:, : policy.n_continuous_actions]
-        distance = constraint_distance(actions, mean, model.constraint_distance, std)
+        distance = model.constraint.distance(actions, mean, std)
         std_mean = std.mean(dim=1, keepdim=True)
-        tolerance = model._constraint_tolerance(std)
-        slack = distance - tolerance
+        tolerance = model.constraint.tolerance(std)
+        slack = model.constraint.slack(distance, std, tolerance)
         spread = std[std > 1e-3]
         precision = float((spread**-2).mean()) if spread.numel() else float("nan")
         lagrange = policy.lagrange(tensor)
@@ -233,7 +232,7 @@ def constraint_by_phase(
     features = np.concatenate([values.reshape(len(values), -1) for values in visited.observations.values()], axis=1)
     agreement = neighbour_label_agreement(features.astype(np.float64), all_violated, neighbours)
     summary = {}
-    standardized = visited.model.constraint_distance == "standardized"
+    standardized = visited.model.constraint.kind == "standardized"
     # "all" is every visited state: issue 15's criterion compares λ over violated and satisfied states there.
     for phase in [*dict.fromkeys(visited.phases), "all"]:
         here = np.ones_like(visited.slack, dtype=bool) if phase == "all" else visited.phases == phase

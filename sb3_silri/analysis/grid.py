@@ -30,6 +30,7 @@ METHODS = (
     "hg_dagger",
     "conrft",
     "silri_no_bc",
+    "silri_no_imitation",
     "silri_no_rl",
     "silri_constant_lambda",
     "silri_standardized",
@@ -40,9 +41,9 @@ METHODS = (
 )
 NO_HUMAN = frozenset({"tqc", "tqc_small"})
 #: Issue 12's isolation: SiLRI as released with one of the released code's settings put back to the printed one
-#: (method ``silri_released-<name>``: these hyperparameters over ``zoo_configs/silri_released.yml``, as rl-zoo
-#: ``-params``). A policy_kwargs string repeats the config's other entries; rl_zoo3 evaluates it as the config's.
-_RELEASED_POLICY = "net_arch=[256, 256], lagrange_learning_rate=3e-6, behavior_learning_rate=3e-4"
+#: (method ``silri_released-<name>``: these hyperparameters over the preset, as rl-zoo ``-params``; the preset's
+#: ``*_kwargs`` dicts are merged key by key). A policy_kwargs string is evaluated by rl_zoo3 as the config's.
+_RELEASED_POLICY = "net_arch=[256, 256]"
 RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
     "targets_per_learner_step": {"target_update": "learner_step"},
     "no_actor_pretrain": {"actor_pretrain_steps": 0},
@@ -54,16 +55,15 @@ RELEASED_WITHOUT: dict[str, dict[str, Any]] = {
     "lambda_init_zero": {
         "policy_kwargs": f"dict({_RELEASED_POLICY}, layer_norm=True, activation_fn=nn.SiLU, lagrange_output_init='zero')"
     },
-    "behavior_batch_128": {"behavior_batch_size": 128},
-    "squared_distance": {"constraint_distance": "squared", "constraint_relaxation": 0.1},
+    "behavior_batch_128": {"behavior_kwargs": {"batch_size": 128}},
+    "squared_distance": {"constraint": "squared", "constraint_kwargs": {"relaxation": 0.1}},
 }
 #: Issue 15's fourth variant: the third (``silri_spread_dual_ascent``) with each state's dual-ascent step bounded to
-#: ±η (``lagrange_step_bound``, why in :func:`sb3_silri.silri.silri.dual_ascent_lagrange_loss`); the fifth: the third
-#: with the actor's multiplier max(0, λ(s) + K_p·r(s)), K_p = 1 (``lagrange_proportional_gain``, why in
-#: :func:`sb3_silri.silri.silri.proportional_lagrange`).
+#: ±η (the preset ``spread_dual_ascent_bounded``); the fifth: the third with the actor's multiplier
+#: max(0, λ(s) + K_p·r(s)), K_p = 1 (``spread_dual_ascent_proportional``). Their grid names predate the presets.
 SPREAD_DUAL_ASCENT_WITH: dict[str, dict[str, Any]] = {
-    "bounded_step": {"lagrange_step_bound": 1.0},
-    "proportional": {"lagrange_proportional_gain": 1.0},
+    "bounded_step": {"constraint_kwargs": {"step_bound": 1.0}},
+    "proportional": {"constraint_kwargs": {"proportional_gain": 1.0}},
 }
 #: The hyperparameters each ``<algorithm>-<name>`` method puts over its algorithm's zoo config.
 VARIANT_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {

@@ -109,8 +109,6 @@ def probe(
         π(s) along the unit vector (π − μβ)/‖π − μβ‖; and the actor's imitation gradient there, 2λ‖π − μβ‖ (the
         squared distance's: what the outward pull must match where π sits still)
     """
-    from sb3_silri.silri.silri import constraint_distance
-
     policy = model.policy
     if isinstance(normalized_obs, dict):
         tensor = {key: th.as_tensor(value, dtype=th.float32, device=model.device) for key, value in normalized_obs.items()}
@@ -123,8 +121,8 @@ def probe(
         mean, std = policy.behavior(tensor)
         lagrange = policy.lagrange(tensor)
         actor_lagrange = model.actor_lagrange(tensor, lagrange, mean, std)
-        tolerance = model._constraint_tolerance(std)
-        distance = constraint_distance(actions, mean, model.constraint_distance, std)
+        tolerance = model.constraint.tolerance(std)
+        distance = model.constraint.distance(actions, mean, std)
 
     def critic_value(continuous: th.Tensor) -> th.Tensor:
         joined = th.cat([continuous, full_actions[:, n_continuous:]], dim=1)
@@ -137,7 +135,7 @@ def probe(
         (gradient,) = th.autograd.grad(critic_value(actions_for_grad).sum(), actions_for_grad)
     with th.no_grad():
         tolerance_column = th.as_tensor(tolerance, dtype=actions.dtype).expand_as(distance)
-        ascended_distance = constraint_distance(ascended, mean, model.constraint_distance, std)
+        ascended_distance = model.constraint.distance(ascended, mean, std)
         offset = actions - mean
         offset_norm = offset.norm(dim=1, keepdim=True)
         outward = th.where(offset_norm > 0, (gradient * offset).sum(dim=1, keepdim=True) / offset_norm.clamp_min(1e-12), 0.0)
@@ -225,8 +223,8 @@ class LagrangeProbe(BaseCallback):
             partial,
             env_steps=np.array(self.env_steps),
             phases=self.phases,
-            lagrange_floor=self.model.lagrange_floor,
-            lagrange_ceiling=self.model.lagrange_ceiling,
+            lagrange_floor=getattr(self.model.lagrange_update, "floor", np.nan),
+            lagrange_ceiling=getattr(self.model.lagrange_update, "ceiling", np.nan),
             **{key: np.stack(value) for key, value in self.records.items()},
         )
         partial.replace(path)

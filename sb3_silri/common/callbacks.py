@@ -301,7 +301,11 @@ class HILCheckpointCallback(HILMetricsCallback):
         partial = final + ".partial"
         shutil.rmtree(partial, ignore_errors=True)
         os.makedirs(partial)
-        save_model_checkpoint(model, partial)
+        # Through the model where it is one of ours; SB3's own algorithms (the pure-RL reference) by the module.
+        if hasattr(model, "save_checkpoint"):
+            model.save_checkpoint(partial)
+        else:
+            save_model_checkpoint(model, partial)
         state = {
             "num_timesteps": model.num_timesteps,
             "history": self.history,
@@ -335,7 +339,10 @@ class HILCheckpointCallback(HILMetricsCallback):
                 print(f"no checkpoint in {self.checkpoint_dir}: starting afresh")
             return
         model = self._off_policy_model()
-        load_model_checkpoint(model, folder, allow_pickle=self.allow_pickle)
+        if hasattr(model, "load_checkpoint"):
+            model.load_checkpoint(folder, allow_pickle=self.allow_pickle)
+        else:
+            load_model_checkpoint(model, folder, allow_pickle=self.allow_pickle)
         with open(os.path.join(folder, "state.json")) as file:
             state = json.load(file)
         self.history = state["history"]

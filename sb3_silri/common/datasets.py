@@ -41,7 +41,18 @@ def load_minari_dataset(dataset: Any) -> Any:
             f"no local Minari dataset {dataset!r} under {root} (found {sorted(local)}): record it first with "
             "python -m silri_envs.record, or set MINARI_DATASETS_PATH to where it lives"
         )
-    return minari.load_dataset(dataset)
+    try:
+        return minari.load_dataset(dataset)
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise DemonstrationError(_damaged(dataset, error)) from error
+
+
+def _damaged(dataset_id: str, error: Exception) -> str:
+    detail = str(error).strip().splitlines()[0] if str(error).strip() else ""
+    return (
+        f"Minari dataset {dataset_id!r} could not be read ({type(error).__name__}: {detail}): its files are damaged or "
+        "incomplete; record it again (python -m silri_envs.record) or restore it from a copy"
+    )
 
 
 def minari_episodes(dataset: Any, observation_space: spaces.Space, action_space: spaces.Box) -> Iterator[dict[str, Any]]:
@@ -65,7 +76,11 @@ def minari_episodes(dataset: Any, observation_space: spaces.Space, action_space:
                 f"Minari dataset {dataset.spec.dataset_id!r} does not match the env: {problem}; "
                 "record the demonstrations with the same task id and observation mode"
             )
-    for episode in dataset.iterate_episodes():
+    try:
+        episodes = list(dataset.iterate_episodes())
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise DemonstrationError(_damaged(dataset.spec.dataset_id, error)) from error
+    for episode in episodes:
         yield dict(
             observations=episode.observations,
             actions=episode.actions,

@@ -54,9 +54,11 @@ def takeover_action(info: Mapping[str, Any], keys: tuple[str, str] | None = None
     """
     for flag, action_key in [keys] if keys is not None else INTERVENTION_INFO_KEYS.values():
         if bool(info.get(flag, False)):
-            if action_key not in info:
+            if info.get(action_key) is None:
+                # A takeover without its action would be dropped as "nobody took over": the human's step lost.
+                what = "missing" if action_key not in info else "None"
                 raise KeyError(
-                    f"info[{flag!r}] is True but info[{action_key!r}] is missing: the intervention wrapper must put "
+                    f"info[{flag!r}] is True but info[{action_key!r}] is {what}: the intervention wrapper must put "
                     f"the action it executed (env units) under {action_key!r}"
                 )
             return info[action_key]

@@ -6,12 +6,10 @@ from typing import Any, ClassVar
 
 import numpy as np
 import torch as th
-import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise, NormalActionNoise
 from stable_baselines3.common.policies import BasePolicy
-from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import GymEnv, Schedule, TensorDict
 from stable_baselines3.td3 import TD3
 
@@ -21,54 +19,13 @@ from sb3_silri.common.interventions import (
     validate_discount,
     validate_max_grad_norm,
 )
+from sb3_silri.common.losses import gripper_bc_loss, td_loss
 from sb3_silri.common.policies import CnnPolicy, GripperNetwork, InterventionTD3Policy, MlpPolicy, MultiInputPolicy
 from sb3_silri.common.updates import Statistic, polyak_update
 
 #: When the target actor and critics are Polyak-averaged: once per learner step, after critic, actor and λ, as the
 #: paper's Algorithm 1 orders it ("learner_step"), or after every critic step, as the released code does ("critic_step").
 TARGET_UPDATES = ("learner_step", "critic_step")
-
-
-def td_loss(
-    current_q_values: tuple[th.Tensor, ...],
-    next_q_values: tuple[th.Tensor, ...],
-    rewards: th.Tensor,
-    dones: th.Tensor,
-    discounts: th.Tensor | float,
-) -> th.Tensor:
-    """
-    Temporal-difference loss of the twin critics, Eq. (9) (``eqn:q_loss``):
-    ``Σ_k mean[(r + γ(1 − d)·min_j Q̂_j(s', π̂(s')) − Q_k(s, a))²]``.
-
-    The paper prints the minimum over the online critics inside the square and no ``(1 − d)``; like the
-    public implementations we regress every online critic onto the clipped double-Q target and stop
-    bootstrapping at terminations (successes end the episode).
-
-    :param current_q_values: Q_k(s, a) of each online critic, each of shape (batch, 1)
-    :param next_q_values: Q̂_j(s', π̂(s')) of each target critic, each of shape (batch, 1)
-    :param rewards: Rewards, shape (batch, 1)
-    :param dones: Termination flags (time-limit truncations already masked out), shape (batch, 1)
-    :param discounts: γ, or per-sample discounts of shape (batch, 1) for n-step returns
-    :return: The scalar loss
-    """
-    with th.no_grad():
-        next_q = th.min(th.cat(next_q_values, dim=1), dim=1, keepdim=True).values
-        target = rewards + (1.0 - dones) * discounts * next_q
-    losses = [F.mse_loss(current_q, target) for current_q in current_q_values]
-    return sum(losses[1:], losses[0])
-
-
-def gripper_bc_loss(logits: th.Tensor, command_index: th.Tensor) -> th.Tensor:
-    """
-    Cross-entropy of the discrete gripper head against the human's gripper commands (spec §1: trained only by
-    behavior cloning on D_I).
-
-    :param logits: Gripper logits, shape (batch, n_commands)
-    :param command_index: Index of the human's command among the head's commands
-        (``GripperNetwork.command_index`` of the last normalised action dimension), shape (batch,)
-    :return: The scalar loss
-    """
-    return F.cross_entropy(logits, command_index)
 
 
 class InterventionTD3(InterventionMixin, TD3):
@@ -125,12 +82,6 @@ class InterventionTD3(InterventionMixin, TD3):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
-    #: Networks that models saved by older versions of this class hold and that it no longer builds: :meth:`set_parameters`
-    #: drops their weights and optimizers, so those models still load.
-    RETIRED_NETWORKS: ClassVar[tuple[str, ...]] = ()
-    #: Policy classes that older saved models of this class name and that it no longer uses (HG-DAgger and ConRFT
-    #: once built SiLRI's): such a model gets this algorithm's policy of the same kind (:attr:`policy_aliases`).
-    RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = ()
     policy: InterventionTD3Policy
     gripper: GripperNetwork | None
 
@@ -225,7 +176,7 @@ class InterventionTD3(InterventionMixin, TD3):
     # ------------------------------------------------------------------ setup
 
     def _setup_model(self) -> None:
-        self._adopt_retired_policy_class()
+        self._choose_replay_buffer_class()
         super()._setup_model()
         self._setup_human_side()
 
@@ -239,43 +190,9 @@ class InterventionTD3(InterventionMixin, TD3):
                 sigma[-1] = 0.0
             self.action_noise = NormalActionNoise(np.zeros_like(sigma), sigma)
 
-    def _adopt_retired_policy_class(self) -> None:
-        """
-        A model saved when this algorithm still used another algorithm's policy (HG-DAgger and ConRFT once built
-        SiLRI's, with β and λ) names that class: build this algorithm's policy of the same kind instead.
-        """
-        if isinstance(self.policy_class, type) and issubclass(self.policy_class, self.RETIRED_POLICY_BASES):
-            kind = self.policy_class.__name__
-            self.policy_class = self.policy_aliases.get(kind, self.policy_aliases["MlpPolicy"])
-
     def _create_aliases(self) -> None:
         super()._create_aliases()
         self.gripper = self.policy.gripper
-
-    def set_parameters(
-        self,
-        load_path_or_dict: str | dict[str, TensorDict],
-        exact_match: bool = True,
-        device: th.device | str = "auto",
-    ) -> None:
-        """
-        SB3's ``set_parameters``, less the :data:`RETIRED_NETWORKS` that an older saved model of this class holds.
-
-        :param load_path_or_dict: A saved model's zip file, or its parameters
-        :param exact_match: Whether every parameter of the model must be given, and no other
-        :param device: Where the parameters are loaded
-        """
-        params = (
-            load_path_or_dict
-            if isinstance(load_path_or_dict, dict)
-            else load_from_zip_file(load_path_or_dict, device=device, load_data=False)[1]
-        )
-        if self.RETIRED_NETWORKS:
-            prefixes = tuple(f"{network}." for network in self.RETIRED_NETWORKS)
-            params = {name: value for name, value in params.items() if not name.startswith(prefixes)}
-            if "policy" in params:
-                params["policy"] = {key: value for key, value in params["policy"].items() if not key.startswith(prefixes)}
-        super().set_parameters(params, exact_match=exact_match, device=device)
 
     # ------------------------------------------------------------------ learning
 

@@ -165,6 +165,17 @@ class InterventionMixin:
             if self.demonstrations is not None:
                 self.add_minari_dataset(self.demonstrations)
 
+    def _choose_replay_buffer_class(self) -> None:
+        """
+        An observation space with camera keys gets the frame-once D_R (and through it the frame-sharing D_I) unless the
+        user named a class, as SB3 picks its ``DictReplayBuffer`` by itself: SB3's buffer holds each frame twice.
+        """
+        from sb3_silri.common.frame_buffer import FrameOnceDictReplayBuffer
+
+        dict_images = isinstance(self.observation_space, spaces.Dict) and image_keys(self.observation_space)
+        if self.replay_buffer_class is None and dict_images and not self.optimize_memory_usage:
+            self.replay_buffer_class = FrameOnceDictReplayBuffer
+
     def _setup_intervention_buffer(self) -> None:
         assert isinstance(self.action_space, spaces.Box)
         if len(self.action_space.shape) != 1:
@@ -317,6 +328,30 @@ class InterventionMixin:
         "delivered_chunks",
     )
 
+    @classmethod
+    def load(cls, path: Any, env: Any = None, device: th.device | str = "auto", **kwargs: Any) -> Any:
+        """
+        SB3's ``load``, with one line instead of ``KeyError: 'policy.optimizer'`` when the zip holds another algorithm.
+
+        :param path: A zip written by ``save``
+        :param env: The env to attach (as SB3's)
+        :param device: Where the networks go
+        :param kwargs: SB3's other arguments of ``load``
+        :return: The model
+        :raises ValueError: If the zip was saved by an algorithm whose networks differ from this one's
+        """
+        try:
+            return super().load(path, env=env, device=device, **kwargs)  # type: ignore[misc]
+        except KeyError as error:
+            from stable_baselines3.common.save_util import load_from_zip_file
+
+            data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
+            saved = getattr((data or {}).get("policy_class"), "__name__", "an unknown policy")
+            raise ValueError(
+                f"{path} holds a model with {saved} whose networks {cls.__name__} does not have (missing {error}): load it "
+                "with the algorithm class that saved it"
+            ) from None
+
     def resumed_counters(self) -> dict[str, Any]:
         """:return: The counters a resumed run continues from (:data:`RESUMED_COUNTERS`), those this model has"""
         return {name: getattr(self, name) for name in self.RESUMED_COUNTERS if hasattr(self, name)}
@@ -330,11 +365,13 @@ class InterventionMixin:
         """
         save_model_checkpoint(cast(OffPolicyAlgorithm, self), folder)
 
-    def load_checkpoint(self, folder: str) -> None:
+    def load_checkpoint(self, folder: str, allow_pickle: bool = False) -> None:
         """
         :param folder: A folder written by :meth:`save_checkpoint` of a model built the same way
+        :param allow_pickle: Whether pickles in the folder may be loaded (checkpoints written before 0.2.0): only for
+            a folder you wrote yourself
         """
-        load_model_checkpoint(cast(OffPolicyAlgorithm, self), folder)
+        load_model_checkpoint(cast(OffPolicyAlgorithm, self), folder, allow_pickle=allow_pickle)
 
     @property
     def update_counts(self) -> dict[str, float]:

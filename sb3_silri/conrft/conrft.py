@@ -12,10 +12,9 @@ from sb3_silri.common.buffers import Samples
 from sb3_silri.common.demonstrations import Episode
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
+from sb3_silri.common.losses import squared_action_distance
 from sb3_silri.common.updates import Statistic, frozen, statistic_means
 from sb3_silri.conrft.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.policies import SiLRIPolicy
-from sb3_silri.silri.silri import squared_action_distance
 
 #: The name of D_I's per-row column that holds Cal-QL's Monte-Carlo return.
 MC_RETURN = "mc_return"
@@ -104,9 +103,6 @@ class ConRFT(InterventionTD3):
     """
 
     RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (*InterventionTD3.RESUMED_COUNTERS, "_offline_done")
-    # ConRFT was a subclass of SiLRI and saved β and λ: such models still load, without them.
-    RETIRED_NETWORKS: ClassVar[tuple[str, ...]] = ("behavior", "lagrange")
-    RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = (SiLRIPolicy,)
     policy_aliases: ClassVar[dict[str, type[BasePolicy]]] = {
         "MlpPolicy": MlpPolicy,
         "CnnPolicy": CnnPolicy,

@@ -8,22 +8,9 @@ from stable_baselines3.common.policies import BasePolicy
 
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
+from sb3_silri.common.losses import behavior_cloning_loss
 from sb3_silri.common.updates import statistic_means
 from sb3_silri.hg_dagger.policies import CnnPolicy, HGDAggerPolicy, MlpPolicy, MultiInputPolicy
-from sb3_silri.silri.policies import SiLRIPolicy
-from sb3_silri.silri.silri import squared_action_distance
-
-
-def behavior_cloning_loss(actions: th.Tensor, human_actions: th.Tensor) -> th.Tensor:
-    """
-    HG-DAgger's objective (Kelly et al., 2019, the SiLRI paper's HG-DAgger baseline): the deterministic policy
-    regresses onto the human's actions on D_I, ``mean ‖π(s) − a_human‖²``.
-
-    :param actions: π(s) over the continuous action dimensions, shape (batch, n)
-    :param human_actions: The human's (normalised) actions, shape (batch, n)
-    :return: The scalar loss
-    """
-    return squared_action_distance(actions, human_actions).mean()
 
 
 class HGDAgger(InterventionTD3):
@@ -45,9 +32,6 @@ class HGDAgger(InterventionTD3):
         "CnnPolicy": CnnPolicy,
         "MultiInputPolicy": MultiInputPolicy,
     }
-    # HG-DAgger was a subclass of SiLRI and saved its networks: such models still load, without them.
-    RETIRED_NETWORKS: ClassVar[tuple[str, ...]] = ("actor_target", "critic", "critic_target", "behavior", "lagrange")
-    RETIRED_POLICY_BASES: ClassVar[tuple[type[BasePolicy], ...]] = (SiLRIPolicy,)
     policy: HGDAggerPolicy
 
     def __init__(self, policy: str | type[BasePolicy], env: Any, **kwargs: Any):
@@ -55,8 +39,8 @@ class HGDAgger(InterventionTD3):
         super().__init__(policy, env, **kwargs)
 
     def _setup_model(self) -> None:
-        self._adopt_retired_policy_class()
         # D_R and the policy, without TD3's aliases of the critics and targets that this policy does not build.
+        self._choose_replay_buffer_class()
         OffPolicyAlgorithm._setup_model(self)
         self._create_aliases()
         self._setup_human_side()

@@ -239,6 +239,7 @@ class HILSERL(InterventionMixin, SAC):
         if self.target_entropy == "auto":
             assert isinstance(self.action_space, spaces.Box)
             self.target_entropy = -float(np.prod(self.action_space.shape)) / 2.0
+        self._choose_replay_buffer_class()
         super()._setup_model()
         self._setup_intervention_buffer()
 

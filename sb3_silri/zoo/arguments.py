@@ -171,14 +171,31 @@ def _copilot_free_evaluation(argv: list[str]) -> list[str]:
     return [*argv[:end], "copilot_profile:None", *argv[end:]]
 
 
+def _apply_preset(argv: list[str]) -> list[str]:
+    """:return: ``argv`` with ``--algo silri --preset NAME`` as ``--algo silri_NAME`` (the same run, under its own name)"""
+    from sb3_silri.silri import SILRI_PRESETS
+
+    name = pop_option(argv, "--preset")
+    if name is None:
+        return argv
+    algo = option_value(argv, "--algo")
+    if algo != "silri":
+        raise SystemExit(f"sb3-silri-zoo: --preset names a SiLRI preset: give --algo silri with it (got --algo {algo})")
+    if name not in SILRI_PRESETS:
+        raise SystemExit(f"sb3-silri-zoo: no SiLRI preset {name!r}; the presets: {', '.join(SILRI_PRESETS)}")
+    index = argv.index("--algo")
+    return [*argv[: index + 1], f"silri_{name}", *argv[index + 2 :]]
+
+
 def prepare_arguments(command: str, argv: list[str]) -> list[str]:
     """
     :param command: "train", "enjoy" or "record_video"
-    :param argv: The rl_zoo3 arguments, plus ours for train: ``--checkpoint-dir DIR``, ``--checkpoint-freq N``
-        (env steps) and ``--resume`` (continue from the latest checkpoint in DIR)
+    :param argv: The rl_zoo3 arguments, plus ours: ``--preset NAME`` (with ``--algo silri``) and, for train,
+        ``--checkpoint-dir DIR``, ``--checkpoint-freq N`` (env steps) and ``--resume`` (continue from the latest
+        checkpoint in DIR)
     :return: The arguments completed with our defaults
     """
-    argv = split_equals(list(argv))
+    argv = _apply_preset(split_equals(list(argv)))
     algo = option_value(argv, "--algo")
     env_id = option_value(argv, "--env") or ""
     if command == "train" and option_value(argv, "--conf-file", "-conf") is None:

@@ -6,6 +6,49 @@ import os
 import pathlib
 from typing import Any
 
+#: Modules whose names a policy_kwargs string may reach through ``__import__(module, fromlist=[...]).Name``.
+TRUSTED_MODULES = ("sb3_silri", "silri_envs", "stable_baselines3", "torch")
+
+
+def parse_policy_kwargs(text: str) -> dict[str, Any]:
+    """
+    A zoo config's ``policy_kwargs`` string read without ``eval``: ``dict(...)`` of literals, lists, tuples and dicts,
+    ``nn.<Name>`` (torch's modules), and ``__import__('module', fromlist=[...]).Name`` for this package's classes.
+
+    :param text: The string, as rl_zoo3 would evaluate it
+    :return: The keyword arguments
+    :raises ValueError: For anything else (a call, a name, an operator), naming it
+    """
+    import torch as th
+
+    def value(node: ast.AST) -> Any:
+        if isinstance(node, ast.Constant):
+            return node.value
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub) and isinstance(node.operand, ast.Constant):
+            return -node.operand.value
+        if isinstance(node, ast.List | ast.Tuple):
+            items = [value(item) for item in node.elts]
+            return items if isinstance(node, ast.List) else tuple(items)
+        if isinstance(node, ast.Dict):
+            return {value(key): value(item) for key, item in zip(node.keys, node.values, strict=True) if key is not None}
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict" and not node.args:
+            return {keyword.arg: value(keyword.value) for keyword in node.keywords if keyword.arg is not None}
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and node.value.id == "nn":
+            return getattr(th.nn, node.attr)
+        if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Call):
+            call = node.value
+            if isinstance(call.func, ast.Name) and call.func.id == "__import__" and call.args:
+                module = value(call.args[0])
+                if isinstance(module, str) and module.split(".")[0] in TRUSTED_MODULES:
+                    return getattr(importlib.import_module(module), node.attr)
+        raise ValueError(f"policy_kwargs: {ast.unparse(node)!r} is not a literal, nn.<Module> or a class of {TRUSTED_MODULES}")
+
+    parsed = value(ast.parse(text.strip(), mode="eval").body)
+    if not isinstance(parsed, dict):
+        raise ValueError(f"policy_kwargs must be dict(...), got {text!r}")
+    return parsed
+
+
 #: Zoo keys that belong to rl_zoo3's training loop, not to the model's constructor.
 ZOO_ONLY_KEYS = ("n_timesteps", "env_kwargs", "callback", "env_wrapper", "frame_stack", "n_envs", "normalize")
 
@@ -16,11 +59,10 @@ def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any],
 
     :param path: A zoo_configs YAML file
     :param env_id: The entry to use
-    :return: Model arguments (``policy_kwargs`` evaluated as rl_zoo3 does), env arguments, the step budget,
+    :return: Model arguments (``policy_kwargs`` read as rl_zoo3 evaluates it, :func:`parse_policy_kwargs`), env arguments, the step budget,
         and VecNormalize's arguments (None when the entry does not normalise)
     :raises SystemExit: If the file has no entry for ``env_id``
     """
-    import torch as th
     import yaml
 
     with open(path) as file:
@@ -38,16 +80,19 @@ def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any],
     budget = int(float(hyperparams.get("n_timesteps", 1e5)))
     model_kwargs = {key: value for key, value in hyperparams.items() if key not in ZOO_ONLY_KEYS}
     if isinstance(model_kwargs.get("policy_kwargs"), str):
-        # rl_zoo3 evaluates this string too; the same names are available here.
-        model_kwargs["policy_kwargs"] = eval(model_kwargs["policy_kwargs"], {"dict": dict, "nn": th.nn})
+        # rl_zoo3 evaluates this string; read here without eval, the forms the configs use.
+        model_kwargs["policy_kwargs"] = parse_policy_kwargs(model_kwargs["policy_kwargs"])
     return model_kwargs, env_kwargs, budget, normalize
 
 
 def default_config(algo: str) -> str:
     """
-    :param algo: Algorithm name
+    :param algo: Algorithm name (a SiLRI preset ``silri_<preset>`` reads silri.yml)
     :return: Path of this package's rl-zoo hyperparameter file for it
     """
+    from sb3_silri.zoo.algorithms import CONFIG_NAMES
+
+    algo = CONFIG_NAMES.get(algo, algo)
     try:
         folder = importlib.resources.files("sb3_silri.zoo_configs")
     except ModuleNotFoundError:

@@ -63,6 +63,7 @@ def main(argv: list[str] | None = None) -> None:
     usage = (
         f"usage: sb3-silri-zoo {{{','.join(COMMANDS)}}} [rl_zoo3 options]\n"
         "  rl_zoo3's own options: sb3-silri-zoo train --help\n"
+        "  ours (all):   --preset NAME        a SiLRI preset with --algo silri (printed, released, no_bc, ...)\n"
         "  ours (train): --checkpoint-dir DIR  checkpoint model, buffers and schedule atomically into DIR\n"
         "                --checkpoint-freq N  every N env steps (default 10000)\n"
         "                --resume             continue from the latest checkpoint in DIR to the same budget\n"

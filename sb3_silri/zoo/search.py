@@ -24,8 +24,8 @@ def sample_silri_params(trial: Any, n_actions: int, n_envs: int, additional_args
         "net_arch": trial.suggest_categorical("net_arch", ["medium", "big", "large"]),
         "lagrange_learning_rate": trial.suggest_float("lagrange_learning_rate", 1e-6, 1e-3, log=True),
         "kappa": n_actions * trial.suggest_float("kappa_per_action", 0.25, 2.0),
-        "constraint_relaxation": trial.suggest_float("constraint_relaxation", 0.01, 0.5, log=True),
-        "behavior_pretrain_steps": trial.suggest_categorical("behavior_pretrain_steps", [500, 2000, 4000]),
+        "relaxation": trial.suggest_float("constraint_relaxation", 0.01, 0.5, log=True),
+        "pretrain_steps": trial.suggest_categorical("behavior_pretrain_steps", [500, 2000, 4000]),
     }
     trial.set_user_attr("kappa", sampled["kappa"])
     return convert_sampled_params(sampled)
@@ -63,7 +63,13 @@ def convert_sampled_params(params: dict[str, Any]) -> dict[str, Any]:
 
     params = dict(params)
     lagrange_learning_rate = params.pop("lagrange_learning_rate", None)
+    constraint_kwargs = {key: params.pop(key) for key in ("kappa", "relaxation") if key in params}
+    behavior_kwargs = {key: params.pop(key) for key in ("pretrain_steps",) if key in params}
     hyperparams = convert_offpolicy_params(params)
+    if constraint_kwargs:
+        hyperparams["constraint_kwargs"] = constraint_kwargs
+    if behavior_kwargs:
+        hyperparams["behavior_kwargs"] = behavior_kwargs
     if "batch_size" in hyperparams:
         hyperparams["intervention_batch_size"] = hyperparams["batch_size"]
     if lagrange_learning_rate is not None:

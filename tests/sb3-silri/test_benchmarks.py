@@ -142,18 +142,18 @@ def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
         run_grid.Run("silri_released-squared_distance", "FetchReach", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
     )
     StoreDict(["-params"], "params", nargs="+")(None, namespace, squared[squared.index("-params") + 1 :])
-    assert namespace.params == {"constraint_distance": "squared", "constraint_relaxation": 0.1}
+    assert namespace.params == {"constraint": "squared", "constraint_kwargs": {"relaxation": 0.1}}
     bounded = run_grid.train_command(
         run_grid.Run("silri_spread_dual_ascent-bounded_step", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
     )
     assert bounded[bounded.index("--algo") + 1] == "silri_spread_dual_ascent"
     StoreDict(["-params"], "params", nargs="+")(None, namespace, bounded[bounded.index("-params") + 1 :])
-    assert namespace.params == {"lagrange_step_bound": 1.0}
+    assert namespace.params == {"constraint_kwargs": {"step_bound": 1.0}}
     proportional = run_grid.train_command(
         run_grid.Run("silri_spread_dual_ascent-proportional", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
     )
     StoreDict(["-params"], "params", nargs="+")(None, namespace, proportional[proportional.index("-params") + 1 :])
-    assert namespace.params == {"lagrange_proportional_gain": 1.0}
+    assert namespace.params == {"constraint_kwargs": {"proportional_gain": 1.0}}
 
 
 def test_an_extra_callback_joins_the_configured_ones_and_the_variants_params():
@@ -170,7 +170,7 @@ def test_an_extra_callback_joins_the_configured_ones_and_the_variants_params():
     assert command.count("-params") == 1
     namespace = type("N", (), {})()
     StoreDict(["-params"], "params", nargs="+")(None, namespace, command[command.index("-params") + 1 :])
-    assert namespace.params["lagrange_step_bound"] == 1.0
+    assert namespace.params["constraint_kwargs"] == {"step_bound": 1.0}
     # -params replaces the config's callback list, so the configured metrics and demonstrations come first.
     assert namespace.params["callback"] == [
         "sb3_silri.common.callbacks.HILMetricsCallback",

@@ -1,6 +1,7 @@
-"""The algorithms' class tree (issue 16): each builds and saves only the networks it trains, on one shared base;
-models saved when HG-DAgger and ConRFT were subclasses of SiLRI (with β and λ) still load."""
+"""The algorithms' class tree (issues 16 and 28): each builds and saves only the networks it trains, on one shared base,
+and no algorithm's package imports another's."""
 
+import ast
 import pathlib
 
 import gymnasium as gym
@@ -15,7 +16,8 @@ from sb3_silri.hg_dagger import HGDAgger
 from sb3_silri.hil_serl import HILSERL
 from sb3_silri.silri.policies import SiLRIPolicy
 
-DATA = pathlib.Path(__file__).parent / "data"
+PACKAGE = pathlib.Path(__file__).resolve().parents[2] / "sb3_silri"
+ALGORITHM_PACKAGES = ("silri", "hil_serl", "hg_dagger", "conrft")
 
 
 def networks(model) -> set[str]:
@@ -43,24 +45,25 @@ def test_hil_serl_is_beside_the_td3_base_not_under_it():
     assert not issubclass(HILSERL, InterventionTD3)
 
 
-@pytest.mark.parametrize(
-    ("algorithm", "file", "kwargs"),
-    [(HGDAgger, "hg_dagger_as_silri_subclass.zip", {}), (ConRFT, "conrft_as_silri_subclass.zip", {})],
-)
-def test_a_model_saved_as_a_silri_subclass_loads_without_beta_and_lambda_and_acts_the_same(algorithm, file, kwargs, tmp_path):
-    # Saved by tests/sb3-silri/data/make_old_format_models.py at 0ea9543, when HGDAgger and ConRFT derived from SiLRI.
-    old = algorithm.load(DATA / file, device="cpu", **kwargs)
-    assert "behavior" not in networks(old) and "lagrange" not in networks(old)
-    assert not isinstance(old.policy, SiLRIPolicy)
-    observations = np.linspace(-1, 1, 30, dtype=np.float32).reshape(10, 3)
-    actions, _ = old.predict(observations, deterministic=True)
-    # What the model did when it was saved (the same script printed it): its first action, unscaled to [-2, 2].
-    first = {"hg_dagger_as_silri_subclass.zip": 0.3806268, "conrft_as_silri_subclass.zip": 0.26129544}[file]
-    assert actions[0, 0] == pytest.approx(2 * first, rel=1e-5)
-    # It goes on learning, and what it saves now is the new format, which loads exactly.
-    old.set_env(gym.make("Pendulum-v1", max_episode_steps=20))
-    old.learn(30)
-    old.save(tmp_path / "new")
-    again = algorithm.load(tmp_path / "new", device="cpu")
-    for key, value in old.policy.state_dict().items():
-        assert th.equal(value, again.policy.state_dict()[key]), key
+@pytest.mark.parametrize("package", ALGORITHM_PACKAGES)
+def test_no_algorithm_imports_another(package):
+    # Shared losses and policies live in sb3_silri.common, below every algorithm: no import circle between them.
+    others = {f"sb3_silri.{other}" for other in ALGORITHM_PACKAGES if other != package}
+    for path in (PACKAGE / package).glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [alias.name for alias in node.names]
+            else:
+                continue
+            for name in names:
+                assert not any(name == other or name.startswith(other + ".") for other in others), f"{path.name} imports {name}"
+
+
+def test_common_imports_no_algorithm():
+    algorithms = tuple(f"sb3_silri.{package}" for package in ALGORITHM_PACKAGES)
+    for path in (PACKAGE / "common").glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.module:
+                assert not node.module.startswith(algorithms), f"common/{path.name} imports {node.module}"

@@ -9,7 +9,8 @@ import torch as th
 
 from conftest import pendulum_silri_after_40_steps
 from sb3_silri import SiLRI
-from sb3_silri.silri.silri import dual_ascent_lagrange_loss, lagrange_loss, softplus_inverse
+from sb3_silri.silri.constraints import dual_ascent_lagrange_loss, softplus_inverse
+from sb3_silri.silri.losses import lagrange_loss
 
 
 def t(values) -> th.Tensor:
@@ -107,7 +108,7 @@ def test_dual_ascent_moves_lambda_in_proportion_to_the_violation_where_eq_11_und
                 model, obs, lambda m: dual_ascent_lagrange_loss(m.lagrange.logit(obs), slack, 1.0, 0.01, 1e-3, 10.0), 300
             )
         # κσ̄β + c = 1 with κ = 1, σ̄β = 1, c = 0
-        return _train(model, obs, lambda m: lagrange_loss(m.lagrange(obs), slack + 1.0, t([[1.0], [1.0]]), 1.0, 0.0), 300)
+        return _train(model, obs, lambda m: lagrange_loss(m.lagrange(obs), slack), 300)
 
     whole, tenth = after("dual_ascent", 1.0), after("dual_ascent", 0.1)
     # Never beyond the ideal iterate 0.005 + 300·η·violation, back from the floor, and about 10 × slower for a
@@ -122,13 +123,13 @@ def test_dual_ascent_moves_lambda_in_proportion_to_the_violation_where_eq_11_und
     assert gradient_whole[0].item() > 5.0 and gradient_tenth[0].item() > 0.9 * gradient_whole[0].item()
 
 
-@pytest.mark.parametrize("constraint_distance", ["standardized", "spread"])
-def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied(constraint_distance):
+@pytest.mark.parametrize("constraint", ["standardized", "spread"])
+def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied(constraint):
     model = SiLRI(
         "MlpPolicy",
         gym.make("Pendulum-v1", max_episode_steps=20),
         learning_starts=10,
-        constraint_distance=constraint_distance,
+        constraint=constraint,
         lagrange_update="dual_ascent",
         seed=0,
     )
@@ -140,26 +141,23 @@ def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied(c
     assert all(th.isfinite(parameter).all() for parameter in model.policy.parameters())
 
 
-def test_the_papers_update_is_unchanged_by_the_dual_ascent_settings():
-    default = pendulum_silri_after_40_steps()
-    other = pendulum_silri_after_40_steps(
-        lagrange_step_size=0.5, lagrange_floor=0.1, lagrange_ceiling=2.0, lagrange_step_bound=0.5
-    )
-    assert default.lagrange_update == "gradient"
-    for name, parameter in default.policy.state_dict().items():
-        assert th.equal(parameter, other.policy.state_dict()[name]), name
-
-
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
         (dict(lagrange_update="pid"), "lagrange_update must be one of"),
-        (dict(lagrange_floor=0.0), "need 0 < lagrange_floor < lagrange_ceiling"),
-        (dict(lagrange_floor=2.0, lagrange_ceiling=1.0), "need 0 < lagrange_floor < lagrange_ceiling"),
-        (dict(lagrange_step_size=0.0), "lagrange_step_size must be > 0"),
-        (dict(lagrange_step_bound=0.0), "lagrange_step_bound must be > 0 or None"),
+        (dict(floor=0.0), "need 0 < floor < ceiling"),
+        (dict(floor=2.0, ceiling=1.0), "need 0 < floor < ceiling"),
+        (dict(step_size=0.0), "step_size must be > 0"),
+        (dict(step_bound=0.0), "step_bound must be > 0 or None"),
     ],
 )
 def test_bad_dual_ascent_settings_are_refused(kwargs, message):
+    update = kwargs.pop("lagrange_update", "dual_ascent")
     with pytest.raises(ValueError, match=message):
-        SiLRI("MlpPolicy", gym.make("Pendulum-v1"), **kwargs)
+        SiLRI("MlpPolicy", gym.make("Pendulum-v1"), lagrange_update=update, constraint_kwargs=kwargs)
+
+
+def test_the_papers_update_refuses_the_dual_ascent_settings():
+    # Settings of another λ update are a mistake to name, not a silent no-op.
+    with pytest.raises(ValueError, match=r"\['step_size'\] are not settings of constraint='norm'.*lagrange_update='gradient'"):
+        SiLRI("MlpPolicy", gym.make("Pendulum-v1"), constraint_kwargs=dict(step_size=0.5))

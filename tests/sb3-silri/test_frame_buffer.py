@@ -151,7 +151,7 @@ def test_silri_learns_from_cameras_on_the_frame_once_buffer_and_its_checkpoint_r
         learning_starts=10,
         batch_size=8,
         intervention_batch_size=8,
-        behavior_pretrain_steps=2,
+        behavior_kwargs=dict(pretrain_steps=2),
         actor_pretrain_steps=2,
         policy_kwargs=dict(net_arch=[16]),
     )
@@ -333,3 +333,23 @@ def test_a_takeover_in_d_i_holds_no_frame_of_its_own():
         for array in [*replay.interventions.observations.values(), *replay.interventions.next_observations.values()]
     )
     assert own / 50 < 0.01 * (2 * 3 * 128 * 128)
+
+
+@pytest.mark.parametrize("algorithm_name", ["SiLRI", "HILSERL", "HGDAgger"])
+def test_camera_observations_get_the_frame_once_buffers_by_default_and_a_named_class_is_kept(algorithm_name):
+    import gymnasium as gym
+
+    import sb3_silri
+    import silri_envs  # noqa: F401
+    from sb3_silri.common.frame_buffer import FrameSharingInterventionBuffer
+
+    algorithm = getattr(sb3_silri, algorithm_name)
+    kwargs = dict(buffer_size=50, intervention_buffer_size=50, policy_kwargs=dict(net_arch=[8]))
+    image_env = gym.make("silri/FetchReachImage-v0", image_size=48, copilot_profile=None, time_limit=5)
+    model = algorithm("MultiInputPolicy", image_env, **kwargs)
+    assert type(model.replay_buffer) is FrameOnceDictReplayBuffer
+    assert isinstance(model.intervention_buffer, FrameSharingInterventionBuffer)
+    named = algorithm("MultiInputPolicy", image_env, replay_buffer_class=DictReplayBuffer, **kwargs)
+    assert type(named.replay_buffer) is DictReplayBuffer
+    state_env = gym.make("silri/FetchReach-v0", copilot_profile=None)
+    assert type(algorithm("MultiInputPolicy", state_env, **kwargs).replay_buffer) is DictReplayBuffer

@@ -7,7 +7,8 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_silri import SiLRI
-from sb3_silri.silri.silri import lagrange_loss
+from sb3_silri.silri.constraints import ConstantLagrange
+from sb3_silri.silri.losses import lagrange_loss
 
 
 def _snapshot(module: th.nn.Module) -> list[th.Tensor]:
@@ -25,7 +26,7 @@ def fitted_model():
         gym.make("Pendulum-v1"),
         batch_size=32,
         intervention_batch_size=32,
-        behavior_pretrain_steps=5,
+        behavior_kwargs=dict(pretrain_steps=5),
         seed=0,
     )
     model.set_logger(configure(None, []))
@@ -85,8 +86,8 @@ def test_full_learner_step_moves_targets_but_not_beta(fitted_model):
     assert moved == {"actor", "critic", "lagrange", "actor_target", "critic_target"}
 
 
-def test_fixed_lambda_never_trains_the_lagrange_network(fitted_model):
-    fitted_model.fixed_lambda = 1  # an int, as a YAML file may give it
+def test_constant_lambda_never_trains_the_lagrange_network(fitted_model):
+    fitted_model.lagrange_update = ConstantLagrange(1)  # an int, as a YAML file may give it
     moved = _moved_by(fitted_model, lambda: fitted_model.train(2, 32))
     assert "lagrange" not in moved
     assert fitted_model.logger.name_to_value["train/lambda_mean"] == pytest.approx(1.0)
@@ -109,7 +110,7 @@ def test_lambda_is_nonnegative_rises_where_violated_and_falls_where_satisfied():
         start = model.lagrange(states)
     assert th.allclose(start, th.full_like(start, np.log(2.0)))
     for _ in range(300):
-        loss = lagrange_loss(model.lagrange(states), distance, std_mean, kappa=1.0, relaxation=0.1)
+        loss = lagrange_loss(model.lagrange(states), distance - 1.0 * std_mean - 0.1)
         model.lagrange.optimizer.zero_grad()
         loss.backward()
         model.lagrange.optimizer.step()

@@ -43,7 +43,7 @@ class GripperByState(gym.Env):
 
 def _model(algorithm, env: gym.Env):
     # SiLRI fits its gripper head on β's schedule; HG-DAgger, which has no β, at every learner step.
-    schedule = dict(behavior_pretrain_steps=50, behavior_update_interval=10, behavior_gradient_steps=20)
+    schedule = dict(behavior_kwargs=dict(pretrain_steps=50, update_interval=10, gradient_steps=20))
     return algorithm(
         "MlpPolicy",
         env,

@@ -121,3 +121,10 @@ def test_the_info_keys_are_spelled_once_in_the_code():
             if isinstance(node, ast.Constant) and node.value in keys and id(node) not in docstrings
         ]
     assert not spelled, spelled
+
+
+@pytest.mark.parametrize("info", [{"intervened": True}, {"intervened": True, "intervene_action": None}])
+def test_a_takeover_without_its_action_is_an_error_not_a_dropped_step(info):
+    # Dropping it would lose the human's step without a word (issue 29, item 7).
+    with pytest.raises(KeyError, match=r"info\['intervened'\] is True but info\['intervene_action'\] is (missing|None)"):
+        takeover_action(info)

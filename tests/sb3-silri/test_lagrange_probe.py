@@ -38,7 +38,7 @@ def test_critic_ascent_climbs_a_quadratic_to_its_peak_and_stops_at_the_box():
 
 def _model_on_pendulum() -> SiLRI:
     env = gym.make("Pendulum-v1", max_episode_steps=20)
-    model = SiLRI("MlpPolicy", env, learning_starts=10, seed=0, constraint_distance="spread", lagrange_update="dual_ascent")
+    model = SiLRI("MlpPolicy", env, learning_starts=10, seed=0, constraint="spread", lagrange_update="dual_ascent")
     model.add_demonstration(np.zeros((21, 3), np.float32), np.full((20, 1), 0.5, np.float32), np.zeros(20), np.zeros(20, bool))
     return model
 
@@ -52,7 +52,7 @@ def test_probe_reads_the_models_own_constraint_and_a_critic_that_pulls_outward()
     with th.no_grad():
         actions = model.actor(tensor)
         mean, std = model.behavior(tensor)
-        bound = model._constraint_tolerance(std)
+        bound = model.constraint.tolerance(std)
         relative = (((actions - mean) ** 2).sum(dim=1, keepdim=True) - bound) / bound
     np.testing.assert_allclose(values["relative_slack"], relative.reshape(-1).numpy(), rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(values["lagrange"], model.lagrange(tensor).detach().reshape(-1).numpy(), rtol=1e-6)
@@ -132,9 +132,9 @@ def test_probe_callback_traces_fetch_reach_and_leaves_the_run_unchanged(tmp_path
             env,
             learning_starts=0,
             seed=0,
-            constraint_distance="spread",
+            constraint="spread",
             lagrange_update="dual_ascent",
-            behavior_pretrain_steps=20,
+            behavior_kwargs=dict(pretrain_steps=20),
             actor_pretrain_steps=20,
         )
         demo_env = gym.make(task, copilot=SimulatedCopilot("FetchReach", "unskilled", "always", seed=0))
@@ -149,7 +149,7 @@ def test_probe_callback_traces_fetch_reach_and_leaves_the_run_unchanged(tmp_path
     with np.load(output) as trace:
         # Probes at 50 and 100 env steps and at the end (120); β is fitted from the first step on.
         np.testing.assert_array_equal(trace["env_steps"], [50, 100, 120])
-        assert (trace["lagrange_floor"], trace["lagrange_ceiling"]) == (plain.lagrange_floor, plain.lagrange_ceiling)
+        assert (trace["lagrange_floor"], trace["lagrange_ceiling"]) == (plain.lagrange_update.floor, plain.lagrange_update.ceiling)
         assert trace["lagrange"].shape == (3, len(phases)) and np.isfinite(trace["critic_relative_slack"]).all()
         # The last probe is the trained model on the states as its normaliser sees them now.
         last = probe(plain, plain.get_vec_normalize_env().normalize_obs(raw_obs), 5, 0.04)

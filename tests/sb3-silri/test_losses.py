@@ -9,7 +9,9 @@ import torch as th
 from stable_baselines3.common.logger import configure
 
 from sb3_silri import SiLRI
-from sb3_silri.silri.silri import actor_loss, behavior_nll_loss, gripper_bc_loss, lagrange_loss, td_loss
+from sb3_silri.common.losses import gripper_bc_loss, td_loss
+from sb3_silri.silri.constraints import PaperConstraint, constraint_distance
+from sb3_silri.silri.losses import actor_loss, behavior_nll_loss, lagrange_loss
 
 
 def t(values):
@@ -38,20 +40,24 @@ def test_actor_loss_eq10():
     actions = t([[0.5, 0.0], [0.0, 0.0]])
     mean = t([[0.0, 0.0], [0.0, 1.0]])
     lagrange = t([[1.0], [0.5]])
+    distance = constraint_distance(actions, mean, "squared")
     # ‖π-μβ‖² = [0.25, 1]; [(-2 + 1·0.25)/2, (1 + 0.5·1)/1.5] = [-0.875, 1.0]
-    assert actor_loss(q, actions, mean, lagrange).item() == pytest.approx(0.0625, abs=1e-6)
+    assert actor_loss(q, distance, lagrange).item() == pytest.approx(0.0625, abs=1e-6)
     # w/o RL: behavior cloning only, mean ‖π-μβ‖²
-    assert actor_loss(q, actions, mean, lagrange, rl_term=False).item() == pytest.approx(0.625, abs=1e-6)
+    assert actor_loss(q, distance, lagrange, rl_term=False).item() == pytest.approx(0.625, abs=1e-6)
     # λ = 0 (w/o BC): TD3's -Q
-    assert actor_loss(q, actions, mean, th.zeros(2, 1)).item() == pytest.approx(-0.5, abs=1e-6)
+    assert actor_loss(q, distance, th.zeros(2, 1)).item() == pytest.approx(-0.5, abs=1e-6)
 
 
 def test_lagrange_loss_eq11():
     lagrange = t([[1.0], [2.0]])
     distance = t([[0.5], [0.1]])
     std_mean = t([[0.1], [0.2]])
+    constraint = PaperConstraint("squared", n_continuous_actions=2, relaxation=0.1)  # κ = 2 continuous dims
+    slack = constraint.slack(distance, std_mean.expand(2, 2), constraint.tolerance(std_mean.expand(2, 2)))
     # slack = D - κσ̄ - c = [0.5 - 0.2 - 0.1, 0.1 - 0.4 - 0.1] = [0.2, -0.4]; mean(-λ·slack) = mean(-0.2, 0.8)
-    assert lagrange_loss(lagrange, distance, std_mean, kappa=2.0, relaxation=0.1).item() == pytest.approx(0.3, abs=1e-6)
+    assert slack.flatten().tolist() == pytest.approx([0.2, -0.4], abs=1e-6)
+    assert lagrange_loss(lagrange, slack).item() == pytest.approx(0.3, abs=1e-6)
 
 
 def test_behavior_nll_eq12():
@@ -90,10 +96,10 @@ def test_learner_step_logs_hand_computed_losses(distance_kind, relaxation):
         learning_rate=1e-12,  # so that each update leaves the networks (and the next loss) where they were
         batch_size=1,
         intervention_batch_size=1,
-        behavior_pretrain_steps=0,
+        behavior_kwargs=dict(pretrain_steps=0),
         critic_updates_per_step=1,
-        constraint_distance=distance_kind,
-        constraint_relaxation=relaxation,
+        constraint=distance_kind,
+        constraint_kwargs=dict(relaxation=relaxation),
         policy_kwargs=dict(lagrange_output_init="zero"),  # λ = softplus(0) in every state
         seed=0,
     )

@@ -73,3 +73,20 @@ def test_demonstrations_argument_fills_d_i_at_creation_only(minari_root, tmp_pat
     assert SiLRI.load(tmp_path / "model", env=task).intervention_buffer.size() == 0
     with pytest.raises(DemonstrationError, match="no local Minari dataset"):
         SiLRI("MultiInputPolicy", task, demonstrations="silri/missing-v0")
+
+
+@pytest.mark.parametrize("damage", ["truncate_data", "garble_metadata"])
+def test_a_damaged_dataset_is_named_and_nothing_is_added(minari_root, damage):
+    env = gym.make("silri/FetchReach-v0", copilot=SimulatedCopilot("FetchReach", "skilled", "always", seed=0))
+    record_demonstrations(env, n_episodes=2, dataset_id="silri/reach-damaged-v0", seed=0)
+    folder = minari_root / "silri" / "reach-damaged-v0"
+    if damage == "truncate_data":
+        (data,) = folder.glob("data/*.hdf5")
+        data.write_bytes(data.read_bytes()[:512])
+    else:
+        (metadata,) = folder.glob("data/metadata.json")
+        metadata.write_text("{ not json")
+    model = SiLRI("MultiInputPolicy", gym.make("silri/FetchReach-v0", copilot_profile=None))
+    with pytest.raises(DemonstrationError, match="Minari dataset 'silri/reach-damaged-v0' could not be read"):
+        model.add_minari_dataset("silri/reach-damaged-v0")
+    assert model.intervention_buffer.size() == 0

@@ -19,9 +19,14 @@ def test_per_run_and_comparison_figures(tmp_path, capsys):
     for folder, steps in (("silri_1", {0, 1}), ("silri_2", {0}), ("bc_1", {0, 1, 2})):
         env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=10), ScheduledCopilot(steps, np.ones(1)))
         callback = HILMetricsCallback(csv_path=str(tmp_path / "runs" / folder / "hil_metrics.csv"))
-        SiLRI("MlpPolicy", env, learning_starts=15, behavior_update_interval=2, seed=0).learn(60, callback=callback)
+        SiLRI("MlpPolicy", env, learning_starts=15, behavior_kwargs=dict(update_interval=2), seed=0).learn(60, callback=callback)
+    # A run stopped before its first episode ended: a header and no row. It is skipped, the others are plotted.
+    empty = tmp_path / "runs" / "silri_3" / "hil_metrics.csv"
+    empty.parent.mkdir(parents=True)
+    empty.write_text((tmp_path / "runs" / "silri_1" / "hil_metrics.csv").read_text().splitlines()[0] + "\n")
     main([str(tmp_path / "runs"), "--output", str(tmp_path / "plots")])
     written = capsys.readouterr().out
+    assert f"skipped {empty}" in written and not (tmp_path / "plots" / "silri_3.png").exists()
     for name in ("silri_1", "silri_2", "bc_1", "comparison"):
         png = tmp_path / "plots" / f"{name}.png"
         assert png.stat().st_size > 10_000 and str(png) in written

@@ -7,9 +7,10 @@ import torch as th
 
 from conftest import pendulum_silri_after_40_steps
 from sb3_silri import SiLRI
-from sb3_silri.silri.silri import actor_loss, constraint_distance, proportional_lagrange
+from sb3_silri.silri.constraints import constraint_distance, proportional_lagrange
+from sb3_silri.silri.losses import actor_loss
 
-THIRD_VARIANT = dict(constraint_distance="spread", lagrange_update="dual_ascent")
+THIRD_VARIANT = dict(constraint="spread", lagrange_update="dual_ascent")
 
 
 def test_proportional_lagrange_by_hand():
@@ -28,13 +29,13 @@ def _model(**kwargs) -> SiLRI:
 
 
 def test_the_actor_weighs_imitation_by_the_proportional_multiplier_of_its_own_action():
-    model = _model(**THIRD_VARIANT, lagrange_proportional_gain=1.0)
+    model = _model(**THIRD_VARIANT, constraint_kwargs=dict(proportional_gain=1.0))
     model.learn(40)
     obs = th.as_tensor(np.random.default_rng(1).normal(size=(64, 3)), dtype=th.float32)
     mean, std, lagrange = model._imitation_targets(obs)
     with th.no_grad():
         actions = model.actor(obs)
-        bound = model._constraint_tolerance(std)
+        bound = model.constraint.tolerance(std)
         relative = (((actions - mean) ** 2).sum(dim=1, keepdim=True) - bound) / bound
         expected_multiplier = (lagrange + relative).clamp_min(0.0)
         q = th.min(th.cat(model.critic(obs, actions), dim=1), dim=1, keepdim=True).values
@@ -59,7 +60,7 @@ def test_no_imitation_gradient_flows_where_the_state_is_clearly_inside_its_bound
     multiplier = proportional_lagrange(th.tensor([[0.5], [0.5]]), relative, 1.0)
     # r = (0.01 − 0.25)/0.25 = −0.96 → max(0, 0.5 − 0.96) = 0; r = (0.81 − 0.25)/0.25 = 2.24 → 2.74.
     np.testing.assert_allclose(multiplier.numpy(), [[0.0], [2.74]], rtol=1e-5)
-    loss = actor_loss(th.zeros(2, 1), actions, mean, multiplier)
+    loss = actor_loss(th.zeros(2, 1), constraint_distance(actions, mean), multiplier)
     loss.backward()
     # With Q flat, the only gradient is imitation's: none on the first state, 2·λ_π·(π − μβ)/(λ_π + 1)/2 on the second.
     assert actions.grad[0].item() == 0.0
@@ -68,8 +69,8 @@ def test_no_imitation_gradient_flows_where_the_state_is_clearly_inside_its_bound
 
 def test_the_option_changes_only_the_actor_and_leaves_the_default_as_it_was():
     default = pendulum_silri_after_40_steps(**THIRD_VARIANT)
-    unset = pendulum_silri_after_40_steps(**THIRD_VARIANT, lagrange_proportional_gain=None)
-    proportional = pendulum_silri_after_40_steps(**THIRD_VARIANT, lagrange_proportional_gain=1.0)
+    unset = pendulum_silri_after_40_steps(**THIRD_VARIANT, constraint_kwargs=dict(proportional_gain=None))
+    proportional = pendulum_silri_after_40_steps(**THIRD_VARIANT, constraint_kwargs=dict(proportional_gain=1.0))
     for name, parameter in default.policy.state_dict().items():
         assert th.equal(parameter, unset.policy.state_dict()[name]), name
     changed = [
@@ -85,8 +86,11 @@ def test_the_option_changes_only_the_actor_and_leaves_the_default_as_it_was():
 @pytest.mark.parametrize(
     ("kwargs", "message"),
     [
-        (dict(lagrange_proportional_gain=0.0), "lagrange_proportional_gain must be > 0 or None"),
-        (dict(lagrange_proportional_gain=1.0, fixed_lambda=0.5), "lagrange_proportional_gain needs a learned λ"),
+        (dict(constraint_kwargs=dict(proportional_gain=0.0)), "proportional_gain must be > 0 or None"),
+        (
+            dict(lagrange_update="constant", constraint_kwargs=dict(proportional_gain=1.0, value=0.5)),
+            r"\['proportional_gain'\] are not settings",
+        ),
     ],
 )
 def test_bad_proportional_settings_are_refused(kwargs, message):

@@ -204,3 +204,24 @@ def test_the_monitor_reads_this_machines_processes():
     monitor.stop()
     verdict = monitor.verdict()
     assert verdict["samples"] >= 2 and verdict["own_cores_mean"] > 0.2
+
+
+def test_copilot_free_trials_run_the_final_policy_without_the_human():
+    import importlib.util
+    import pathlib
+    import types
+
+    import silri_envs  # noqa: F401
+    from sb3_silri import HGDAgger
+
+    path = pathlib.Path(__file__).resolve().parents[2] / "benchmarks" / "real_time.py"
+    spec = importlib.util.spec_from_file_location("real_time_benchmark", path)
+    benchmark = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(benchmark)
+    env_kwargs = {"copilot_profile": "unskilled", "gating": "sop"}
+    model = HGDAgger("MultiInputPolicy", gym.make("silri/FetchReach-v0", copilot_profile=None), seed=0)
+    actor = types.SimpleNamespace(model=model, normalizer=None, version=7)
+    trials = benchmark.copilot_free_trials(actor, "silri/FetchReach-v0", env_kwargs, 2, seed=0)
+    assert trials["episodes"] == 2 and trials["policy_version"] == 7 and trials["success_rate"] in (0.0, 0.5, 1.0)
+    skipped = benchmark.copilot_free_trials(actor, "gym_hil/PandaPickCube-v0", env_kwargs, 2, seed=0)
+    assert skipped["success_rate"] is None and "no copilot-free form" in skipped["reason"]

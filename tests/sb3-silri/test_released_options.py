@@ -9,7 +9,8 @@ from torch import nn
 
 from sb3_silri import HILSERL, ConRFT, HGDAgger, SiLRI
 from sb3_silri.silri import SILRI_PRESETS
-from sb3_silri.silri.silri import actor_loss, constraint_distance, lagrange_loss
+from sb3_silri.silri.constraints import PaperConstraint, constraint_distance
+from sb3_silri.silri.losses import actor_loss, lagrange_loss
 
 PENDULUM_DEMO_ACTION = 1.2  # env units of Pendulum's [-2, 2]; 0.6 after SB3's scaling
 
@@ -66,18 +67,21 @@ def test_actor_and_lagrange_losses_with_the_released_norm_by_hand():
     mean = t([[0.0, 0.0], [0.0, 0.5]])
     lagrange = t([[1.0], [0.5]])
     # ‖π-μβ‖ = [1.0, 0.5]; [(-2 + 1·1)/2, (1 + 0.5·0.5)/1.5] = [-0.5, 0.8333]; mean 0.16667
-    loss = actor_loss(q, actions, mean, lagrange, distance_kind="norm")
+    loss = actor_loss(q, constraint_distance(actions, mean, "norm"), lagrange)
     assert loss.item() == pytest.approx((-0.5 + 1.25 / 1.5) / 2, abs=1e-6)
     # The printed squared distance gives another value: ‖·‖² = [1.0, 0.25]; [(-1)/2, (1 + 0.125)/1.5]
-    assert actor_loss(q, actions, mean, lagrange).item() == pytest.approx((-0.5 + 1.125 / 1.5) / 2, abs=1e-6)
+    squared = constraint_distance(actions, mean, "squared")
+    assert actor_loss(q, squared, lagrange).item() == pytest.approx((-0.5 + 1.125 / 1.5) / 2, abs=1e-6)
     # λ's loss on the norm: slack = [1.0 - 2·0.1 - 0.2, 0.5 - 2·0.3 - 0.2] = [0.6, -0.3]; mean(-λ·slack) = (-0.6 + 0.15)/2
-    distance = constraint_distance(actions, mean, "norm")
-    loss = lagrange_loss(lagrange, distance, t([[0.1], [0.3]]), kappa=2.0, relaxation=0.2)
+    constraint = PaperConstraint("norm", n_continuous_actions=2)  # κ = 2, c = 0.2: the released defaults
+    std = t([[0.1, 0.1], [0.3, 0.3]])
+    distance = constraint.distance(actions, mean, std)
+    loss = lagrange_loss(lagrange, constraint.slack(distance, std, constraint.tolerance(std)))
     assert loss.item() == pytest.approx(-0.225, abs=1e-6)
 
 
 def test_silri_logs_the_slack_of_the_distance_it_was_given():
-    model = quiet(SiLRI("MlpPolicy", "Pendulum-v1", learning_starts=0, seed=0, constraint_distance="norm"))
+    model = quiet(SiLRI("MlpPolicy", "Pendulum-v1", learning_starts=0, seed=0, constraint="norm"))
     model.add_demonstrations([pendulum_demonstration()])
     model.train(1, batch_size=8)
     obs = th.as_tensor(pendulum_demonstration()["observations"][:8])
@@ -122,7 +126,7 @@ def test_layer_norm_policies_survive_save_and_load(tmp_path):
     model.save(tmp_path / "released")
     loaded = SiLRI.load(tmp_path / "released")
     assert has_layer_norm(loaded.actor) and has_layer_norm(loaded.lagrange)
-    assert loaded.policy.lagrange_output_init == "orthogonal" and loaded.constraint_distance == "norm"
+    assert loaded.policy.lagrange_output_init == "orthogonal" and loaded.constraint.kind == "norm"
     obs = th.as_tensor(np.random.default_rng(0).normal(size=(4, 3)), dtype=th.float32)
     assert th.allclose(loaded.lagrange(obs), model.lagrange(obs))
 
@@ -212,7 +216,7 @@ def test_target_update_schedule(schedule):
 
 def test_behavior_batch_size_is_the_batch_of_beta():
     model = quiet(
-        SiLRI("MlpPolicy", "Pendulum-v1", behavior_batch_size=32, intervention_batch_size=8, behavior_pretrain_steps=3)
+        SiLRI("MlpPolicy", "Pendulum-v1", behavior_kwargs=dict(batch_size=32, pretrain_steps=3), intervention_batch_size=8)
     )
     model.add_demonstrations([pendulum_demonstration()])
     sizes = []
@@ -259,8 +263,8 @@ def test_hil_serl_clips_too():
 def test_presets_build_and_differ_where_documented():
     printed = SiLRI("MlpPolicy", "Pendulum-v1", **SILRI_PRESETS["printed"])
     released = SiLRI("MlpPolicy", "Pendulum-v1", **SILRI_PRESETS["released"])
-    assert (printed.constraint_distance, printed.constraint_relaxation, printed.max_grad_norm) == ("squared", 0.1, None)
-    assert (released.constraint_distance, released.constraint_relaxation, released.max_grad_norm) == ("norm", 0.2, 40.0)
+    assert (printed.constraint.kind, printed.constraint.relaxation, printed.max_grad_norm) == ("squared", 0.1, None)
+    assert (released.constraint.kind, released.constraint.relaxation, released.max_grad_norm) == ("norm", 0.2, 40.0)
     assert (released.actor_pretrain_steps, released.behavior_batch_size, released.target_update) == (500, 256, "critic_step")
     assert printed.critic_updates_per_step == released.critic_updates_per_step == 2
 
@@ -269,10 +273,10 @@ def test_presets_build_and_differ_where_documented():
     ("kwargs", "message"),
     [
         ({"target_update": "episode"}, "target_update must be one of"),
-        ({"constraint_distance": "l1"}, "constraint_distance must be one of"),
+        ({"constraint": "l1"}, "constraint must be one of"),
         ({"max_grad_norm": 0.0}, "max_grad_norm must be a positive number or None"),
         ({"actor_pretrain_steps": -1}, "actor_pretrain_steps must be >= 0"),
-        ({"behavior_batch_size": 0}, "behavior_batch_size must be >= 1"),
+        ({"behavior_kwargs": {"batch_size": 0}}, "behavior_kwargs batch_size must be >= 1"),
     ],
 )
 def test_bad_released_options_are_named(kwargs, message):

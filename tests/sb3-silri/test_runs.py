@@ -33,7 +33,7 @@ def _with_copilot(env: gym.Env, action) -> gym.Env:
 
 def test_box_observations_pendulum():
     model = SiLRI(
-        "MlpPolicy", _with_copilot(gym.make("Pendulum-v1"), [1.0]), learning_starts=50, behavior_update_interval=3, seed=0
+        "MlpPolicy", _with_copilot(gym.make("Pendulum-v1"), [1.0]), learning_starts=50, behavior_kwargs=dict(update_interval=3), seed=0
     )
     model.learn(300, progress_bar=True)
     assert model._n_updates == 250 and model.n_behavior_updates > 0
@@ -47,8 +47,7 @@ def test_dict_observations_fetch_and_tensorboard_scalars(tmp_path):
         "MultiInputPolicy",
         env,
         learning_starts=50,
-        behavior_update_interval=10,
-        behavior_gradient_steps=5,
+        behavior_kwargs=dict(update_interval=10, gradient_steps=5),
         tensorboard_log=str(tmp_path),
         seed=0,
     )
@@ -77,9 +76,7 @@ def test_image_observations(policy):
         learning_starts=10,
         batch_size=8,
         intervention_batch_size=8,
-        behavior_pretrain_steps=2,
-        behavior_update_interval=3,
-        behavior_gradient_steps=2,
+        behavior_kwargs=dict(pretrain_steps=2, update_interval=3, gradient_steps=2),
         buffer_size=200,
         intervention_buffer_size=100,
         seed=0,
@@ -94,7 +91,7 @@ def test_image_observations(policy):
 
 def test_two_envs():
     env = make_vec_env(lambda: _with_copilot(make_fetch_reach(max_episode_steps=20), [0.1, 0.0, 0.0, 0.0]), n_envs=2)
-    model = SiLRI("MultiInputPolicy", env, learning_starts=20, behavior_update_interval=4, seed=0)
+    model = SiLRI("MultiInputPolicy", env, learning_starts=20, behavior_kwargs=dict(update_interval=4), seed=0)
     model.learn(200)
     assert model.num_timesteps == 200
     assert model.replay_buffer.size() == 100  # rows, two envs each
@@ -104,7 +101,7 @@ def test_two_envs():
 def test_seeded_runs_are_identical():
     def run() -> SiLRI:
         model = SiLRI(
-            "MlpPolicy", _with_copilot(gym.make("Pendulum-v1"), [1.0]), learning_starts=30, behavior_update_interval=5, seed=3
+            "MlpPolicy", _with_copilot(gym.make("Pendulum-v1"), [1.0]), learning_starts=30, behavior_kwargs=dict(update_interval=5), seed=3
         )
         return model.learn(150)
 
@@ -116,11 +113,13 @@ def test_seeded_runs_are_identical():
 
 def test_invalid_settings_are_refused():
     env = gym.make("Pendulum-v1")
-    with pytest.raises(ValueError, match="bc_term and rl_term cannot both be False"):
-        SiLRI("MlpPolicy", env, bc_term=False, rl_term=False)
-    with pytest.raises(ValueError, match="fixed_lambda must be >= 0"):
-        SiLRI("MlpPolicy", env, fixed_lambda=-1.0)
+    with pytest.raises(ValueError, match="the constant λ must be >= 0"):
+        SiLRI("MlpPolicy", env, lagrange_update="constant", constraint_kwargs=dict(value=-1.0))
     with pytest.raises(ValueError, match="kappa must be 'auto'"):
-        SiLRI("MlpPolicy", env, kappa="big")
+        SiLRI("MlpPolicy", env, constraint_kwargs=dict(kappa="big"))
+    with pytest.raises(ValueError, match=r"constraint_kwargs \['step_size'\] are not settings of constraint='norm'"):
+        SiLRI("MlpPolicy", env, constraint_kwargs=dict(step_size=0.1))
+    with pytest.raises(ValueError, match=r"behavior_kwargs \['steps'\] are not β settings"):
+        SiLRI("MlpPolicy", env, behavior_kwargs=dict(steps=3))
     with pytest.raises(ValueError, match="has its own features extractor"):
         SiLRI("MlpPolicy", env, policy_kwargs=dict(share_features_extractor=True))

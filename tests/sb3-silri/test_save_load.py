@@ -38,9 +38,7 @@ def trained(tmp_path_factory):
         "MultiInputPolicy",
         env,
         learning_starts=20,
-        behavior_pretrain_steps=20,
-        behavior_update_interval=4,
-        behavior_gradient_steps=3,
+        behavior_kwargs=dict(pretrain_steps=20, update_interval=4, gradient_steps=3),
         policy_kwargs=dict(net_arch=[32, 32], discrete_gripper=True),
         seed=0,
     )
@@ -168,3 +166,11 @@ def test_a_wrapped_buffer_round_trips_oldest_first(tmp_path):
     np.testing.assert_allclose(
         restored.intervention_buffer.actions[:, 0, 0], actions[3:, 0] / 2.0, rtol=1e-5
     )  # the last 5, in order
+
+
+def test_loading_another_algorithms_zip_says_so_in_one_line(tmp_path):
+    from sb3_silri import HGDAgger
+
+    HGDAgger("MlpPolicy", "Pendulum-v1", seed=0).save(tmp_path / "hg_dagger")
+    with pytest.raises(ValueError, match=r"holds a model with HGDAggerPolicy whose networks SiLRI does not have.*the algorithm"):
+        SiLRI.load(tmp_path / "hg_dagger.zip")

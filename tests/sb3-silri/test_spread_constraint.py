@@ -1,4 +1,4 @@
-"""Issue 15's third variant: the paper's ‖π − μβ‖² against β's own q-spread (``constraint_distance="spread"``)."""
+"""Issue 15's third variant: the paper's ‖π − μβ‖² against β's own q-spread (``constraint="spread"``)."""
 
 import math
 
@@ -8,7 +8,8 @@ import pytest
 import torch as th
 
 from sb3_silri import SiLRI
-from sb3_silri.silri.silri import actor_loss, chi2_quantile, constraint_distance, spread_quantile
+from sb3_silri.silri.constraints import chi2_quantile, constraint_distance, spread_quantile
+from sb3_silri.silri.losses import actor_loss
 
 
 def t(values) -> th.Tensor:
@@ -41,7 +42,7 @@ def test_the_spread_distance_is_the_papers_squared_distance_and_ignores_sigma():
     assert constraint_distance(actions, mean, "spread", t([[1e-5, 1e-5]])).item() == pytest.approx(0.16 + 0.09)
     # The actor's pull on a dimension β never varies is λ·2(π − μβ), not λ·2(π − μβ)/σβ² as with "standardized".
     policy_actions = actions.clone().requires_grad_(True)
-    loss = actor_loss(t([[0.0]]), policy_actions, mean, t([[1.0]]), distance_kind="spread", behavior_std=t([[1e-5, 1.0]]))
+    loss = actor_loss(t([[0.0]]), constraint_distance(policy_actions, mean, "spread", t([[1e-5, 1.0]])), t([[1.0]]))
     loss.backward()
     np.testing.assert_allclose(policy_actions.grad.numpy(), [[0.4, -0.3]], rtol=1e-5)  # 2·(π − μβ)·λ/(λ + 1)
 
@@ -50,7 +51,7 @@ def _silri(lagrange_update: str) -> SiLRI:
     return SiLRI(
         "MlpPolicy",
         gym.make("Pendulum-v1"),
-        constraint_distance="spread",
+        constraint="spread",
         lagrange_update=lagrange_update,
         seed=0,
         policy_kwargs=dict(lagrange_learning_rate=3e-4, lagrange_output_init="zero"),

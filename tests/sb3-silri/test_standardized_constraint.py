@@ -7,13 +7,8 @@ import torch as th
 
 from conftest import pendulum_silri_after_40_steps
 from sb3_silri import SiLRI
-from sb3_silri.silri.silri import (
-    actor_loss,
-    chi2_quantile,
-    constraint_distance,
-    lagrange_loss,
-    standardized_lagrange_loss,
-)
+from sb3_silri.silri.constraints import chi2_quantile, constraint_distance
+from sb3_silri.silri.losses import actor_loss, lagrange_loss
 
 
 def t(values) -> th.Tensor:
@@ -35,9 +30,9 @@ def test_standardized_distance_and_losses_equal_hand_computed_values():
     distance = constraint_distance(actions, mean, "standardized", std)
     assert distance.item() == pytest.approx(5.0, abs=1e-5)
     bound = chi2_quantile(2, 0.9)
-    assert standardized_lagrange_loss(t([[0.5]]), distance, bound).item() == pytest.approx(-0.5 * (5.0 - 4.605170), abs=1e-5)
+    assert lagrange_loss(t([[0.5]]), distance - bound).item() == pytest.approx(-0.5 * (5.0 - 4.605170), abs=1e-5)
     # Eq. (10) with the standardized distance: (−Q + λ·d) / (λ + 1) = (−1 + 0.5·5) / 1.5
-    loss = actor_loss(t([[1.0]]), actions, mean, t([[0.5]]), True, "standardized", std)
+    loss = actor_loss(t([[1.0]]), distance, t([[0.5]]))
     assert loss.item() == pytest.approx(1.0, abs=1e-5)
     with pytest.raises(ValueError, match="needs β's standard deviation"):
         constraint_distance(actions, mean, "standardized")
@@ -45,7 +40,8 @@ def test_standardized_distance_and_losses_equal_hand_computed_values():
 
 def test_the_actor_gradient_weights_each_dimension_by_betas_precision():
     actions = t([[0.2, 0.2]]).requires_grad_(True)
-    loss = actor_loss(t([[0.0]]), actions, t([[0.0, 0.0]]), t([[1.0]]), True, "standardized", t([[0.1, 0.4]]))
+    distance = constraint_distance(actions, t([[0.0, 0.0]]), "standardized", t([[0.1, 0.4]]))
+    loss = actor_loss(t([[0.0]]), distance, t([[1.0]]))
     loss.backward()
     # d/dπ_i of λ·(π_i/σ_i)² / (λ + 1) = π_i / σ_i²: a consistent dimension (σ 0.1) pulls 16 × harder than σ 0.4.
     np.testing.assert_allclose(actions.grad.numpy(), [[0.2 / 0.01, 0.2 / 0.16]], rtol=1e-5)
@@ -75,13 +71,13 @@ def test_lambda_rises_where_the_constraint_is_violated_and_falls_where_it_holds(
         bound = chi2_quantile(1, 0.9)
 
         def loss_of(lagrange):
-            return standardized_lagrange_loss(lagrange, distance, bound)
+            return lagrange_loss(lagrange, distance - bound)
     else:
         # The paper's tolerance κ·σ̄β + c with κ = 1, c = 0: |0.3| − 0.1 > 0 (violated), |0.3| − 0.5 < 0 (holds).
         distance = constraint_distance(actions, mean, "norm")
 
         def loss_of(lagrange):
-            return lagrange_loss(lagrange, distance, std, 1.0, 0.0)
+            return lagrange_loss(lagrange, distance - 1.0 * std - 0.0)
 
     violated_before, violated_after, holds_before, holds_after = _lagrange_after_training(loss_of)
     assert violated_after > violated_before and holds_after < holds_before
@@ -98,11 +94,10 @@ def test_same_distance_different_verdicts_the_standardized_constraint_follows_be
     assert standardized_slack[0].item() > 0 and standardized_slack[1].item() < 0
 
 
-def test_the_papers_formulation_is_unchanged_by_the_new_flags():
-    default, other_quantile = pendulum_silri_after_40_steps(), pendulum_silri_after_40_steps(constraint_quantile=0.5)
-    assert default.constraint_distance == "norm"
-    for name, parameter in default.policy.state_dict().items():
-        assert th.equal(parameter, other_quantile.policy.state_dict()[name]), name
+def test_the_papers_constraint_refuses_a_quantile():
+    assert pendulum_silri_after_40_steps().constraint.kind == "norm"
+    with pytest.raises(ValueError, match=r"\['quantile'\] are not settings of constraint='norm'"):
+        SiLRI("MlpPolicy", gym.make("Pendulum-v1"), constraint_kwargs=dict(quantile=0.5))
 
 
 def test_standardized_silri_trains_and_logs_its_slack():
@@ -110,17 +105,17 @@ def test_standardized_silri_trains_and_logs_its_slack():
         "MlpPolicy",
         gym.make("Pendulum-v1", max_episode_steps=20),
         learning_starts=10,
-        constraint_distance="standardized",
-        constraint_quantile=0.9,
+        constraint="standardized",
+        constraint_kwargs=dict(quantile=0.9),
         seed=0,
     )
     model.add_demonstration(np.zeros((21, 3), np.float32), np.full((20, 1), 0.5, np.float32), np.zeros(20), np.zeros(20, bool))
     model.learn(40)
-    assert model._constraint_tolerance(th.ones(1, 1)) == pytest.approx(2.705543, abs=1e-5)
+    assert model.constraint.tolerance(th.ones(1, 1)) == pytest.approx(2.705543, abs=1e-5)
     assert all(th.isfinite(parameter).all() for parameter in model.policy.parameters())
 
 
 @pytest.mark.parametrize("quantile", [0.0, 1.0, 1.5])
 def test_a_quantile_outside_0_1_is_refused(quantile):
-    with pytest.raises(ValueError, match="constraint_quantile must be a probability strictly between 0 and 1"):
-        SiLRI("MlpPolicy", gym.make("Pendulum-v1"), constraint_quantile=quantile)
+    with pytest.raises(ValueError, match="quantile must be a probability strictly between 0 and 1"):
+        SiLRI("MlpPolicy", gym.make("Pendulum-v1"), constraint="standardized", constraint_kwargs=dict(quantile=quantile))

@@ -258,3 +258,33 @@ def test_a_broken_config_file_is_one_line(tmp_path, capsys):
     assert exit_info.value.code == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("sb3-silri-zoo train: ") and line.endswith("(add --traceback for details)")
+
+
+def test_every_configs_policy_kwargs_reads_without_eval_as_rl_zoo3_evaluates_it():
+    import glob
+    import pathlib
+
+    import torch as th
+    import yaml
+
+    from sb3_silri.zoo.config import default_config, parse_policy_kwargs
+
+    strings = set()
+    for path in glob.glob(str(pathlib.Path(default_config("silri")).parent / "*.yml")):
+        for entry in (yaml.safe_load(open(path)) or {}).values():
+            if isinstance(entry, dict) and isinstance(entry.get("policy_kwargs"), str):
+                strings.add(entry["policy_kwargs"])
+    assert len(strings) >= 5
+    for text in strings:
+        assert parse_policy_kwargs(text) == eval(text, {"dict": dict, "nn": th.nn}), text  # the reference: rl_zoo3's eval
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["__import__('os').system", "dict(net_arch=open('x'))", "dict(activation_fn=th.nn.ReLU)", "[256, 256]", "dict(a=1 + 2)"],
+)
+def test_a_policy_kwargs_string_that_is_not_a_literal_is_refused_by_name(text):
+    from sb3_silri.zoo.config import parse_policy_kwargs
+
+    with pytest.raises(ValueError, match="policy_kwargs"):
+        parse_policy_kwargs(text)

@@ -205,7 +205,7 @@ def test_zoo_trains_silri_on_gym_hils_own_env_id(tmp_path):
     command = [
         sys.executable, "-m", "sb3_silri.zoo", "train", "--algo", "silri", "--env", "gym_hil/PandaPickCube-v0",
         "-n", "300", "--eval-freq", "-1", "-f", str(tmp_path / "logs"), "--seed", "0",
-        "-params", "learning_starts:100", "actor_pretrain_steps:10", "behavior_pretrain_steps:10",
+        "-params", "learning_starts:100", "actor_pretrain_steps:10", "behavior_kwargs:dict(pretrain_steps=10)",
     ]  # fmt: skip
     result = subprocess.run(command, capture_output=True, text=True, timeout=600, env={**os.environ, "MUJOCO_GL": "egl"})
     assert result.returncode == 0, result.stderr[-2000:]

@@ -161,3 +161,34 @@ def test_operator_success_ends_the_episode_by_the_persons_word(keyboard):
     _key(pygame.KEYDOWN, "backspace")
     _, reward, terminated, truncated, info = env.step(np.zeros(4, dtype=np.float32))
     assert (reward, terminated, truncated, info["is_success"]) == (-0.05, False, True, False)
+
+
+def test_a_keyboard_copilot_goes_through_gym_make_and_its_spec_copies(keyboard):
+    # Gymnasium deep-copies the spec (whose kwargs hold the copilot) whenever a wrapper reads it; the device's handle
+    # is one physical device and is shared, not copied (issue 29, item 7).
+    import copy
+
+    import silri_envs  # noqa: F401
+
+    copilot = TeleopCopilot(keyboard)
+    env = gym.make("silri/FetchReach-v0", copilot=copilot)
+    assert env.spec.kwargs["copilot"].device is keyboard
+    assert copy.deepcopy(copilot).device is keyboard
+    env.reset(seed=0)
+    _key(pygame.KEYDOWN, "space")
+    _key(pygame.KEYDOWN, "r")
+    _, _, _, _, info = env.step(np.zeros(4, dtype=np.float32))
+    assert info["intervened"] and info["intervene_action"][2] == pytest.approx(1.0)
+    _key(pygame.KEYUP, "space")
+    _key(pygame.KEYUP, "r")
+    env.close()
+
+
+def test_recording_with_a_gamepad_that_is_not_plugged_in_is_one_line(tmp_path, monkeypatch):
+    from silri_envs.record import main as record_main
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(tmp_path))
+    if pygame.joystick.get_init() and pygame.joystick.get_count() > 0:
+        pytest.skip("a gamepad is plugged in")
+    with pytest.raises(SystemExit, match=r"^silri_envs.record: no gamepad 0: pygame sees 0; plug one in$"):
+        record_main(["--env-id", "silri/FetchReach-v0", "--device", "gamepad", "--episodes", "1", "--dataset-id", "x/y-v0"])

@@ -61,6 +61,11 @@ class TeleopDevice:
     def close(self) -> None:
         """Release the device."""
 
+    def __deepcopy__(self, memo: dict[int, Any]) -> "TeleopDevice":
+        # One physical device, one handle: Gymnasium deep-copies an env's spec (its kwargs hold the copilot) each time
+        # a wrapper reads it, and a copy of a device would be a second reader of the same events, or fail to copy.
+        return self
+
 
 def _init_pygame(joystick: bool) -> Any:
     import os

@@ -39,25 +39,37 @@ def trace(setting: str, optimizer_kwargs: dict[str, Any] | None = None) -> dict[
     """
     :param setting: A key of :data:`SETTINGS`
     :param optimizer_kwargs: The policy's optimizer arguments (None: the package's default)
+    :return: :func:`trace_model` of the setting
+    """
+    class_name, kwargs = SETTINGS[setting]
+    return trace_model(class_name, kwargs, optimizer_kwargs)
+
+
+def trace_model(class_name: str, kwargs: dict[str, Any], optimizer_kwargs: dict[str, Any] | None = None) -> dict[str, Any]:
+    """
+    :param class_name: An algorithm of ``sb3_silri`` or ``sb3_silri.silri``
+    :param kwargs: Its arguments beside the shared ones; ``preset`` names one of ``SILRI_PRESETS``
+    :param optimizer_kwargs: The policy's optimizer arguments (None: the package's default)
     :return: Per learner step the ``train/`` scalars the step logged, and the float64 sum and sum of squares of
         every policy tensor after the last step
     """
     import sb3_silri
+    import sb3_silri.silri
     from silri_envs.episodes import record_episodes
     from silri_envs.experts import FetchReachExpert
 
     th.manual_seed(0)
     th.set_num_threads(1)
-    class_name, kwargs = SETTINGS[setting]
     kwargs = dict(kwargs)
     if "preset" in kwargs:
-        from sb3_silri.silri.silri import SILRI_PRESETS
+        from sb3_silri.silri import SILRI_PRESETS
 
         kwargs.update(SILRI_PRESETS[kwargs.pop("preset")])
     policy_kwargs = {**kwargs.pop("policy_kwargs", {}), "net_arch": [64, 64]}
     if optimizer_kwargs is not None:
         policy_kwargs["optimizer_kwargs"] = optimizer_kwargs
-    model = getattr(sb3_silri, class_name)(
+    algorithm = getattr(sb3_silri, class_name, None) or getattr(sb3_silri.silri, class_name)
+    model = algorithm(
         "MultiInputPolicy",
         _make_env(),
         batch_size=32,

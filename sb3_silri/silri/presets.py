@@ -1,0 +1,67 @@
+"""SiLRI's named settings: the one table every entry point reads (``SiLRI(policy, env, **SILRI_PRESETS[name])``,
+``sb3-silri-zoo train --algo silri --preset NAME``, the benchmark grid's ``silri_<name>`` methods)."""
+
+from typing import Any
+
+import torch as th
+
+#: The dual-ascent variants give λ the actor's learning rate, so that its network can follow its targets.
+_DUAL_ASCENT = dict(lagrange_update="dual_ascent", policy_kwargs=dict(lagrange_learning_rate=3e-4))
+_DUAL_ASCENT_SETTINGS = dict(quantile=0.9, step_size=0.01, floor=1e-3, ceiling=10.0)
+
+#: Each preset is the constructor arguments it sets over :class:`~sb3_silri.silri.silri.SiLRI`'s defaults.
+#:
+#: - ``released`` (the default, nothing to set): the authors' released code where the paper is silent or differs;
+#: - ``printed``: the paper as printed (‖π − μβ‖², c = 0.1, targets once per learner step), every choice it leaves
+#:   open as this package first made it (no actor warm start, no clipping, plain ReLU MLPs, λ's output layer at
+#:   zero, β batch 128), and the released code's 2 critic steps per actor step, as every method of the benchmarks;
+#: - ``no_bc``: the paper's "w/o BC" ablation, Eq. (10) without its imitation term (λ ≡ 0); β still learns and the
+#:   actor's warm start stays; ``no_imitation``: no imitation term and no warm start;
+#: - ``constant_lambda``: the paper's "constant λ" ablation (λ ≡ 0.5, never trained);
+#: - issue 15's variants (``docs/experiments/constraint_variants.md``): ``standardized``, ``standardized_dual_ascent``,
+#:   ``spread_dual_ascent`` and its ``_bounded`` and ``_proportional`` forms.
+#:
+#: The "w/o RL" ablation drops a term of the actor's loss and is a class: :class:`~sb3_silri.silri.ablations.SiLRIWithoutRL`.
+SILRI_PRESETS: dict[str, dict[str, Any]] = {
+    "released": {},
+    "printed": dict(
+        target_update="learner_step",
+        actor_pretrain_steps=0,
+        max_grad_norm=None,
+        behavior_kwargs=dict(batch_size=128),
+        constraint="squared",
+        constraint_kwargs=dict(relaxation=0.1),
+        policy_kwargs=dict(layer_norm=False, activation_fn=th.nn.ReLU, lagrange_output_init="zero"),
+    ),
+    "no_bc": dict(lagrange_update="constant", constraint_kwargs=dict(value=0.0)),
+    "no_imitation": dict(lagrange_update="constant", constraint_kwargs=dict(value=0.0), actor_pretrain_steps=0),
+    "constant_lambda": dict(lagrange_update="constant", constraint_kwargs=dict(value=0.5)),
+    "standardized": dict(constraint="standardized", constraint_kwargs=dict(quantile=0.9)),
+    "standardized_dual_ascent": dict(constraint="standardized", constraint_kwargs=_DUAL_ASCENT_SETTINGS, **_DUAL_ASCENT),
+    "spread_dual_ascent": dict(constraint="spread", constraint_kwargs=_DUAL_ASCENT_SETTINGS, **_DUAL_ASCENT),
+    "spread_dual_ascent_bounded": dict(
+        constraint="spread", constraint_kwargs=dict(_DUAL_ASCENT_SETTINGS, step_bound=1.0), **_DUAL_ASCENT
+    ),
+    "spread_dual_ascent_proportional": dict(
+        constraint="spread", constraint_kwargs=dict(_DUAL_ASCENT_SETTINGS, proportional_gain=1.0), **_DUAL_ASCENT
+    ),
+}
+
+
+def preset(name: str, **overrides: Any) -> dict[str, Any]:
+    """
+    :param name: A key of :data:`SILRI_PRESETS`
+    :param overrides: Constructor arguments over the preset's; ``policy_kwargs`` and ``constraint_kwargs`` are merged
+        key by key with the preset's, not replaced
+    :return: The constructor arguments (a copy)
+    :raises ValueError: For an unknown name
+    """
+    if name not in SILRI_PRESETS:
+        raise ValueError(f"no SiLRI preset {name!r}; the presets: {', '.join(SILRI_PRESETS)}")
+    arguments = {key: dict(value) if isinstance(value, dict) else value for key, value in SILRI_PRESETS[name].items()}
+    for key, value in overrides.items():
+        if key in ("policy_kwargs", "constraint_kwargs", "behavior_kwargs") and isinstance(value, dict):
+            arguments[key] = {**arguments.get(key, {}), **value}
+        else:
+            arguments[key] = value
+    return arguments
