@@ -309,7 +309,16 @@ def _distributed_at_http_server() -> str:
     threading.Thread(target=server.serve_forever, daemon=True).start()
     try:
         port = server.server_address[1]
-        return _distributed("--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--address", f"127.0.0.1:{port}", "--connect-timeout", "10")
+        return _distributed(
+            "--env",
+            "silri/FetchReach-v0",
+            "--checkpoint-dir",
+            "c",
+            "--address",
+            f"127.0.0.1:{port}",
+            "--connect-timeout",
+            "10",
+        )
     finally:
         server.shutdown()
 

@@ -2,7 +2,7 @@
 
 import os
 import sys
-from importlib.metadata import PackageNotFoundError, version
+from importlib import metadata
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
 sys.path.insert(0, ROOT)
@@ -12,9 +12,10 @@ project = "sb3-silri"
 author = "the sb3-silri developers"
 copyright = "2026, the sb3-silri developers"
 try:
-    release = version("sb3-silri")
-except PackageNotFoundError:
+    release = metadata.version("sb3-silri")
+except metadata.PackageNotFoundError:
     release = "0.2.0"
+version = release
 
 extensions = ["myst_parser", "sphinx.ext.autodoc", "sphinx.ext.napoleon", "sphinx.ext.viewcode"]
 source_suffix = {".md": "markdown"}

@@ -64,7 +64,7 @@ class ExportableActor(nn.Module):
 
     def forward(self, *observations: th.Tensor) -> th.Tensor:
         """
-        :param observations: One tensor per observation key (:attr:`keys`), each of shape (batch, *key's shape)
+        :param observations: One tensor per observation key (:attr:`keys`), each of shape (batch, the key's shape)
         :return: Actions in the env's units, shape (batch, action_dim)
         """
         inputs = dict(zip(self.keys, observations, strict=True))

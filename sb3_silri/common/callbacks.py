@@ -3,6 +3,7 @@
 import csv
 import os
 import time
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -171,6 +172,10 @@ class HILCheckpointCallback(HILMetricsCallback):
         self.resume = resume
         self.keep = keep
         self._last_saved = 0
+        #: What the run's owner keeps beside the model (the distributed Learner: each actor's last stored chunk):
+        #: written into each checkpoint's state, and read back on resume into :attr:`restored_extra_state`.
+        self.extra_state: Callable[[], dict[str, Any]] | None = None
+        self.restored_extra_state: dict[str, Any] = {}
 
     def _on_training_start(self) -> None:
         self._claim_folder()
@@ -312,6 +317,7 @@ class HILCheckpointCallback(HILMetricsCallback):
             # The simulated human's SOP memory (episodes, failures in a row, deviation places) and randomness: without
             # it a resumed run's human would start over with full demonstrations.
             "copilots": self._copilot_states(),
+            "extra": {} if self.extra_state is None else self.extra_state(),
         }
         with open(os.path.join(partial, "state.json"), "w") as file:
             json.dump(state, file)
@@ -346,6 +352,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         with open(os.path.join(folder, "state.json")) as file:
             state = json.load(file)
         self.history = state["history"]
+        self.restored_extra_state = state.get("extra", {})
         copilots = state.get("copilots")
         if copilots is not None and self.training_env.has_attr("copilot_state"):
             if len(copilots) != self.training_env.num_envs:

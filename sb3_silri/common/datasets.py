@@ -37,6 +37,9 @@ def load_minari_dataset(dataset: Any) -> Any:
     local = minari.list_local_datasets()
     if dataset not in local:
         root = os.environ.get("MINARI_DATASETS_PATH", "~/.minari/datasets")
+        if os.path.isdir(os.path.join(os.path.expanduser(root), dataset)):
+            # Minari leaves a dataset whose metadata it cannot read out of its list (with a warning).
+            raise DemonstrationError(_damaged(dataset, ValueError(f"its folder is under {root} but Minari cannot list it")))
         raise DemonstrationError(
             f"no local Minari dataset {dataset!r} under {root} (found {sorted(local)}): record it first with "
             "python -m silri_envs.record, or set MINARI_DATASETS_PATH to where it lives"

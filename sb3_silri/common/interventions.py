@@ -10,7 +10,7 @@ import os
 import pathlib
 import time
 import warnings
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, ClassVar, TypeVar, cast
 
 import numpy as np
@@ -69,6 +69,13 @@ def _intervention_path_beside(path: Any) -> str | None:
         return None
     text = os.fspath(path)
     return (text[: -len(".pkl")] if text.endswith(".pkl") else text) + ".intervention.npz"
+
+
+def _one_row(observation: Any) -> Any:
+    """:return: One observation as a batch of one (each key of a dict)"""
+    if isinstance(observation, dict):
+        return {key: np.asarray(value)[None] for key, value in observation.items()}
+    return np.asarray(observation)[None]
 
 
 def counts_learner_time(train: TrainMethod) -> TrainMethod:
@@ -314,8 +321,7 @@ class InterventionMixin:
         optimizer.step()
 
     #: What a resumed run takes over besides networks, optimizers and buffers (learn() resets SB3's step counters and
-    #: set_parameters restores none of these); each algorithm adds its own schedule's. ``delivered_chunks`` is the
-    #: distributed learner's record of each actor's last stored chunk.
+    #: set_parameters restores none of these); each algorithm adds its own schedule's.
     RESUMED_COUNTERS: ClassVar[tuple[str, ...]] = (
         "_episode_num",
         "_n_updates",
@@ -325,8 +331,50 @@ class InterventionMixin:
         "n_actor_updates",
         "n_pretrain_updates",
         "learner_seconds",
-        "delivered_chunks",
     )
+
+    def add_transitions(
+        self,
+        observations: Sequence[Any],
+        next_observations: Sequence[Any],
+        actions: np.ndarray,
+        rewards: Sequence[float],
+        terminations: Sequence[bool],
+        truncations: Sequence[bool],
+        intervened: Sequence[bool],
+    ) -> None:
+        """
+        Store steps an actor took elsewhere (the actor–learner split) as ``learn()`` stores its own: D_R, and D_I for
+        each takeover, through the one writer (:attr:`intervention_replay`); the step counter; VecNormalize's
+        observation statistics.
+
+        :param observations: Each step's observation, unbatched (a dict of arrays for a Dict space)
+        :param next_observations: Each step's next observation (the terminal one where the episode ended)
+        :param actions: The executed actions in env units (the person's where they took over), shape (steps, n)
+        :param rewards: Each step's reward
+        :param terminations: Whether each step ended the episode by termination
+        :param truncations: Whether each step ended it by the time limit
+        :param intervened: Whether each step's action was the person's
+        """
+        actions = np.asarray(actions)
+        scaled = self.policy.scale_action(actions)
+        for step in range(len(rewards)):
+            obs, next_obs = _one_row(observations[step]), _one_row(next_observations[step])
+            done = np.array([terminations[step] or truncations[step]])
+            info: dict[str, Any] = {"TimeLimit.truncated": truncations[step] and not terminations[step]}
+            if intervened[step]:
+                # The info contract as the actor's env reported it: the executed action was the person's.
+                info.update({INTERVENED: True, INTERVENE_ACTION: actions[step]})
+            self.intervention_replay.add(obs, next_obs, scaled[step : step + 1], np.array([rewards[step]]), done, [info])
+            self.num_timesteps += 1
+        normalizer = self.get_vec_normalize_env()
+        if normalizer is not None and normalizer.norm_obs:
+            # What VecNormalize does at each env step, for the steps the actor took.
+            if isinstance(normalizer.obs_rms, dict):
+                for key, stats in normalizer.obs_rms.items():
+                    stats.update(np.stack([obs[key] for obs in observations]))
+            else:
+                normalizer.obs_rms.update(np.stack(observations))
 
     @classmethod
     def load(cls, path: Any, env: Any = None, device: th.device | str = "auto", **kwargs: Any) -> Any:
@@ -342,14 +390,16 @@ class InterventionMixin:
         """
         try:
             return super().load(path, env=env, device=device, **kwargs)  # type: ignore[misc]
-        except KeyError as error:
+        except (KeyError, AttributeError) as error:
             from stable_baselines3.common.save_util import load_from_zip_file
 
             data, _, _ = load_from_zip_file(path, device="cpu", load_data=True)
-            saved = getattr((data or {}).get("policy_class"), "__name__", "an unknown policy")
+            saved, expected = (data or {}).get("policy_class"), cls.policy_aliases.get("MlpPolicy")
+            if not isinstance(saved, type) or expected is None or issubclass(saved, expected):
+                raise  # the right algorithm: another fault, shown as it is
             raise ValueError(
-                f"{path} holds a model with {saved} whose networks {cls.__name__} does not have (missing {error}): load it "
-                "with the algorithm class that saved it"
+                f"{path} holds a model with {saved.__name__} whose networks {cls.__name__} does not have ({error}): load "
+                "it with the algorithm class that saved it"
             ) from None
 
     def resumed_counters(self) -> dict[str, Any]:

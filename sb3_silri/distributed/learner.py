@@ -13,8 +13,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_silri.common.callbacks import HILCheckpointCallback
-from sb3_silri.distributed.chunks import Observation, TransitionChunk, pack_statistics
-from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
+from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics
 
 
 class SpacesEnv(gym.Env):
@@ -53,12 +52,6 @@ def learner_env(
     if normalize.get("norm_reward", True):
         raise ValueError("the actor-learner split normalises observations only: set norm_reward: False")
     return VecNormalize(DummyVecEnv([lambda: spaces]), **normalize)
-
-
-def _stack_row(observation: Observation) -> Observation:
-    if isinstance(observation, dict):
-        return {key: np.asarray(value)[None] for key, value in observation.items()}
-    return np.asarray(observation)[None]
 
 
 class Learner:
@@ -100,14 +93,18 @@ class Learner:
         th.set_num_threads(1)
         self.model = make_model(learner_env(observation_space, action_space, normalize))
         self.model.set_logger(configure(checkpoint_dir, ["csv", "tensorboard"]))
-        self.model.delivered_chunks = {}
+        # Each actor's last stored chunk: the learner's own record, checkpointed beside the model's.
+        self.delivered_chunks: dict[str, int] = {}
         self.callback = HILCheckpointCallback(checkpoint_dir, save_freq=checkpoint_every, resume=resume)
+        self.callback.extra_state = lambda: {"delivered_chunks": dict(self.delivered_chunks)}
         self.callback.init_callback(self.model)
         self.callback.on_training_start({}, {})
+        restored = self.callback.restored_extra_state.get("delivered_chunks", {})
+        self.delivered_chunks = {str(actor): int(sequence) for actor, sequence in restored.items()}
         self.checkpoint_every = checkpoint_every
         self.updates_per_burst = updates_per_burst
         self.max_updates_per_transition = max_updates_per_transition
-        self._confirmed = dict(self.model.delivered_chunks)
+        self._confirmed = dict(self.delivered_chunks)
         # The model lock is held for a training burst or a checkpoint (hundreds of milliseconds, seconds): the
         # actor's calls must not wait for it, or the robot's control loop misses its periods. insert() only
         # queues (under the inbox lock), get_parameters() only reads the published copy (under its own lock);
@@ -115,7 +112,7 @@ class Learner:
         self._lock = threading.Lock()
         self._inbox_lock = threading.Lock()
         self._inbox: deque[TransitionChunk] = deque()
-        self._accepted = dict(self.model.delivered_chunks)
+        self._accepted = dict(self.delivered_chunks)
         self._version = 0
         self._publish_lock = threading.Lock()
         self._parameters = self._snapshot()
@@ -156,33 +153,22 @@ class Learner:
                     break
                 chunk = self._inbox.popleft()
             self._store(chunk)
-            self.model.delivered_chunks[chunk.actor_id] = chunk.sequence
+            self.delivered_chunks[chunk.actor_id] = chunk.sequence
         if self.callback.checkpoint_due():
             self._checkpoint()
 
     def _store(self, chunk: TransitionChunk) -> None:
         model = self.model
-        scaled = model.policy.scale_action(np.stack(chunk.actions))
-        for step in range(len(chunk)):
-            obs, next_obs = _stack_row(chunk.observations[step]), _stack_row(chunk.next_observations[step])
-            done = np.array([chunk.terminations[step] or chunk.truncations[step]])
-            info: dict[str, Any] = {"TimeLimit.truncated": chunk.truncations[step] and not chunk.terminations[step]}
-            if chunk.intervened[step]:
-                # The info contract as the actor's env reported it: the executed action was the person's.
-                info.update({INTERVENED: True, INTERVENE_ACTION: chunk.actions[step]})
-            # The same writer as the synchronous loop's: D_R, and D_I for a takeover.
-            model.intervention_replay.add(
-                obs, next_obs, scaled[step : step + 1], np.array([chunk.rewards[step]]), done, [info]
-            )
-            model.num_timesteps += 1
-        normalizer = model.get_vec_normalize_env()
-        if normalizer is not None and normalizer.norm_obs:
-            # What VecNormalize does at each env step, for the steps the actor took.
-            if isinstance(normalizer.obs_rms, dict):
-                for key, stats in normalizer.obs_rms.items():
-                    stats.update(np.stack([obs[key] for obs in chunk.observations]))
-            else:
-                normalizer.obs_rms.update(np.stack(chunk.observations))
+        # One model call, the same writer as the synchronous loop's: D_R, and D_I for a takeover.
+        model.add_transitions(
+            chunk.observations,
+            chunk.next_observations,
+            np.stack(chunk.actions),
+            chunk.rewards,
+            chunk.terminations,
+            chunk.truncations,
+            chunk.intervened,
+        )
         self.callback.num_timesteps = model.num_timesteps
         if chunk.episode_stats is not None:
             model._episode_num += 1
@@ -191,7 +177,7 @@ class Learner:
 
     def _checkpoint(self) -> None:
         self.callback.save_checkpoint()
-        self._confirmed = dict(self.model.delivered_chunks)
+        self._confirmed = dict(self.delivered_chunks)
 
     def checkpoint(self) -> str:
         """Write a checkpoint now, with every chunk accepted so far. :return: its folder"""
@@ -274,7 +260,7 @@ class Learner:
                 "intervention_buffer": model.intervention_buffer.size(),
                 "n_updates": model._n_updates,
                 "episodes": len(self.callback.history),
-                "delivered_chunks": dict(model.delivered_chunks),
+                "delivered_chunks": dict(self.delivered_chunks),
                 "version": self._version,
             }
 

@@ -2,7 +2,6 @@
 
 from typing import Any, ClassVar
 
-import torch as th
 from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 

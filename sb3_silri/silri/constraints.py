@@ -121,7 +121,7 @@ def dual_ascent_lagrange_loss(
     :param step_size: η, the change of λ per update at a relative slack of 1
     :param floor: Least λ (> 0)
     :param ceiling: Largest λ
-    :param step_bound: The largest |r(s)| a state's step uses; None leaves r(s) unbounded
+    :param step_bound: The largest ``|r(s)|`` a state's step uses; None leaves r(s) unbounded
     :return: The scalar loss
     """
     with th.no_grad():
@@ -158,8 +158,8 @@ class Constraint:
             raise ValueError(f"constraint must be one of {CONSTRAINTS}, got {kind!r}")
         self.kind = kind
 
-    def distance(self, actions: th.Tensor, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> th.Tensor:
-        """:return: d(π(s), μβ(s)) per state, shape (batch, 1) (:func:`constraint_distance`)"""
+    def distance(self, actions: th.Tensor, behavior_mean: th.Tensor, behavior_std: th.Tensor | None) -> th.Tensor:
+        """:return: d(π(s), μβ(s)) per state, shape (batch, 1) (:func:`constraint_distance`; σβ for the standardized)"""
         return constraint_distance(actions, behavior_mean, self.kind, behavior_std)
 
     def tolerance(self, behavior_std: th.Tensor) -> th.Tensor | float:
@@ -337,7 +337,7 @@ class DualAscentLagrangeUpdate(LagrangeUpdate):
     :param step_size: η: how much λ(s) rises per update where the constraint is violated by its whole tolerance
     :param floor: Least λ(s) (> 0: λ = softplus(z) reaches 0 only as z → −∞)
     :param ceiling: Largest λ(s)
-    :param step_bound: The largest |slack/tolerance| one state's step uses; None leaves it unbounded
+    :param step_bound: The largest ``|slack / tolerance|`` one state's step uses; None leaves it unbounded
     :param proportional_gain: As :class:`LagrangeUpdate`'s
     """
 
@@ -405,7 +405,9 @@ _UPDATE_CLASSES = {
 
 
 def _accepted(cls: type) -> set[str]:
-    return {name for name in inspect.signature(cls.__init__).parameters if name not in ("self", "kind", "n_continuous_actions")}
+    return {
+        name for name in inspect.signature(cls.__init__).parameters if name not in ("self", "kind", "n_continuous_actions")
+    }
 
 
 def make_constraint(

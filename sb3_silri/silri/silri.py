@@ -59,7 +59,7 @@ class SiLRI(InterventionTD3):
     :param replay_buffer_class: Class of D_R; None selects one for the observations
     :param replay_buffer_kwargs: Keyword arguments of D_R
     :param target_policy_noise: Std of the Gaussian noise added to the target actor's action in the TD target
-    :param target_noise_clip: Clip of that noise; None leaves it unclipped, as the released code does
+    :param target_noise_clip: Clip of that noise; None leaves it unclipped (the released code's)
     :param exploration_noise_std: Std of the exploration noise when ``action_noise`` is None (none on the gripper)
     :param intervention_buffer_size: Capacity of the intervention buffer D_I
     :param intervention_batch_size: Minibatch size drawn from D_I for each update
@@ -69,8 +69,7 @@ class SiLRI(InterventionTD3):
     :param max_grad_norm: Global gradient-norm bound of every optimizer step; None does not clip
     :param actor_pretrain_steps: Behavior-cloning steps of the actor on D_I run once, right after β's pre-training
         (the released code's warm start, 500; not in the paper); 0 skips it
-    :param behavior_kwargs: β's schedule, any of :data:`BEHAVIOR_DEFAULTS` (``pretrain_steps``, ``update_interval``,
-        ``gradient_steps``, ``batch_size``); Eq. (12)
+    :param behavior_kwargs: β's schedule (Eq. 12), any of :data:`BEHAVIOR_DEFAULTS`
     :param constraint: The constraint of Eq. (3), (10) and (11), one of
         :data:`~sb3_silri.silri.constraints.CONSTRAINTS`: ``"norm"`` (‖π − μβ‖, released) or ``"squared"`` (‖π − μβ‖²,
         printed) against κ·σ̄β + c, or issue 15's ``"standardized"`` and ``"spread"``
@@ -331,7 +330,6 @@ class SiLRI(InterventionTD3):
         if behavior_mean is None or lagrange is None:
             loss = actor_loss(q_values, th.zeros_like(q_values), th.zeros_like(q_values))
         else:
-            assert behavior_std is not None
             if self.lagrange_update.proportional_gain is not None:
                 # The term reads the actions this update differentiates, so no second actor forward is needed.
                 if tolerance is None:
@@ -340,18 +338,21 @@ class SiLRI(InterventionTD3):
                     self.constraint, actions, lagrange, behavior_mean, behavior_std, tolerance
                 )
                 stats["lambda_actor_mean"] = lagrange.mean()
-            distance = self.constraint.distance(actions, behavior_mean.detach(), behavior_std.detach())
+            std = None if behavior_std is None else behavior_std.detach()
+            distance = self.constraint.distance(actions, behavior_mean.detach(), std)
             loss = actor_loss(q_values, distance, lagrange, self.rl_term)
         self._optimize(loss, self.actor.optimizer)
         self.n_actor_updates += 1
         return {**stats, "actor_loss": loss.detach(), "q_mean": q_values.detach().mean()}
 
     def actor_lagrange(self, obs: Any, lagrange: th.Tensor, behavior_mean: th.Tensor, behavior_std: th.Tensor) -> th.Tensor:
-        """:return: The multiplier Eq. (10) weighs the imitation term with at ``obs`` (:meth:`LagrangeUpdate.actor_multiplier`)"""
+        """:return: The multiplier Eq. (10) weighs the imitation term with at ``obs`` (``LagrangeUpdate.actor_multiplier``)"""
         with th.no_grad():
             actions = self.actor(obs)[:, : self.policy.n_continuous_actions]
         tolerance = self.constraint.tolerance(behavior_std)
-        return self.lagrange_update.actor_multiplier(self.constraint, actions, lagrange, behavior_mean, behavior_std, tolerance)
+        return self.lagrange_update.actor_multiplier(
+            self.constraint, actions, lagrange, behavior_mean, behavior_std, tolerance
+        )
 
     def _lagrange_step(
         self,
@@ -447,4 +448,3 @@ class SiLRI(InterventionTD3):
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()
         return [*state_dicts, "behavior.optimizer", "lagrange.optimizer"], variables
-

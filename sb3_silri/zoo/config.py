@@ -59,8 +59,8 @@ def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any],
 
     :param path: A zoo_configs YAML file
     :param env_id: The entry to use
-    :return: Model arguments (``policy_kwargs`` read as rl_zoo3 evaluates it, :func:`parse_policy_kwargs`), env arguments, the step budget,
-        and VecNormalize's arguments (None when the entry does not normalise)
+    :return: Model arguments (``policy_kwargs`` read as rl_zoo3 evaluates it, :func:`parse_policy_kwargs`), env
+        arguments, the step budget, and VecNormalize's arguments (None when the entry does not normalise)
     :raises SystemExit: If the file has no entry for ``env_id``
     """
     import yaml

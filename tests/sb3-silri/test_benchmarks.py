@@ -201,6 +201,7 @@ def test_print_commands_lists_every_run_and_runs_nothing(tmp_path):
     assert not (tmp_path / "g" / "runs").exists()
 
 
+@pytest.mark.slow
 def test_critic_values_reads_a_real_event_file_and_monitor_and_flags_q_above_the_bound(tmp_path):
     import gymnasium as gym
     from stable_baselines3.common.logger import configure

@@ -17,7 +17,9 @@ def test_per_episode_metrics_reach_csv_and_tensorboard(tmp_path):
     # 20-step Pendulum episodes, the copilot takes steps 0-4 of every episode: ratio 5/20.
     env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=20), ScheduledCopilot(set(range(5)), np.ones(1)))
     callback = HILMetricsCallback(csv_path=str(tmp_path / "hil.csv"), window=3)
-    model = SiLRI("MlpPolicy", env, learning_starts=30, behavior_kwargs=dict(update_interval=5), tensorboard_log=str(tmp_path), seed=0)
+    model = SiLRI(
+        "MlpPolicy", env, learning_starts=30, behavior_kwargs=dict(update_interval=5), tensorboard_log=str(tmp_path), seed=0
+    )
     model.learn(100, callback=callback, log_interval=1)
 
     with open(tmp_path / "hil.csv") as file:

@@ -5,9 +5,7 @@ import ast
 import pathlib
 
 import gymnasium as gym
-import numpy as np
 import pytest
-import torch as th
 
 from sb3_silri import SiLRI
 from sb3_silri.common.intervention_td3 import InterventionTD3
@@ -58,7 +56,9 @@ def test_no_algorithm_imports_another(package):
             else:
                 continue
             for name in names:
-                assert not any(name == other or name.startswith(other + ".") for other in others), f"{path.name} imports {name}"
+                assert not any(name == other or name.startswith(other + ".") for other in others), (
+                    f"{path.name} imports {name}"
+                )
 
 
 def test_common_imports_no_algorithm():

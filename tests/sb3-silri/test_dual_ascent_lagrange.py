@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 import torch as th
 
-from conftest import pendulum_silri_after_40_steps
 from sb3_silri import SiLRI
 from sb3_silri.silri.constraints import dual_ascent_lagrange_loss, softplus_inverse
 from sb3_silri.silri.losses import lagrange_loss

@@ -149,7 +149,10 @@ def test_probe_callback_traces_fetch_reach_and_leaves_the_run_unchanged(tmp_path
     with np.load(output) as trace:
         # Probes at 50 and 100 env steps and at the end (120); β is fitted from the first step on.
         np.testing.assert_array_equal(trace["env_steps"], [50, 100, 120])
-        assert (trace["lagrange_floor"], trace["lagrange_ceiling"]) == (plain.lagrange_update.floor, plain.lagrange_update.ceiling)
+        assert (trace["lagrange_floor"], trace["lagrange_ceiling"]) == (
+            plain.lagrange_update.floor,
+            plain.lagrange_update.ceiling,
+        )
         assert trace["lagrange"].shape == (3, len(phases)) and np.isfinite(trace["critic_relative_slack"]).all()
         # The last probe is the trained model on the states as its normaliser sees them now.
         last = probe(plain, plain.get_vec_normalize_env().normalize_obs(raw_obs), 5, 0.04)

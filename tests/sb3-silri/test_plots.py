@@ -15,11 +15,14 @@ def test_sliding_mean_is_each_episode_and_its_predecessors():
     np.testing.assert_allclose(sliding_mean(np.array([1.0, 0.0, 0.0, 1.0]), window=2), [1.0, 0.5, 0.0, 0.5])
 
 
+@pytest.mark.slow
 def test_per_run_and_comparison_figures(tmp_path, capsys):
     for folder, steps in (("silri_1", {0, 1}), ("silri_2", {0}), ("bc_1", {0, 1, 2})):
         env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=10), ScheduledCopilot(steps, np.ones(1)))
         callback = HILMetricsCallback(csv_path=str(tmp_path / "runs" / folder / "hil_metrics.csv"))
-        SiLRI("MlpPolicy", env, learning_starts=15, behavior_kwargs=dict(update_interval=2), seed=0).learn(60, callback=callback)
+        SiLRI("MlpPolicy", env, learning_starts=15, behavior_kwargs=dict(update_interval=2), seed=0).learn(
+            60, callback=callback
+        )
     # A run stopped before its first episode ended: a header and no row. It is skipped, the others are plotted.
     empty = tmp_path / "runs" / "silri_3" / "hil_metrics.csv"
     empty.parent.mkdir(parents=True)

@@ -67,6 +67,7 @@ def test_no_imitation_gradient_flows_where_the_state_is_clearly_inside_its_bound
     assert actions.grad[1].item() == pytest.approx(2 * 2.74 * 0.9 / 3.74 / 2, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_the_option_changes_only_the_actor_and_leaves_the_default_as_it_was():
     default = pendulum_silri_after_40_steps(**THIRD_VARIANT)
     unset = pendulum_silri_after_40_steps(**THIRD_VARIANT, constraint_kwargs=dict(proportional_gain=None))

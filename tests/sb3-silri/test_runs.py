@@ -31,14 +31,20 @@ def _with_copilot(env: gym.Env, action) -> gym.Env:
     return InterventionWrapper(env, ScheduledCopilot({1, 2, 3}, np.asarray(action, dtype=np.float32)))
 
 
+@pytest.mark.slow
 def test_box_observations_pendulum():
     model = SiLRI(
-        "MlpPolicy", _with_copilot(gym.make("Pendulum-v1"), [1.0]), learning_starts=50, behavior_kwargs=dict(update_interval=3), seed=0
+        "MlpPolicy",
+        _with_copilot(gym.make("Pendulum-v1"), [1.0]),
+        learning_starts=50,
+        behavior_kwargs=dict(update_interval=3),
+        seed=0,
     )
     model.learn(300, progress_bar=True)
     assert model._n_updates == 250 and model.n_behavior_updates > 0
 
 
+@pytest.mark.slow
 def test_dict_observations_fetch_and_tensorboard_scalars(tmp_path):
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -83,9 +89,15 @@ def test_image_observations(policy):
     )
     model.learn(30)
     buffer = model.intervention_buffer
-    images = buffer.observations["side_image"] if policy == "MultiInputPolicy" else buffer.observations
-    assert images.dtype == np.uint8 and images.shape[-3:] == (3, 36, 36)
-    assert images[: buffer.size()].std() > 0  # real rendered frames, not blanks
+    if policy == "MultiInputPolicy":
+        # A Dict space with a camera gets the frame-once D_R by default, and D_I's takeovers read their frames there.
+        assert type(model.replay_buffer).__name__ == "FrameOnceDictReplayBuffer"
+        images = buffer.sample(16).observations["side_image"].cpu().numpy()
+    else:
+        images = buffer.observations[: buffer.size()]
+        assert images.dtype == np.uint8
+    assert images.shape[-3:] == (3, 36, 36)
+    assert images.std() > 0  # real rendered frames, not blanks
     assert model.n_behavior_updates > 0 and model._n_updates == 20
 
 
@@ -101,7 +113,11 @@ def test_two_envs():
 def test_seeded_runs_are_identical():
     def run() -> SiLRI:
         model = SiLRI(
-            "MlpPolicy", _with_copilot(gym.make("Pendulum-v1"), [1.0]), learning_starts=30, behavior_kwargs=dict(update_interval=5), seed=3
+            "MlpPolicy",
+            _with_copilot(gym.make("Pendulum-v1"), [1.0]),
+            learning_starts=30,
+            behavior_kwargs=dict(update_interval=5),
+            seed=3,
         )
         return model.learn(150)
 

@@ -172,5 +172,7 @@ def test_loading_another_algorithms_zip_says_so_in_one_line(tmp_path):
     from sb3_silri import HGDAgger
 
     HGDAgger("MlpPolicy", "Pendulum-v1", seed=0).save(tmp_path / "hg_dagger")
-    with pytest.raises(ValueError, match=r"holds a model with HGDAggerPolicy whose networks SiLRI does not have.*the algorithm"):
+    with pytest.raises(
+        ValueError, match=r"holds a model with HGDAggerPolicy whose networks SiLRI does not have.*the algorithm"
+    ):
         SiLRI.load(tmp_path / "hg_dagger.zip")

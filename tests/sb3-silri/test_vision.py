@@ -34,6 +34,7 @@ def backbone_parameters(model) -> dict[str, th.Tensor]:
     return {name: value.detach().clone() for name, value in model.actor.features_extractor.backbones.state_dict().items()}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("architecture", ["resnet18", "resnet10"])
 def test_a_frozen_backbone_has_no_gradient_no_optimizer_state_and_keeps_its_statistics(architecture):
     model = SiLRI(
@@ -65,6 +66,7 @@ def test_a_frozen_backbone_has_no_gradient_no_optimizer_state_and_keeps_its_stat
     assert any(not th.equal(value, extractor.heads.state_dict()[name]) for name, value in head_before.items())
 
 
+@pytest.mark.slow
 def test_an_unfrozen_backbone_trains_with_the_critic():
     model = HILSERL(
         "MultiInputPolicy",

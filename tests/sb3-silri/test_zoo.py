@@ -53,6 +53,7 @@ def test_train_then_enjoy_fetch_reach(tmp_path):
     assert "Success rate:" in result.stdout and "Episode Length" in result.stdout
 
 
+@pytest.mark.slow
 def test_unknown_algorithm_and_env_fail_with_a_clear_message(tmp_path):
     result = _zoo("train", "--algo", "silrii", "--env", "silri/FetchReach-v0", cwd=tmp_path, timeout=120)
     assert result.returncode != 0 and "invalid choice: 'silrii'" in result.stderr
@@ -63,6 +64,7 @@ def test_unknown_algorithm_and_env_fail_with_a_clear_message(tmp_path):
     assert result.returncode == 2 and result.stderr.startswith("usage: sb3-silri-zoo") and not result.stdout
 
 
+@pytest.mark.slow
 def test_bad_hyperparameter_and_mismatched_demonstrations_fail_in_one_line(tmp_path, monkeypatch):
     result = _zoo(
         "train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "50", "-params", "intervention_batch_size:0",
@@ -271,7 +273,9 @@ def test_every_configs_policy_kwargs_reads_without_eval_as_rl_zoo3_evaluates_it(
 
     strings = set()
     for path in glob.glob(str(pathlib.Path(default_config("silri")).parent / "*.yml")):
-        for entry in (yaml.safe_load(open(path)) or {}).values():
+        with open(path) as file:
+            entries = yaml.safe_load(file) or {}
+        for entry in entries.values():
             if isinstance(entry, dict) and isinstance(entry.get("policy_kwargs"), str):
                 strings.add(entry["policy_kwargs"])
     assert len(strings) >= 5

@@ -68,6 +68,7 @@ def camera_file(tmp_path):
     return path
 
 
+@pytest.mark.slow
 def test_episode_stays_in_the_box_gripper_acts_and_reset_goes_home(franky_sim, camera_file):
     env = FrankaEnv(franky_sim, workspace=WORKSPACE, cameras={"wrist_image": camera_file}, rotation_limit=0.3)
     try:
@@ -108,6 +109,7 @@ def test_episode_stays_in_the_box_gripper_acts_and_reset_goes_home(franky_sim, c
         env.close()
 
 
+@pytest.mark.slow
 def test_distributed_launcher_drives_the_simulated_franka(franky_sim, tmp_path):
     """The Franka zoo config through sb3-silri-distributed: robot actor here, learner on a local Ray."""
     pytest.importorskip("ray")

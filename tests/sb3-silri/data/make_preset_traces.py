@@ -16,7 +16,7 @@ import sys
 from typing import Any
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from make_learner_traces import trace_model  # noqa: E402
+from make_learner_traces import trace_model
 
 _DUAL_ASCENT = dict(
     lagrange_update="dual_ascent",
