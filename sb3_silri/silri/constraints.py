@@ -204,27 +204,39 @@ class PaperConstraint(Constraint):
         return distance - self.kappa * behavior_std.mean(dim=1, keepdim=True) - self.relaxation
 
 
-class StandardizedConstraint(Constraint):
+class QuantileConstraint(Constraint):
     """
-    Issue 15's scale-free constraint: ``Σ_i ((π_i − μβ_i)/σβ_i)² ≤ χ²_k(q)``, which holds where π(s) lies inside β's
-    q-region (κ and c have no part in it).
+    A constraint that holds where π(s) lies inside β's q-region: issue 15's standardized and spread constraints (κ and c
+    have no part in them).
+
+    :param kind: ``"standardized"`` or ``"spread"``
+    :param quantile: q in (0, 1)
+    """
+
+    def __init__(self, kind: str, quantile: float = 0.9):
+        if not 0.0 < quantile < 1.0:
+            raise ValueError(f"quantile must be a probability strictly between 0 and 1, got {quantile}")
+        super().__init__(kind)
+        self.quantile = quantile
+
+
+class StandardizedConstraint(QuantileConstraint):
+    """
+    Issue 15's scale-free constraint: ``Σ_i ((π_i − μβ_i)/σβ_i)² ≤ χ²_k(q)``.
 
     :param n_continuous_actions: k, the continuous action dimensions
     :param quantile: q in (0, 1)
     """
 
     def __init__(self, n_continuous_actions: int, quantile: float = 0.9):
-        if not 0.0 < quantile < 1.0:
-            raise ValueError(f"quantile must be a probability strictly between 0 and 1, got {quantile}")
-        super().__init__("standardized")
-        self.quantile = quantile
+        super().__init__("standardized", quantile)
         self.bound = chi2_quantile(n_continuous_actions, quantile)
 
     def tolerance(self, behavior_std: th.Tensor) -> float:
         return self.bound
 
 
-class SpreadConstraint(Constraint):
+class SpreadConstraint(QuantileConstraint):
     """
     Issue 15's third constraint: ``‖π − μβ‖² ≤`` the q-quantile of ``‖a − μβ(s)‖²`` under β (:func:`spread_quantile`).
 
@@ -233,10 +245,7 @@ class SpreadConstraint(Constraint):
     """
 
     def __init__(self, n_continuous_actions: int, quantile: float = 0.9):
-        if not 0.0 < quantile < 1.0:
-            raise ValueError(f"quantile must be a probability strictly between 0 and 1, got {quantile}")
-        super().__init__("spread")
-        self.quantile = quantile
+        super().__init__("spread", quantile)
 
     def tolerance(self, behavior_std: th.Tensor) -> th.Tensor:
         return spread_quantile(behavior_std, self.quantile)

@@ -7,6 +7,7 @@ import pathlib
 import gymnasium as gym
 import pytest
 
+import sb3_silri
 from sb3_silri import SiLRI
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.conrft import ConRFT
@@ -14,7 +15,8 @@ from sb3_silri.hg_dagger import HGDAgger
 from sb3_silri.hil_serl import HILSERL
 from sb3_silri.silri.policies import SiLRIPolicy
 
-PACKAGE = pathlib.Path(__file__).resolve().parents[2] / "sb3_silri"
+#: The package that is imported (the source tree, or an installed wheel).
+PACKAGE = pathlib.Path(sb3_silri.__file__).parent
 ALGORITHM_PACKAGES = ("silri", "hil_serl", "hg_dagger", "conrft")
 
 
@@ -47,7 +49,9 @@ def test_hil_serl_is_beside_the_td3_base_not_under_it():
 def test_no_algorithm_imports_another(package):
     # Shared losses and policies live in sb3_silri.common, below every algorithm: no import circle between them.
     others = {f"sb3_silri.{other}" for other in ALGORITHM_PACKAGES if other != package}
-    for path in (PACKAGE / package).glob("*.py"):
+    paths = list((PACKAGE / package).glob("*.py"))
+    assert paths, PACKAGE / package
+    for path in paths:
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.ImportFrom) and node.module:
                 names = [node.module]

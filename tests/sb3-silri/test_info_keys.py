@@ -97,13 +97,18 @@ def test_the_info_keys_are_spelled_once_in_the_code():
     import ast
     import pathlib
 
+    import sb3_silri
+    import silri_envs
     from sb3_silri import info_keys
 
-    root = pathlib.Path(__file__).resolve().parents[2]
+    # The packages that are imported: the source tree, or an installed wheel.
+    packages = [pathlib.Path(sb3_silri.__file__).parent, pathlib.Path(silri_envs.__file__).parent]
     keys = {info_keys.INTERVENED, info_keys.INTERVENE_ACTION, info_keys.EPISODE_STATS, info_keys.IS_SUCCESS}
     keys |= {info_keys.OPERATOR_LABEL, *(key for pair in info_keys.INTERVENTION_INFO_KEYS.values() for key in pair)}
     spelled = []
-    for path in [*(root / "sb3_silri").rglob("*.py"), *(root / "envs").rglob("*.py")]:
+    paths = [path for package in packages for path in package.rglob("*.py")]
+    assert len(paths) > 50
+    for path in paths:
         if path.name == "info_keys.py":
             continue
         tree = ast.parse(path.read_text())
@@ -116,7 +121,7 @@ def test_the_info_keys_are_spelled_once_in_the_code():
             and isinstance(node.body[0].value, ast.Constant)
         }
         spelled += [
-            f"{path.relative_to(root)}:{node.lineno} {node.value!r}"
+            f"{path}:{node.lineno} {node.value!r}"
             for node in ast.walk(tree)
             if isinstance(node, ast.Constant) and node.value in keys and id(node) not in docstrings
         ]
