@@ -301,6 +301,16 @@ def _record(*arguments: str) -> str:
     return _cli_result(completed)
 
 
+def _replay_buffer_without_interventions() -> None:
+    folder = pathlib.Path(tempfile.mkdtemp())
+    model = _model()
+    model.add_demonstrations([_episode()])
+    model.save(folder / "model")
+    model.save_replay_buffer(folder / "buffer.pkl")
+    next(folder.glob("buffer*.intervention.npz")).unlink()
+    SiLRI.load(folder / "model.zip").load_replay_buffer(folder / "buffer.pkl")
+
+
 def _distributed_at_http_server() -> str:
     import http.server
     import threading
@@ -418,7 +428,7 @@ def cases(yaml_dir: pathlib.Path) -> list[Case]:
         Case("API", "a NaN in the observation that ends each episode", lambda: SiLRI("MlpPolicy", _NaNTerminal(_pendulum()), learning_starts=5, seed=0).learn(45)),
         Case("API", "takeover flag with `intervene_action=None`", lambda: SiLRI("MlpPolicy", _Reporter(_pendulum(), {"intervened": True, "intervene_action": None}), seed=0).learn(5)),
         Case("API", "a 2×2 Box action space", lambda: SiLRI("MlpPolicy", _MatrixActions())),
-        Case("API", "SB3's resume recipe: `load_replay_buffer` of a file without D_I beside it", lambda: _model().load_replay_buffer(_pickle_file())),
+        Case("files", "SB3's resume recipe with D_I's file beside the buffer gone", _replay_buffer_without_interventions, True),
         Case("CLI", "`python -m silri_envs.record --device gamepad` with no gamepad", lambda: _record("--env-id", "silri/FetchReach-v0", "--device", "gamepad", "--episodes", "1", "--dataset-id", "x/y-v0")),
         Case("CLI", "`python -m silri_envs.record --device spacemouse` with no SpaceMouse", lambda: _record("--env-id", "silri/FetchReach-v0", "--device", "spacemouse", "--episodes", "1", "--dataset-id", "x/y-v0")),
         Case("split", "`--address` of a service that is not Ray (an HTTP server)", lambda: _distributed_at_http_server()),

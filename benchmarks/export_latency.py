@@ -52,7 +52,7 @@ def main() -> None:
     model = SiLRI("MultiInputPolicy", env, policy_kwargs=dict(net_arch=[256, 256], discrete_gripper=True), seed=0)
     rng = np.random.default_rng(0)
     observations = [
-        {key: rng.normal(size=space.shape).astype(np.float32) for key, space in env.observation_space.spaces.items()}
+        {key: rng.normal(size=space.shape).astype(space.dtype) for key, space in env.observation_space.spaces.items()}
         for _ in range(args.calls)
     ]
     with tempfile.TemporaryDirectory() as folder:
