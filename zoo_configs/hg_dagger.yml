@@ -65,3 +65,10 @@ silri/FetchPushImage-v0:
 silri/FetchPickAndPlaceImage-v0:
   <<: *hg-dagger-image
   n_timesteps: !!float 3e5
+
+# gym-hil's PandaPickCube as silri_envs builds it (pip install "sb3-silri[gym-hil]"): state observations, 100 steps at
+# 10 Hz; the gripper is gym-hil's close / stay / open, learned by the discrete head as SiLRI's (gripper_commands).
+silri/PandaPickCube-v0:
+  <<: *hg-dagger-state
+  n_timesteps: !!float 2e4
+  policy_kwargs: "dict(net_arch=[256, 256], layer_norm=True, activation_fn=nn.SiLU, discrete_gripper=True, gripper_commands=(-1.0, 0.0, 1.0))"
