@@ -71,6 +71,18 @@ def copilot_free_trials(actor: Any, env_id: str, env_kwargs: dict[str, Any], epi
     return {"success_rate": rate, "episodes": episodes, "policy_version": actor.version}
 
 
+def tree_config(method: str) -> str:
+    """
+    :return: The zoo config of ``method`` in the tree this script belongs to: a worktree pinned for a study reads its
+        own configs, not those of the checkout the venv's editable install points at
+    """
+    from sb3_silri.zoo.algorithms import CONFIG_NAMES
+    from sb3_silri.zoo.config import default_config
+
+    own = pathlib.Path(__file__).resolve().parents[1] / "zoo_configs" / f"{CONFIG_NAMES.get(method, method)}.yml"
+    return str(own) if own.exists() else default_config(method)
+
+
 def idle_check(seconds: float) -> dict[str, Any]:
     """:return: The machine monitor's verdict over ``seconds`` before anything of the run starts"""
     monitor = MachineMonitor(period=0.5)
@@ -88,11 +100,11 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     import silri_envs  # noqa: F401  (registers the silri/ ids)
     from sb3_silri.distributed.actor import RobotActor
     from sb3_silri.distributed.ray_backend import NAMESPACE, RayLearnerLink, init_local, model_factory
-    from sb3_silri.zoo import ALGORITHMS, default_config, read_config
+    from sb3_silri.zoo import ALGORITHMS, read_config
     from silri_envs.record import record_demonstrations
 
     env_id = args.env_id or f"silri/{args.task}-v0"
-    model_kwargs, env_kwargs, _, normalize = read_config(default_config(args.method), env_id)
+    model_kwargs, env_kwargs, _, normalize = read_config(tree_config(args.method), env_id)
     if "copilot_profile" in env_kwargs or env_id.startswith("silri/"):
         env_kwargs.update(copilot_profile=args.profile, gating="sop")
     if args.method == "conrft":
@@ -194,6 +206,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "commit": subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip(),
         "package": {"actor": sb3_silri.__file__, "learner": learner_package},
         "config": {key: repr(value) for key, value in model_kwargs.items()},
+        "config_file": tree_config(args.method),
     }
 
 
