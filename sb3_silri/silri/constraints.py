@@ -261,6 +261,9 @@ class LagrangeUpdate:
 
     #: Whether the update trains λ's network at all.
     trains = True
+    #: Whether its loss takes λ(s) with its graph, so that the learner step's one forward of λ serves both the actor's
+    #: weight and this loss.
+    takes_multiplier_graph = False
 
     def __init__(self, proportional_gain: float | None = None):
         if proportional_gain is not None and proportional_gain <= 0:
@@ -324,6 +327,8 @@ class LagrangeUpdate:
 
 class GradientLagrangeUpdate(LagrangeUpdate):
     """Eq. (11) minimised by λ's own optimizer (the paper's and the released code's)."""
+
+    takes_multiplier_graph = True
 
     def loss(
         self,

@@ -15,7 +15,6 @@ from sb3_silri.common.losses import behavior_cloning_loss
 from sb3_silri.common.updates import Statistic, frozen, masked_mean, statistic_means
 from sb3_silri.silri.constraints import (
     Constraint,
-    GradientLagrangeUpdate,
     LagrangeUpdate,
     make_constraint,
 )
@@ -400,7 +399,7 @@ class SiLRI(InterventionTD3):
     def _imitation_step(self, obs: Any, stats: dict[str, list[Statistic]]) -> dict[str, Statistic]:
         """The actor's (Eq. 10) and λ's (Eq. 11) updates of one learner step, β and its tolerance fixed during both."""
         lagrange_graph = None
-        if isinstance(self.lagrange_update, GradientLagrangeUpdate):
+        if self.lagrange_update.takes_multiplier_graph:
             # One forward of λ for the actor's weight and λ's own loss: the actor's update does not move λ.
             with th.no_grad():
                 behavior_mean, behavior_std = self.behavior(obs)
