@@ -333,6 +333,51 @@ def _distributed_at_http_server() -> str:
         server.shutdown()
 
 
+def _lerobot_case(damage: str) -> None:
+    """A LeRobotDataset written by this package from FetchReach, damaged as a foreign or broken one would be."""
+    import json
+    import shutil
+
+    from sb3_silri.common.lerobot_datasets import LeRobotDatasetWriter
+
+    env = gym.make("silri/FetchReachImage-v0", copilot_profile=None, image_size=64)
+    root = pathlib.Path(tempfile.mkdtemp()) / "dataset"
+    writer = LeRobotDatasetWriter(root, env.observation_space, env.action_space, fps=10)
+    obs = {key: np.zeros((4, *space.shape), space.dtype) for key, space in env.observation_space.items()}
+    writer.add_episode(obs, np.zeros((3, 4), np.float32), np.zeros(3), np.array([False, False, True]))
+    info_path = root / "meta" / "info.json"
+    info = json.loads(info_path.read_text())
+    if damage == "version":
+        info["codebase_version"] = "v2.1"
+    elif damage == "feature":
+        info["features"]["observation.robot"] = info["features"].pop("observation.state")
+    elif damage == "videos":
+        shutil.rmtree(root / "videos")
+    info_path.write_text(json.dumps(info))
+    model = SiLRI("MultiInputPolicy", env)
+    model.add_lerobot_dataset(root.parent if damage == "folder" else root)
+
+
+def _record_lerobot_into_used_folder() -> str:
+    folder = pathlib.Path(tempfile.mkdtemp())
+    (folder / "episodes_of_yesterday.txt").write_text("a person's recording")
+    return _record("--env-id", "silri/FetchReach-v0", "--episodes", "1", "--format", "lerobot", "--root", str(folder))
+
+
+def _crafted_pickle_for_the_analysis() -> None:
+    import pickle
+
+    from sb3_silri.common.safe_pickle import load_vecnormalize
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, ("true",))
+
+    path = pathlib.Path(tempfile.mkdtemp()) / "vecnormalize.pkl"
+    path.write_bytes(pickle.dumps(Payload()))
+    load_vecnormalize(path)
+
+
 def cases(yaml_dir: pathlib.Path) -> list[Case]:
     from silri_envs.fetch_tasks import make_task
 
@@ -432,6 +477,13 @@ def cases(yaml_dir: pathlib.Path) -> list[Case]:
         Case("CLI", "`python -m silri_envs.record --device gamepad` with no gamepad", lambda: _record("--env-id", "silri/FetchReach-v0", "--device", "gamepad", "--episodes", "1", "--dataset-id", "x/y-v0")),
         Case("CLI", "`python -m silri_envs.record --device spacemouse` with no SpaceMouse", lambda: _record("--env-id", "silri/FetchReach-v0", "--device", "spacemouse", "--episodes", "1", "--dataset-id", "x/y-v0")),
         Case("split", "`--address` of a service that is not Ray (an HTTP server)", lambda: _distributed_at_http_server()),
+        Case("files", "`add_lerobot_dataset` of a LeRobotDataset v2.1", lambda: _lerobot_case("version")),
+        Case("files", "`add_lerobot_dataset` of a dataset without the env's state feature", lambda: _lerobot_case("feature")),
+        Case("files", "`add_lerobot_dataset` of a dataset whose videos are gone", lambda: _lerobot_case("videos")),
+        Case("files", "`add_lerobot_dataset` of a folder that is no dataset", lambda: _lerobot_case("folder")),
+        Case("CLI", "`python -m silri_envs.record --format lerobot --root` of a used folder", _record_lerobot_into_used_folder),
+        Case("CLI", "`--new-run` with `--resume`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--new-run", "--resume")),
+        Case("files", "vecnormalize.pkl that asks for another function, read by the analysis", _crafted_pickle_for_the_analysis),
     ]  # fmt: skip
 
 

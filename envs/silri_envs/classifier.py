@@ -7,14 +7,17 @@ real robot the labels come from a person instead (see ``LabelBuffer`` and ``Clas
 """
 
 import argparse
+import os
 import pathlib
-from collections.abc import Sequence
+import signal
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 import torch as th
 from torch import nn
 
+from sb3_silri.common import interrupts
 from sb3_silri.info_keys import IS_SUCCESS
 
 
@@ -282,16 +285,17 @@ def error_rates(classifier: SuccessClassifier, frames: dict[str, np.ndarray], la
 
 
 def collect_labelled_frames(
-    env: Any, n_episodes: int, image_keys: Sequence[str], seed: int = 0
+    env: Any, n_episodes: int, image_keys: Sequence[str], seed: int = 0, stop: Callable[[], bool] | None = None
 ) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """
     Run episodes of ``env`` (its copilot drives, the robot's own command is zero) and label every frame
-    with the env's true success.
+    with the env's success (the simulator's, or the person's label keys through ``OperatorSuccess``).
 
     :param env: An image task with a copilot
     :param n_episodes: Episodes to run
     :param image_keys: Camera keys to keep
     :param seed: Seed of the first reset
+    :param stop: Asked after every step: True ends the collection there, keeping every frame labelled so far
     :return: Frames and labels
     """
     buffer = LabelBuffer(image_keys)
@@ -303,7 +307,23 @@ def collect_labelled_frames(
             obs, _, terminated, truncated, info = env.step(idle)
             buffer.add(obs, bool(info[IS_SUCCESS]))
             done = terminated or truncated
+            if stop is not None and stop():
+                return buffer.arrays()
     return buffer.arrays()
+
+
+def save_labelled_frames(path: pathlib.Path, frames: dict[str, np.ndarray], labels: np.ndarray) -> None:
+    """Write labelled frames as arrays (no pickle), through a temporary file renamed into place."""
+    temporary = path.with_name(f".{path.name}.partial.npz")
+    np.savez_compressed(temporary, labels=labels, **{f"frames/{key}": value for key, value in frames.items()})
+    os.replace(temporary, path)
+
+
+def load_labelled_frames(path: pathlib.Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """:return: The frames and labels :func:`save_labelled_frames` wrote"""
+    with np.load(path, allow_pickle=False) as saved:
+        frames = {name.split("/", 1)[1]: saved[name] for name in saved.files if name.startswith("frames/")}
+        return frames, saved["labels"]
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -319,9 +339,29 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--image-keys", nargs="+", default=["side_image"])
     parser.add_argument("--epochs", type=int, default=30)
     parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("success_classifier.pt"))
+    parser.add_argument("--frames", type=pathlib.Path, help="train on labelled frames saved earlier (.frames.npz)")
     args = parser.parse_args(argv)
-    env = gym.make(args.env_id, copilot_profile=args.profile, gating="always", image_size=args.image_size, reward_mode="env")
-    frames, labels = collect_labelled_frames(env, args.episodes, args.image_keys)
+    if args.frames is not None:
+        frames, labels = load_labelled_frames(args.frames)
+    else:
+        env = gym.make(
+            args.env_id, copilot_profile=args.profile, gating="always", image_size=args.image_size, reward_mode="env"
+        )
+        # Ctrl-C or SIGTERM ends the collection after the current step; the frames labelled so far are saved.
+        interrupts.install("keeping the labelled frames, saving them after the current step")
+        frames, labels = collect_labelled_frames(
+            env, args.episodes, args.image_keys, stop=lambda: interrupts.requested() is not None
+        )
+        env.close()
+        saved = args.output.with_suffix(".frames.npz")
+        save_labelled_frames(saved, frames, labels)
+        signum = interrupts.requested()
+        if signum is not None:
+            print(
+                f"silri_envs.classifier: stopped by {signal.Signals(signum).name}: {len(labels)} labelled frames saved in "
+                f"{saved}; train on them with --frames {saved}"
+            )
+            raise SystemExit(128 + signum)
     classifier = SuccessClassifier(args.image_keys, args.image_size)
     loss = train_classifier(classifier, frames, labels, epochs=args.epochs)
     classifier.save(args.output)

@@ -23,6 +23,7 @@ def record_episodes(
     seed: int | None = None,
     max_attempts_factor: int = 5,
     stop: Callable[[], bool] | None = None,
+    on_episode: Callable[[dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """
     Roll out ``act`` and keep whole episodes (observations T + 1, actions T, rewards, terminations, truncations).
@@ -35,6 +36,7 @@ def record_episodes(
     :param max_attempts_factor: Give up after ``n_episodes * max_attempts_factor`` episodes
     :param stop: Asked after every step: when it says True, recording ends there and the complete episodes so far are
         returned (the unfinished one is dropped)
+    :param on_episode: Called with each episode kept, as it completes (to write it before the next one starts)
     :return: The episodes, as dicts
     :raises RuntimeError: When too few successful episodes were recorded
     """
@@ -65,13 +67,14 @@ def record_episodes(
             if stop is not None and stop():
                 return episodes
         if success or not successful_only:
-            episodes.append(
-                dict(
-                    observations=_stack(observations),
-                    actions=np.stack(actions),
-                    rewards=np.asarray(rewards, dtype=np.float32),
-                    terminations=np.asarray(terminations),
-                    truncations=np.asarray(truncations),
-                )
+            episode = dict(
+                observations=_stack(observations),
+                actions=np.stack(actions),
+                rewards=np.asarray(rewards, dtype=np.float32),
+                terminations=np.asarray(terminations),
+                truncations=np.asarray(truncations),
             )
+            episodes.append(episode)
+            if on_episode is not None:
+                on_episode(episode)
     return episodes

@@ -1,9 +1,11 @@
-"""Record successful episodes from any copilot into a local Minari dataset.
+"""Record successful episodes from any copilot into a local Minari dataset or a LeRobotDataset.
 
     python -m silri_envs.record --env-id silri/FetchPush-v0 --profile unskilled --episodes 20 \\
         --dataset-id silri/FetchPush-unskilled-v0
+    python -m silri_envs.record --env-id silri/PandaPickCube-v0 --episodes 20 --format lerobot --root demos/pick
 
-Datasets go under ``MINARI_DATASETS_PATH`` (Minari's default: ~/.minari/datasets); nothing is uploaded.
+Minari datasets go under ``MINARI_DATASETS_PATH`` (Minari's default: ~/.minari/datasets); a LeRobotDataset goes into
+``--root``, each episode written as it completes. Nothing is uploaded.
 """
 
 import argparse
@@ -120,16 +122,25 @@ def _copilot_for(args: argparse.Namespace, task: str) -> Copilot:
 def main(argv: list[str] | None = None) -> None:
     import silri_envs  # noqa: F401  (registers the ids)
 
-    parser = argparse.ArgumentParser(description="Record successful copilot episodes into a local Minari dataset.")
+    parser = argparse.ArgumentParser(description="Record successful copilot episodes into a Minari or LeRobot dataset.")
     parser.add_argument("--env-id", default="silri/FetchPush-v0", help="a registered silri/ task id")
     parser.add_argument("--device", default="simulated", choices=["simulated", "keyboard", "gamepad", "spacemouse"])
     parser.add_argument("--profile", default="unskilled", help="simulated human: skilled, unskilled or noiseless")
     parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--dataset-id", required=True, help="e.g. silri/FetchPush-unskilled-v0")
+    parser.add_argument("--format", default="minari", choices=["minari", "lerobot"], help="the dataset's format")
+    parser.add_argument("--dataset-id", help="Minari: e.g. silri/FetchPush-unskilled-v0")
+    parser.add_argument("--root", help="LeRobot: the new dataset's folder")
+    parser.add_argument("--fps", type=int, default=10, help="LeRobot: the control frequency recorded (the paper's 10 Hz)")
+    parser.add_argument("--task", help="LeRobot: the task's description (default: the env id)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of extra make_task keyword arguments")
     args = parser.parse_args(argv)
     import json
+
+    if args.format == "minari" and not args.dataset_id:
+        parser.error("--format minari needs --dataset-id (e.g. silri/FetchPush-unskilled-v0)")
+    if args.format == "lerobot" and not args.root:
+        parser.error("--format lerobot needs --root, the new dataset's folder")
 
     spec = gym.spec(args.env_id)
     env_kwargs = json.loads(args.env_kwargs)
@@ -144,6 +155,12 @@ def main(argv: list[str] | None = None) -> None:
         # A device that is not plugged in, or an arm that does not answer: one line, not the driver's traceback.
         raise SystemExit(f"silri_envs.record: {error}") from None
     # Ctrl-C or SIGTERM ends the session after the current step, and the complete episodes are written, not lost.
+    if args.format == "lerobot":
+        try:
+            _record_lerobot(env, args)
+        finally:
+            env.close()
+        return
     interrupts.install("keeping the complete episodes, writing them after the current step")
     try:
         dataset = record_demonstrations(
@@ -163,6 +180,35 @@ def main(argv: list[str] | None = None) -> None:
             )
         raise SystemExit(128 + signum)
     print(f"recorded {dataset.total_episodes} episodes ({dataset.total_steps} steps) into Minari dataset {args.dataset_id}")
+
+
+def _record_lerobot(env: gym.Env, args: argparse.Namespace) -> None:
+    """Record into a LeRobotDataset, each episode written as it completes (a stop keeps all complete ones)."""
+    from sb3_silri.common.lerobot_datasets import LeRobotDatasetWriter
+
+    try:
+        writer = LeRobotDatasetWriter(
+            args.root, env.observation_space, env.action_space, fps=args.fps, task=args.task or args.env_id
+        )
+    except (FileExistsError, ImportError, ValueError) as error:
+        raise SystemExit(f"silri_envs.record: {error}") from None
+    interrupts.install("keeping the complete episodes (each is written as it completes)")
+    idle = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
+    record_episodes(
+        env,
+        lambda obs: idle,
+        args.episodes,
+        successful_only=True,
+        seed=args.seed,
+        stop=lambda: interrupts.requested() is not None,
+        on_episode=lambda episode: writer.add_episode(**episode),
+    )
+    written = f"{len(writer.episodes)} complete episodes ({writer.total_frames} steps) in LeRobotDataset {args.root}"
+    signum = interrupts.requested()
+    if signum is not None:
+        print(f"silri_envs.record: stopped by {signal.Signals(signum).name}: {written}; the unfinished one dropped")
+        raise SystemExit(128 + signum)
+    print(f"recorded {written}")
 
 
 if __name__ == "__main__":

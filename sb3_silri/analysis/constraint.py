@@ -17,7 +17,6 @@ import collections
 import dataclasses
 import itertools
 import pathlib
-import pickle
 from collections.abc import Iterator
 from typing import Any
 
@@ -28,6 +27,7 @@ import torch as th
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
 from sb3_silri.analysis.grid import Run
+from sb3_silri.common.safe_pickle import load_vecnormalize
 from silri_envs.copilots.simulated import SimulatedCopilot
 
 
@@ -92,8 +92,7 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
     """
     model_path, statistics_path, task, profile = run_folder_parts(run)
     model = SiLRI.load(model_path, device="cpu")
-    with open(statistics_path, "rb") as file:
-        normalizer = pickle.load(file)
+    normalizer = load_vecnormalize(statistics_path)
     policy = model.policy
     observations, phases, rows = collections.defaultdict(list), [], []
     for obs, phase in human_rollout(task, profile, episodes, seed):

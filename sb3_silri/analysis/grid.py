@@ -11,7 +11,6 @@ import glob
 import json
 import os
 import pathlib
-import pickle
 import subprocess
 import sys
 import time
@@ -210,10 +209,9 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
     statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
     normalize_obs = None
     if statistics:
-        with open(statistics[0], "rb") as file:
-            vec_normalize = pickle.load(file)
-        vec_normalize.training = False
-        normalize_obs = vec_normalize.normalize_obs
+        from sb3_silri.common.safe_pickle import load_vecnormalize
+
+        normalize_obs = load_vecnormalize(statistics[0]).normalize_obs
     results: dict[str, float | None] = {"with_disturbance": None}
     # The object disturbance exists for the Fetch tasks; gym-hil's tasks get the undisturbed trials only.
     for label, disturbance in (("without_disturbance", False), ("with_disturbance", True)):

@@ -10,7 +10,7 @@ bound (without it π would leave), or is it not needed there and not coming down
 - **The time trace** (:class:`LagrangeProbe`): a training callback that evaluates λ, r and the counterfactual on the
   same states every ``every`` env steps, through the observation normalisation the model uses at that moment, and
   writes them to one ``.npz``. It only reads the model (no gradient into its parameters, no random numbers), so the
-  probed run is the run it would have been (``tests/sb3-silri/test_lagrange_probe.py``).
+  probed run is the run it would have been (``tests/sb3-silri/analysis/test_lagrange_probe.py``).
 
 The states are the ones ``constraint_by_phase`` uses: the run's simulated human drives ``episodes`` episodes of the
 task from a fixed seed (:func:`human_states`), so the same states are probed at every time and in every run.

@@ -1,6 +1,7 @@
 """Human-in-the-loop metrics, per episode, to TensorBoard and to a CSV file next to the run."""
 
 import csv
+import errno
 import os
 import time
 from collections.abc import Callable
@@ -227,7 +228,8 @@ class HILCheckpointCallback(HILMetricsCallback):
             self._release_folder()
             raise FileExistsError(
                 f"{self.checkpoint_dir} holds another run's checkpoints (the latest {os.path.basename(latest)}): add "
-                "--resume (resume=True) to continue that run, or give a new --checkpoint-dir"
+                "--resume (resume=True) to continue that run, --new-run to start another in a sub-folder, or give a new "
+                "--checkpoint-dir"
             )
         if owner_run and latest is not None:
             algorithm = type(self.model).__name__
@@ -297,13 +299,41 @@ class HILCheckpointCallback(HILMetricsCallback):
 
     def save_checkpoint(self) -> str:
         """:return: Folder of the checkpoint just written"""
-        import json
         import shutil
 
         model = self._off_policy_model()
         name = f"step_{model.num_timesteps:09d}"
         final = os.path.join(self.checkpoint_dir, name)
         partial = final + ".partial"
+        try:
+            self._write_checkpoint(model, name, final, partial)
+        except OSError as error:
+            # A full disk, a lost network share, a quota: one line naming where and what is still safe.
+            shutil.rmtree(partial, ignore_errors=True)
+            previous = self.latest_checkpoint()
+            kept = (
+                f"the previous checkpoint {os.path.basename(previous)} is intact" if previous else "no checkpoint exists yet"
+            )
+            fix = "free space on that disk or" if error.errno == errno.ENOSPC else "fix it or"
+            raise OSError(
+                error.errno,
+                f"checkpoint {name} could not be written into {self.checkpoint_dir} ({error.strerror or error}): {fix} "
+                f"give another --checkpoint-dir and --resume from a copy of this one; {kept}",
+            ) from None
+        for old in sorted(
+            entry for entry in os.listdir(self.checkpoint_dir) if entry.startswith("step_") and "." not in entry
+        )[: -self.keep]:
+            shutil.rmtree(os.path.join(self.checkpoint_dir, old), ignore_errors=True)
+        self._last_saved = model.num_timesteps
+        if self.verbose:
+            print(f"checkpoint at {model.num_timesteps} env steps: {final}")
+        return final
+
+    def _write_checkpoint(self, model: OffPolicyAlgorithm, name: str, final: str, partial: str) -> None:
+        """Write the checkpoint into ``partial``, rename it to ``final`` and point ``latest.json`` at it."""
+        import json
+        import shutil
+
         shutil.rmtree(partial, ignore_errors=True)
         os.makedirs(partial)
         # Through the model where it is one of ours; SB3's own algorithms (the pure-RL reference) by the module.
@@ -327,14 +357,6 @@ class HILCheckpointCallback(HILMetricsCallback):
         with open(pointer + ".tmp", "w") as file:
             json.dump({"checkpoint": name, "num_timesteps": model.num_timesteps}, file)
         os.replace(pointer + ".tmp", pointer)
-        for old in sorted(
-            entry for entry in os.listdir(self.checkpoint_dir) if entry.startswith("step_") and "." not in entry
-        )[: -self.keep]:
-            shutil.rmtree(os.path.join(self.checkpoint_dir, old), ignore_errors=True)
-        self._last_saved = model.num_timesteps
-        if self.verbose:
-            print(f"checkpoint at {model.num_timesteps} env steps: {final}")
-        return final
 
     def _restore_latest(self) -> None:
         import json

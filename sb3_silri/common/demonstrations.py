@@ -40,7 +40,8 @@ def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...], space: sp
             "record the episode with the env the model was built for"
         )
     if np.issubdtype(array.dtype, np.floating) and not np.all(np.isfinite(array)):
-        bad = int(np.argwhere(~np.isfinite(array.reshape(shape[0], -1)).any(axis=1))[0, 0])
+        # The first step with any non-finite entry (a single NaN among finite values counts).
+        bad = int(np.flatnonzero((~np.isfinite(array.reshape(shape[0], -1))).any(axis=1))[0])
         raise DemonstrationError(
             f"demonstration field {name} holds a non-finite value at step {bad}: drop or repair that episode"
         )

@@ -5,6 +5,7 @@ The mixin goes before the SB3 algorithm in the bases (``class SiLRI(Intervention
 every step; it fills D_I with demonstrations, saves and loads D_I, and draws the symmetric D_R + D_I learner batch.
 """
 
+import dataclasses
 import functools
 import os
 import pathlib
@@ -27,6 +28,7 @@ from sb3_silri.common.buffers import (
     make_intervention_buffer,
     read_row_columns,
     save_buffer_npz,
+    select_env_row,
 )
 from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
 from sb3_silri.common.datasets import minari_episodes
@@ -38,6 +40,7 @@ from sb3_silri.common.intervention_replay import (  # noqa: F401  (re-exported: 
     unknown_takeover_keys,
     validate_info_keys,
 )
+from sb3_silri.common.lerobot_datasets import LeRobotEpisode, LeRobotKeys, read_lerobot_dataset
 from sb3_silri.common.updates import Statistic, statistic_means
 from sb3_silri.common.vision import augment_observations, image_keys
 from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
@@ -76,6 +79,20 @@ def _one_row(observation: Any) -> Any:
     if isinstance(observation, dict):
         return {key: np.asarray(value)[None] for key, value in observation.items()}
     return np.asarray(observation)[None]
+
+
+def _steps(observations: ObservationArray, start: int, stop: int) -> ObservationArray:
+    """:return: Observations ``start`` to ``stop`` (exclusive) of an episode (each key of a dict)"""
+    if isinstance(observations, dict):
+        return {key: value[start:stop] for key, value in observations.items()}
+    return observations[start:stop]
+
+
+def _runs_of(flags: np.ndarray) -> list[tuple[int, int]]:
+    """:return: The (start, stop) of each run of consecutive True flags"""
+    padded = np.concatenate([[False], np.asarray(flags, dtype=bool), [False]])
+    edges = np.flatnonzero(padded[1:] != padded[:-1])
+    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 def counts_learner_time(train: TrainMethod) -> TrainMethod:
@@ -545,7 +562,12 @@ class InterventionMixin:
         """
         validated = []
         for index, episode in enumerate(episodes):
-            fields = vars(episode) if isinstance(episode, Episode) else dict(episode)
+            # An Episode's own fields (a LeRobotEpisode carries its takeover flags beside them).
+            fields = (
+                {f.name: getattr(episode, f.name) for f in dataclasses.fields(Episode)}
+                if isinstance(episode, Episode)
+                else dict(episode)
+            )
             try:
                 validated.append(validate_episode(self.observation_space, self.action_space, **fields))
             except ValueError as error:
@@ -588,6 +610,60 @@ class InterventionMixin:
         :return: The number of transitions added
         """
         return self.add_demonstrations(minari_episodes(dataset, self.observation_space, self.action_space))
+
+    def add_lerobot_dataset(
+        self, path: str | pathlib.Path, keys: LeRobotKeys | None = None, autonomous_frames: str = "replay"
+    ) -> int:
+        """
+        Add a LeRobotDataset (format v3.0). A recording of demonstrations (no takeover flag) enters D_I whole, as
+        :meth:`add_demonstrations`; an intervention log is stored as this run would have stored its steps: every step in
+        D_R and the flagged ones in D_I as well, or, with ``autonomous_frames="drop"``, the flagged ones in D_I only.
+        The environment step counter does not move.
+
+        :param path: The dataset's folder (holding ``meta/`` and ``data/``)
+        :param keys: Where the dataset keeps the env's observation keys, action and flags; None for LeRobot's gym-hil
+            names (:class:`~sb3_silri.common.lerobot_datasets.LeRobotKeys`)
+        :param autonomous_frames: What becomes of a log's steps the robot drove: "replay" (D_R) or "drop"
+        :return: The number of transitions added to D_I
+        """
+        if autonomous_frames not in ("replay", "drop"):
+            raise ValueError(f"autonomous_frames must be 'replay' or 'drop', got {autonomous_frames!r}")
+        episodes = read_lerobot_dataset(path, self.observation_space, self.action_space, keys)
+        if all(episode.intervened is None for episode in episodes):
+            return self.add_demonstrations(episodes)
+        flagged = 0
+        for episode in episodes:
+            assert episode.intervened is not None
+            flagged += int(episode.intervened.sum())
+            if autonomous_frames == "replay":
+                self._replay_logged_episode(episode)
+            else:
+                for start, stop in _runs_of(episode.intervened):
+                    self.intervention_replay.add_episode(
+                        _steps(episode.observations, start, stop + 1),
+                        self.policy.scale_action(episode.actions[start:stop]),
+                        episode.rewards[start:stop],
+                        episode.terminations[start:stop],
+                        episode.truncations[start:stop],
+                    )
+                    self.n_intervened_transitions += stop - start
+        return flagged
+
+    def _replay_logged_episode(self, episode: LeRobotEpisode) -> None:
+        """Store a logged episode's steps through D_I's writer, with the info contract the run's env reported."""
+        scaled = self.policy.scale_action(episode.actions)
+        for step in range(len(episode.actions)):
+            info: dict[str, Any] = {"TimeLimit.truncated": bool(episode.truncations[step])}
+            if episode.intervened is not None and episode.intervened[step]:
+                info.update({INTERVENED: True, INTERVENE_ACTION: episode.actions[step]})
+            self.intervention_replay.add(
+                select_env_row(episode.observations, step),
+                select_env_row(episode.observations, step + 1),
+                scaled[step : step + 1],
+                episode.rewards[step : step + 1],
+                np.array([episode.terminations[step] or episode.truncations[step]]),
+                [info],
+            )
 
     def save_intervention_buffer(self, path: str | pathlib.Path) -> None:
         """

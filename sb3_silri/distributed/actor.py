@@ -313,13 +313,15 @@ class RobotActor:
 
     # ------------------------------------------------------------------ control loop
 
-    def run(self, n_steps: int, seed: int | None = None) -> dict[str, Any]:
+    def run(self, n_steps: int, seed: int | None = None, stop: Callable[[], bool] | None = None) -> dict[str, Any]:
         """
         Run ``n_steps`` env steps (finishing with a partial chunk), then wait until the learner has
         checkpointed everything.
 
         :param n_steps: Env steps to run
         :param seed: Seed of the first reset
+        :param stop: Asked after every control step: True ends the run there (the episode cut short, as a truncation),
+            and every step so far still reaches the learner's checkpoint
         :return: The counters
         """
         self._sync_parameters()
@@ -367,6 +369,8 @@ class RobotActor:
                 self._want_parameters.set()
                 last_sync = time.monotonic()
             self._raise_sender_error()
+            if stop is not None and stop():
+                break
         if len(chunk):
             chunk.truncations[-1] = True
             self._seal(chunk)

@@ -14,10 +14,12 @@ one already running under that name, and then drives the robot in this process.
 
 import argparse
 import json
+import signal
 import socket
 import sys
 from typing import Any
 
+from sb3_silri.common import interrupts
 from sb3_silri.distributed.actor import RobotActor
 from sb3_silri.distributed.ray_backend import (
     NAMESPACE,
@@ -165,10 +167,20 @@ def main(argv: list[str] | None = None) -> None:
         normalize=normalize,
         realtime_priority=args.realtime,
     )
-    counters = actor.run(args.steps or budget, seed=args.seed)
+    # Ctrl-C or SIGTERM: the actor finishes its control step, and every step so far reaches a learner checkpoint.
+    interrupts.install("finishing the control step, then sending every step to the learner's checkpoint")
+    counters = actor.run(args.steps or budget, seed=args.seed, stop=lambda: interrupts.requested() is not None)
     print(f"sb3-silri-distributed: control loop scheduling {actor.scheduling}")
     print(f"sb3-silri-distributed: learner {json.dumps(ray.get(learner.stats.remote()))}")
     print(f"sb3-silri-distributed: {json.dumps(counters)}")
+    signum = interrupts.requested()
+    if signum is not None:
+        print(
+            f"sb3-silri-distributed: stopped by {signal.Signals(signum).name} after {counters['steps']} env steps, all of "
+            f"them in the learner's checkpoint in {args.checkpoint_dir}; continue with the same command and --resume",
+            file=sys.stderr,
+        )
+        raise SystemExit(128 + signum)
 
 
 if __name__ == "__main__":

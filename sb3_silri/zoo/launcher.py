@@ -67,6 +67,7 @@ def main(argv: list[str] | None = None) -> None:
         "  ours (train): --checkpoint-dir DIR  checkpoint model, buffers and schedule atomically into DIR\n"
         "                --checkpoint-freq N  every N env steps (default 10000)\n"
         "                --resume             continue from the latest checkpoint in DIR to the same budget\n"
+        "                --new-run            DIR holds another run: checkpoint into a new sub-folder of it instead\n"
         "                --allow-pickle       let --resume load pickles (checkpoints written before 0.2.0) from DIR\n"
         "  ours (all):   --traceback          the whole trace of an error instead of its one line"
     )

@@ -158,3 +158,46 @@ def test_the_classifier_on_a_frozen_backbone_trains_only_its_head_and_round_trip
     loaded = SuccessClassifier.load(tmp_path / "classifier.pt")
     assert loaded.backbone_name == "resnet10"
     np.testing.assert_array_equal(loaded.success_probability(frames), classifier.success_probability(frames))
+
+
+@pytest.mark.slow
+def test_a_signal_during_labelling_keeps_the_labelled_frames(tmp_path):
+    """SIGINT to the real labelling process: it stops after the current step, saves every labelled frame, says how
+    to train on them, and --frames trains from that file without collecting again."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    output = tmp_path / "classifier.pt"
+    command = [
+        sys.executable,
+        "-m",
+        "silri_envs.classifier",
+        "--episodes",
+        "200",
+        "--image-size",
+        "32",
+        "--output",
+        str(output),
+    ]
+    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(15)  # the imports, the first renders, then labelled frames
+        process.send_signal(signal.SIGINT)
+        stdout, stderr = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 128 + signal.SIGINT, stderr[-2000:]
+    saved = tmp_path / "classifier.frames.npz"
+    assert f"labelled frames saved in {saved}; train on them with --frames" in stdout
+    with np.load(saved) as frames:
+        n_frames = len(frames["labels"])
+        assert 0 < n_frames < 200 * 50 and frames["frames/side_image"].shape == (n_frames, 3, 32, 32)
+    trained = subprocess.run(
+        [*command[:-2], "--output", str(tmp_path / "from_frames.pt"), "--frames", str(saved), "--epochs", "1"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert trained.returncode == 0, trained.stderr[-2000:]
+    assert f"trained on {n_frames} frames" in trained.stdout

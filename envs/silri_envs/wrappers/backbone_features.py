@@ -17,7 +17,7 @@ class BackboneFeatures(gym.ObservationWrapper):
     CachedFeaturesExtractor)`` (:mod:`sb3_silri.common.vision`): the learner then runs only the trainable heads, the
     buffers hold maps instead of frames, and on a real arm the actor sends the maps to the learner. All cameras share
     one backbone, in eval mode and without gradients, as :class:`~sb3_silri.common.vision.PretrainedImageExtractor`
-    keeps it when frozen (the features are the same ones; ``tests/sb3-silri/test_vision.py`` checks it).
+    keeps it when frozen (the features are the same ones; ``tests/sb3-silri/common/test_vision.py`` checks it).
 
     :param env: An env with a Dict observation space holding camera images (uint8, channels first)
     :param backbone: One of :data:`sb3_silri.common.vision.BACKBONE_STAGES`

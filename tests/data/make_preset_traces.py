@@ -5,7 +5,7 @@
 arguments of that time (:data:`BEFORE`), with this script run against that tree:
 
     git worktree add /tmp/before-presets c40f29b
-    PYTHONPATH=/tmp/before-presets:/tmp/before-presets/envs python tests/sb3-silri/data/make_preset_traces.py
+    PYTHONPATH=/tmp/before-presets:/tmp/before-presets/envs python tests/data/make_preset_traces.py
 
 ``test_presets.py`` runs :data:`AFTER` on the current package and compares.
 """

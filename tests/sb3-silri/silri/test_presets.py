@@ -12,7 +12,7 @@ from sb3_silri.zoo import ALGORITHMS
 from sb3_silri.zoo.arguments import prepare_arguments
 from sb3_silri.zoo.config import default_config
 
-DATA = pathlib.Path(__file__).with_name("data")
+DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
 sys.path.insert(0, str(DATA))
 import make_preset_traces  # noqa: E402
 from make_learner_traces import trace_model  # noqa: E402

@@ -4,7 +4,7 @@
 (before the fast path of issue 27), with this script run against that tree:
 
     git worktree add /tmp/reference 57b5380
-    PYTHONPATH=/tmp/reference:/tmp/reference/envs python tests/sb3-silri/data/make_learner_traces.py
+    PYTHONPATH=/tmp/reference:/tmp/reference/envs python tests/data/make_learner_traces.py
 
 ``test_fast_path.py`` runs :func:`trace` on the current package and compares.
 """

@@ -182,3 +182,88 @@ def test_a_checkpoint_folder_belongs_to_one_run(tmp_path):
     resumed = pendulum_model(seed=2)
     resumed.learn(25, callback=HILCheckpointCallback(str(folder), save_freq=20, resume=True))
     assert resumed.num_timesteps == 25
+
+
+def test_new_run_starts_in_a_sub_folder_of_a_used_checkpoint_folder(tmp_path, capsys):
+    import ast
+
+    from sb3_silri.zoo import prepare_arguments
+
+    folder = tmp_path / "ckpt"
+    SiLRI("MlpPolicy", gym.make("Pendulum-v1", max_episode_steps=10), learning_starts=5, seed=0).learn(
+        20, callback=HILCheckpointCallback(str(folder), save_freq=20)
+    )
+
+    def checkpoint_dir_of(argv: list[str]) -> str:
+        params = argv[argv.index("-params") + 1 :]
+        callbacks = ast.literal_eval(next(p for p in params if p.startswith("callback:")).split(":", 1)[1])
+        return next(c for c in callbacks if isinstance(c, dict) and "sb3_silri.common.callbacks.HILCheckpointCallback" in c)[
+            "sb3_silri.common.callbacks.HILCheckpointCallback"
+        ]["checkpoint_dir"]
+
+    base = ["--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", str(folder)]
+    fresh = checkpoint_dir_of(prepare_arguments("train", [*base, "--new-run"]))
+    assert pathlib.Path(fresh).parent == folder and pathlib.Path(fresh).name.startswith("run-")
+    assert "holds another run; this one checkpoints into" in capsys.readouterr().err
+    # The first run's checkpoints stay where they were; an unused folder is used as it is.
+    assert (folder / "latest.json").exists()
+    unused = tmp_path / "unused"
+    assert checkpoint_dir_of(prepare_arguments("train", [*base[:-1], str(unused), "--new-run"])) == str(unused)
+    with pytest.raises(SystemExit, match="--new-run starts a new run and --resume continues one"):
+        prepare_arguments("train", [*base, "--new-run", "--resume"])
+
+
+def test_a_checkpoint_that_cannot_be_written_names_the_folder_and_keeps_the_previous(tmp_path):
+    """A real write failure (the OS's file-size limit, as a full disk refuses a write): one line naming the folder and
+    the checkpoint still safe, no half-written folder, latest.json unmoved."""
+    import subprocess
+    import sys
+
+    script = f"""
+import resource, signal
+import gymnasium as gym
+from sb3_silri import SiLRI
+from sb3_silri.common.callbacks import HILCheckpointCallback
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead of killing
+model = SiLRI("MlpPolicy", gym.make("Pendulum-v1", max_episode_steps=10), learning_starts=5, seed=0)
+callback = HILCheckpointCallback({str(tmp_path / "ckpt")!r}, save_freq=20)
+model.learn(20, callback=callback)
+resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.RLIM_INFINITY))
+try:
+    model.learn(20, callback=callback, reset_num_timesteps=False)
+except OSError as error:
+    print("refused:", error)
+"""
+    completed = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert completed.returncode == 0, completed.stderr[-2000:]
+    (line,) = [line for line in completed.stdout.splitlines() if line.startswith("refused:")]
+    assert f"checkpoint step_000000040 could not be written into {tmp_path / 'ckpt'} (File too large)" in line
+    assert line.endswith("the previous checkpoint step_000000020 is intact")
+    assert sorted(p.name for p in (tmp_path / "ckpt").glob("step_*")) == ["step_000000020"]
+    assert '"step_000000020"' in (tmp_path / "ckpt" / "latest.json").read_text()
+
+
+def test_rl_zoo3s_normaliser_pickle_is_read_without_running_code(tmp_path):
+    import os
+
+    from sb3_silri.common.safe_pickle import load_vecnormalize
+
+    env = VecNormalize(DummyVecEnv([lambda: gym.make("silri/FetchReach-v0", copilot_profile=None)]), norm_reward=False)
+    env.reset()
+    for _ in range(5):
+        env.step(np.zeros((1, 4), np.float32))
+    env.save(str(tmp_path / "vecnormalize.pkl"))  # what rl_zoo3 writes at the end of a run
+    loaded = load_vecnormalize(tmp_path / "vecnormalize.pkl")
+    np.testing.assert_array_equal(loaded.obs_rms["observation"].mean, env.obs_rms["observation"].mean)
+    assert not loaded.training
+
+    marker = tmp_path / "the_pickle_ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    (tmp_path / "crafted.pkl").write_bytes(pickle.dumps(Payload()))
+    with pytest.raises(pickle.UnpicklingError, match=r"asks for posix\.system, which a VecNormalize's statistics never hold"):
+        load_vecnormalize(tmp_path / "crafted.pkl")
+    assert not marker.exists()

@@ -214,7 +214,7 @@ def test_copilot_free_trials_run_the_final_policy_without_the_human():
     import silri_envs  # noqa: F401
     from sb3_silri import HGDAgger
 
-    path = pathlib.Path(__file__).resolve().parents[2] / "benchmarks" / "real_time.py"
+    path = pathlib.Path(__file__).resolve().parents[3] / "benchmarks" / "real_time.py"
     spec = importlib.util.spec_from_file_location("real_time_benchmark", path)
     benchmark = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(benchmark)

@@ -229,3 +229,73 @@ def test_an_address_that_is_not_a_ray_head_fails_within_the_connect_timeout():
         server.shutdown()
         server.server_close()
     assert time.monotonic() - started < 5
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stop_signal", ["SIGTERM", "SIGINT"])
+def test_a_signal_to_the_split_stops_it_with_every_step_checkpointed(tmp_path, stop_signal):
+    """A real signal to the real launcher process (what docker stop / a scheduler / Ctrl-C send): the actor finishes
+    its control step, the learner checkpoints every step sent, and the exit names what was saved."""
+    import json
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    command = [
+        sys.executable, "-m", "sb3_silri.distributed.launch", "--algo", "silri", "--env", "silri/FetchReach-v0",
+        "--params", "buffer_size:5000", "--steps", "100000", "--checkpoint-every", "100000",
+        "--checkpoint-dir", str(tmp_path / "run"),
+    ]  # fmt: skip
+    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in process.stdout:  # the actor starts stepping right after this line
+            if "checkpoints in" in line:
+                break
+        time.sleep(8)
+        process.send_signal(getattr(signal, stop_signal))
+        stdout, stderr = process.communicate(timeout=180)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 128 + getattr(signal, stop_signal), stderr[-2000:]
+    (line,) = [line for line in stderr.splitlines() if "stopped by" in line]
+    steps = int(line.split(" after ")[1].split(" env steps")[0])
+    assert steps > 0 and f"stopped by {stop_signal}" in line and "--resume" in line
+    counters = json.loads(stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
+    assert counters["steps"] == counters["sent_transitions"] == steps
+    latest = json.loads((tmp_path / "run" / "latest.json").read_text())
+    assert latest["num_timesteps"] == steps  # every step the actor took is in the checkpoint
+    assert os.path.isdir(tmp_path / "run" / latest["checkpoint"])
+
+
+def test_a_learner_resumes_a_checkpoint_written_before_the_record_moved(tmp_path):
+    """Before 0.2.0 each actor's last stored chunk was kept among the model's counters (model_state.json), not in the
+    callback's extra state: such a checkpoint must resume with the record, not refuse the actor's next chunk."""
+    import json
+
+    from sb3_silri.distributed.chunks import TransitionChunk
+    from sb3_silri.distributed.learner import Learner
+
+    env = MAKE_ENV()
+    space, actions = env.observation_space, env.action_space
+    learner = Learner(MAKE_MODEL, space, actions, str(tmp_path / "run"), checkpoint_every=10)
+    learner.delivered_chunks = {"robot-0": 3}
+    folder = learner.checkpoint()
+    learner.stop()
+    # Rewrite it as 0.1 wrote it.
+    state = json.loads((tmp_path / "run" / folder / "state.json").read_text())
+    assert state.pop("extra") == {"delivered_chunks": {"robot-0": 3}}
+    (tmp_path / "run" / folder / "state.json").write_text(json.dumps(state))
+    model_state = json.loads((tmp_path / "run" / folder / "model_state.json").read_text())
+    model_state["counters"]["delivered_chunks"] = {"robot-0": 3}
+    (tmp_path / "run" / folder / "model_state.json").write_text(json.dumps(model_state))
+
+    resumed = Learner(MAKE_MODEL, space, actions, str(tmp_path / "run"), checkpoint_every=10, resume=True)
+    try:
+        assert resumed.delivered_chunks == {"robot-0": 3}
+        assert not resumed.insert(TransitionChunk("robot-0", 3))  # already stored: a duplicate
+        assert resumed.insert(TransitionChunk("robot-0", 4))  # the next one is taken
+        assert not hasattr(resumed.model, "delivered_chunks")
+    finally:
+        resumed.stop()

@@ -108,6 +108,11 @@ def test_demonstrations_fill_d_i_scaled_and_schedule_pretraining():
         ("observations", np.zeros((6, 4), dtype=np.float32), r"observations has shape \(6, 4\), expected \(6, 3\)"),
         ("observations", np.zeros((5, 3), dtype=np.float32), r"observations has shape \(5, 3\), expected \(6, 3\)"),
         ("actions", np.array([[0.0], [np.nan], [0.0], [0.0], [0.0]]), "actions holds a non-finite value at step 1"),
+        (
+            "observations",
+            np.where(np.arange(18).reshape(6, 3) == 11, np.nan, 0.0),
+            "observations holds a non-finite value at step 3",
+        ),
         ("actions", np.full((5, 1), 3.0), "actions leaves the action space"),
         ("rewards", np.array([0.0, 0.0, np.inf, 0.0, 0.0]), "rewards holds a non-finite value at step 2"),
         ("terminations", np.array([1, 0, 0, 0, 1], dtype=bool), "terminations is set at step 0 before the last"),

@@ -11,7 +11,7 @@ import pytest
 from sb3_silri.analysis import grid as run_grid
 from sb3_silri.analysis import metrics, tables
 
-ROOT = pathlib.Path(__file__).resolve().parents[2]
+ROOT = pathlib.Path(__file__).resolve().parents[3]
 
 
 def episodes(successes: list[int], steps_per_episode: int = 10) -> list[dict]:

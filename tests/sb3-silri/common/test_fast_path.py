@@ -11,7 +11,7 @@ from stable_baselines3.common.utils import polyak_update as sb3_polyak_update
 
 from sb3_silri.common.updates import frozen, fused_adam_kwargs, masked_mean, polyak_update, statistic_means
 
-DATA = pathlib.Path(__file__).with_name("data")
+DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
 sys.path.insert(0, str(DATA))
 import make_learner_traces  # noqa: E402
 
