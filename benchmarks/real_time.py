@@ -260,9 +260,9 @@ def run_rows(results: list[dict[str, Any]]) -> list[str]:
     """:return: A markdown table with one row per run (refused runs too, with the reason)"""
     lines = [
         "| method | seed | counted | minutes to 90 % | operator minutes to 90 % | env steps to 90 % | critic updates / env "
-        "step at 90 % | over the run | learner steps / env step | final success | episodes | control period p99 (s) "
-        "| other processes (cores, mean) | copilot-free trials |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "step at 90 % | over the run | learner steps / env step | learner steps / s | final success | episodes | control "
+        "period p99 (s) | other processes (cores, mean) | copilot-free trials |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def cell(value: float | None, digits: int = 2) -> str:
@@ -274,11 +274,18 @@ def run_rows(results: list[dict[str, Any]]) -> list[str]:
         lines.append(
             f"| {NAMES.get(r['method'], r['method'])} | {r['seed']} | {counted} | {cell(to['minutes'])} | "
             f"{cell(to['human_minutes'])} | {cell(to['env_steps'], 0)} | {cell(to['critic_updates_per_env_step'], 1)} | "
-            f"{s['critic_updates_per_env_step']:.1f} | {s['learner_steps_per_env_step']:.1f} | "
+            f"{s['critic_updates_per_env_step']:.1f} | {s['learner_steps_per_env_step']:.1f} | {_learner_speed(r)} | "
             f"{s['final_autonomous_success']:.2f} | {s['episodes']} | {r['control_loop']['period_p99_s']:.4f} | "
             f"{r['machine']['other_cores_mean']:.3f} | {_trials(r)} |"
         )
     return lines
+
+
+def _learner_speed(result: dict[str, Any]) -> str:
+    """:return: The learner's steps per second of its own time over the run (its compute, whatever slowed it)"""
+    last = result["episodes"][-1] if result.get("episodes") else {}
+    seconds = last.get("learner_seconds") or 0.0
+    return f"{last['n_updates'] / seconds:.1f}" if seconds > 0 and "n_updates" in last else "—"
 
 
 def _trials(result: dict[str, Any]) -> str:

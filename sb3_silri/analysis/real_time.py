@@ -163,10 +163,21 @@ def descendants(root: int, parents: dict[int, int]) -> set[int]:
     return found
 
 
+def _steal_seconds() -> float:
+    """:return: The CPU time the hypervisor gave other guests while this machine's cores wanted it (Linux's steal)"""
+    try:
+        with open("/proc/stat") as file:
+            fields = file.readline().split()
+        return int(fields[8]) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return 0.0
+
+
 class MachineMonitor:
     """
-    Samples, every ``period`` seconds while a run lasts, the 1-minute load average and the CPU that processes outside
-    the run took (the run is this process and everything it started: the Ray services, the learner).
+    Samples, every ``period`` seconds while a run lasts, the 1-minute load average, the CPU that processes outside
+    the run took (the run is this process and everything it started: the Ray services, the learner), and the CPU time
+    the hypervisor took away (steal: a host's contention, which no process of this machine shows).
 
     :param period: Seconds between samples
     :param own_root: The run's root process
@@ -174,6 +185,7 @@ class MachineMonitor:
     :param cpu_seconds: Every process's CPU seconds so far (pid → s)
     :param parents: Every process's parent (pid → parent pid)
     :param load_average: The 1-minute load average
+    :param steal_seconds: The machine's steal time so far
     """
 
     def __init__(
@@ -184,6 +196,7 @@ class MachineMonitor:
         cpu_seconds: Callable[[], dict[int, float]] = _cpu_seconds_by_process,
         parents: Callable[[], dict[int, int]] = _parents,
         load_average: Callable[[], float] = lambda: os.getloadavg()[0],
+        steal_seconds: Callable[[], float] = _steal_seconds,
     ):
         self.period = period
         self.own_root = os.getpid() if own_root is None else own_root
@@ -191,17 +204,18 @@ class MachineMonitor:
         self.cpu_seconds = cpu_seconds
         self.parents = parents
         self.load_average = load_average
+        self.steal_seconds = steal_seconds
         self.samples: list[dict[str, float]] = []
-        self._last: tuple[float, dict[int, float]] | None = None
+        self._last: tuple[float, dict[int, float], float] | None = None
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
     def sample(self) -> None:
         """Take one sample: the other processes' CPU (cores) since the previous one, and the load average."""
-        now, cpu = self.clock(), self.cpu_seconds()
+        now, cpu, steal = self.clock(), self.cpu_seconds(), self.steal_seconds()
         own = descendants(self.own_root, self.parents())
         if self._last is not None:
-            then, before = self._last
+            then, before, stolen_before = self._last
             elapsed = max(now - then, 1e-9)
             others = sum(seconds - before.get(pid, 0.0) for pid, seconds in cpu.items() if pid not in own)
             ours = sum(seconds - before.get(pid, 0.0) for pid, seconds in cpu.items() if pid in own)
@@ -211,9 +225,10 @@ class MachineMonitor:
                     "other_cores": max(others, 0.0) / elapsed,
                     "own_cores": max(ours, 0.0) / elapsed,
                     "load_average_1min": float(self.load_average()),
+                    "steal_cores": max(steal - stolen_before, 0.0) / elapsed,
                 }
             )
-        self._last = (now, cpu)
+        self._last = (now, cpu, steal)
 
     def start(self) -> None:
         self.sample()
@@ -247,6 +262,8 @@ class MachineMonitor:
             "own_cores_mean": float(np.mean([sample["own_cores"] for sample in self.samples])),
             "load_average_1min_mean": float(loads.mean()),
             "load_average_1min_max": float(loads.max()),
+            # Recorded, not a refusal: the declared rule is about processes; steal is reported beside it.
+            "steal_cores_mean": float(np.mean([sample.get("steal_cores", 0.0) for sample in self.samples])),
             "busy": False,
         }
         reasons = []

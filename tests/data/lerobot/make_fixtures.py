@@ -134,7 +134,12 @@ def check(dataset_root: Path, source: Path) -> None:
     for feature in given.files:
         values = np.stack([np.asarray(item[feature]) for item in items]).astype(np.float64)
         expected = given[feature].astype(np.float64).reshape(values.shape)
-        report[feature] = {"max_abs_difference": float(np.abs(values - expected).max()), "shape": list(values.shape)}
+        difference = np.abs(values - expected)
+        report[feature] = {
+            "max_abs_difference": float(difference.max()),
+            "mean_abs_difference": float(difference.mean()),
+            "shape": list(values.shape),
+        }
     report["tasks"] = sorted({item["task"] for item in items})
     print(json.dumps(report, indent=2))
 

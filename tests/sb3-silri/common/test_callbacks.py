@@ -69,10 +69,12 @@ def test_a_crash_mid_checkpoint_leaves_the_previous_one_as_latest(tmp_path):
         raise OSError("disk full")
 
     model.save_intervention_buffer = crash  # the write dies after the model and D_R are on disk
-    with pytest.raises(OSError, match="disk full"):
+    with pytest.raises(
+        OSError, match=r"checkpoint step_000000060 could not be written into .*\(disk full\).*step_000000040 is intact"
+    ):
         model.learn(20, callback=callback, reset_num_timesteps=False)
     assert json.loads(pointer.read_text())["num_timesteps"] == 40  # still the last complete checkpoint
-    assert (tmp_path / "ckpt" / "step_000000060.partial").is_dir()
+    assert not (tmp_path / "ckpt" / "step_000000060.partial").exists()  # the half-written folder is removed
 
     resumed = SiLRI("MlpPolicy", env, learning_starts=5, seed=1)
     restore = HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=1000, resume=True)
