@@ -252,6 +252,7 @@ def test_rl_zoo3s_normaliser_pickle_is_read_without_running_code(tmp_path):
     env.reset()
     for _ in range(5):
         env.step(np.zeros((1, 4), np.float32))
+    env.observation_space.sample()  # the spaces' generators are pickled too, as in every run that sampled them
     env.save(str(tmp_path / "vecnormalize.pkl"))  # what rl_zoo3 writes at the end of a run
     loaded = load_vecnormalize(tmp_path / "vecnormalize.pkl")
     np.testing.assert_array_equal(loaded.obs_rms["observation"].mean, env.obs_rms["observation"].mean)
