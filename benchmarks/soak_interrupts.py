@@ -44,9 +44,9 @@ def buffer_rows(path: pathlib.Path) -> int:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--interrupts", type=int, default=10)
-    parser.add_argument("--steps", type=int, default=3_000, help="the run's env-step budget")
+    parser.add_argument("--steps", type=int, default=6_000, help="the run's env-step budget")
     parser.add_argument("--seed", type=int, default=0, help="the run's seed and the interrupt moments'")
-    parser.add_argument("--min-delay", type=float, default=12.0, help="earliest interrupt, seconds after a (re)start")
+    parser.add_argument("--min-delay", type=float, default=15.0, help="earliest interrupt, seconds after a (re)start")
     parser.add_argument("--max-delay", type=float, default=45.0)
     parser.add_argument("--output", type=pathlib.Path, default=ROOT / "benchmarks" / "results" / "soak_interrupts.json")
     args = parser.parse_args()

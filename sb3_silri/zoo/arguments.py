@@ -166,7 +166,9 @@ def _checkpoint_arguments(argv: list[str], configured_callbacks: list[Any] | Non
         else:
             kept.append(configured)
     callback = {CHECKPOINT_CALLBACK: {**checkpoint_kwargs, "verbose": 1}}
-    return with_hyperparameter(argv, f"callback:{[*kept, callback]!r}")
+    # First: a resumed run is restored before any other callback looks at the model (the initial demonstrations then
+    # see D_I filled and record nothing, instead of recording 20 episodes again and scheduling β's warm start anew).
+    return with_hyperparameter(argv, f"callback:{[callback, *kept]!r}")
 
 
 def with_hyperparameter(argv: list[str], entry: str) -> list[str]:

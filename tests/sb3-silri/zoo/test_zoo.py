@@ -163,9 +163,10 @@ def test_checkpoint_dir_adds_to_the_configured_callbacks():
     entry = argv[argv.index("-params") + 1]
     assert entry.startswith("callback:")
     callbacks = eval(entry.split(":", 1)[1])
-    assert callbacks[0] == {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}}
+    assert callbacks[1] == {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}}
     # The checkpoint callback writes the HIL metrics itself: the configured metrics callback would write them twice.
-    assert len(callbacks) == 2 and "sb3_silri.common.callbacks.HILCheckpointCallback" in callbacks[1]
+    # It comes first, so that a resumed run is restored before the demonstrations callback looks at D_I.
+    assert len(callbacks) == 2 and "sb3_silri.common.callbacks.HILCheckpointCallback" in callbacks[0]
 
 
 @pytest.mark.slow
@@ -224,8 +225,8 @@ def test_a_users_callbacks_are_merged_with_the_checkpoint_callback_never_replaci
     entries = [token for token in argv if token.startswith("callback:")]
     assert len(entries) == 1  # rl_zoo3 keeps the last of several: one list, the user's and ours
     callbacks = ast.literal_eval(entries[0].split(":", 1)[1])
-    assert callbacks[0] == "my_package.Logger"
-    checkpoint = callbacks[1]["sb3_silri.common.callbacks.HILCheckpointCallback"]
+    assert callbacks[1] == "my_package.Logger"
+    checkpoint = callbacks[0]["sb3_silri.common.callbacks.HILCheckpointCallback"]
     assert checkpoint["window"] == 5 and checkpoint["checkpoint_dir"] == str(tmp_path / "ckpt")
     assert "learning_rate:0.001" in argv
     # The user's list replaces the config's (rl_zoo3's rule): no demonstrations callback unless they name it.
