@@ -188,7 +188,13 @@ class HILCheckpointCallback(HILMetricsCallback):
         self._last_saved = self.num_timesteps = self.model.num_timesteps
 
     def _on_training_end(self) -> None:
-        self._release_folder()
+        # The steps since the last periodic checkpoint are a person's time too: a finished run checkpoints them, so
+        # that --resume with a larger budget continues from the end, not from up to save_freq steps before it.
+        try:
+            if self.model.num_timesteps > self._last_saved:
+                self.save_checkpoint()
+        finally:
+            self._release_folder()
 
     def _claim_folder(self) -> None:
         """

@@ -182,3 +182,16 @@ def test_the_model_checkpoints_and_restores_itself_also_from_an_older_checkpoint
     assert resumed.num_timesteps == 30 and resumed.resumed_counters() == model.resumed_counters()
     assert resumed.n_online_interventions == model.n_online_interventions > 0
     assert resumed.intervention_buffer.size() == model.intervention_buffer.size()
+
+
+def test_a_finished_run_checkpoints_its_last_steps(tmp_path):
+    import json
+
+    from sb3_silri.common.callbacks import HILCheckpointCallback
+
+    env = InterventionWrapper(gym.make("Pendulum-v1", max_episode_steps=10), ScheduledCopilot({0, 1}, np.ones(1)))
+    model = SiLRI("MlpPolicy", env, learning_starts=5, seed=0)
+    model.learn(25, callback=HILCheckpointCallback(str(tmp_path / "ckpt"), save_freq=20))
+    # The periodic one at 20 and the final one at 25: --resume with a larger budget continues from the end.
+    assert json.loads((tmp_path / "ckpt" / "latest.json").read_text())["num_timesteps"] == 25
+    assert sorted(p.name for p in (tmp_path / "ckpt").glob("step_*")) == ["step_000000020", "step_000000025"]
