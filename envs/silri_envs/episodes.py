@@ -9,7 +9,8 @@ import numpy as np
 from sb3_silri.info_keys import INTERVENE_ACTION, IS_SUCCESS
 
 
-def _stack(observations: list[Any]) -> np.ndarray | dict[str, np.ndarray]:
+def stack_observations(observations: list[Any]) -> np.ndarray | dict[str, np.ndarray]:
+    """:return: An episode's observations stacked along a new first axis (each key of a dict)"""
     if isinstance(observations[0], dict):
         return {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
     return np.stack(observations)
@@ -68,7 +69,7 @@ def record_episodes(
                 return episodes
         if success or not successful_only:
             episode = dict(
-                observations=_stack(observations),
+                observations=stack_observations(observations),
                 actions=np.stack(actions),
                 rewards=np.asarray(rewards, dtype=np.float32),
                 terminations=np.asarray(terminations),

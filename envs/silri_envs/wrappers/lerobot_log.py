@@ -8,6 +8,7 @@ import numpy as np
 
 from sb3_silri.common.intervention_replay import takeover_action
 from sb3_silri.common.lerobot_datasets import LeRobotDatasetWriter, LeRobotKeys
+from silri_envs.episodes import stack_observations
 
 
 class LeRobotInterventionLog(gym.Wrapper):
@@ -72,14 +73,8 @@ class LeRobotInterventionLog(gym.Wrapper):
 
     def _write_episode(self) -> None:
         steps = self._steps
-        observations = steps["observations"]
-        stacked = (
-            {key: np.stack([obs[key] for obs in observations]) for key in observations[0]}
-            if isinstance(observations[0], dict)
-            else np.stack(observations)
-        )
         self.writer.add_episode(
-            stacked,
+            stack_observations(steps["observations"]),
             np.stack(steps["actions"]),
             np.asarray(steps["rewards"], dtype=np.float32),
             np.asarray(steps["terminations"]),
