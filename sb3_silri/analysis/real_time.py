@@ -30,6 +30,9 @@ UPDATE_COUNTERS = (
 BUSY_MEAN_CORES = 0.2
 BUSY_SAMPLE_CORES = 0.5
 BUSY_SAMPLE_SHARE = 0.05
+# The host's contention on a VM (issue 27: declared before the FetchPickAndPlace cell, after seed 4 of PandaPickCube
+# ran at half speed with no other process busy).
+BUSY_STEAL_MEAN_CORES = 0.2
 
 
 def learner_counters(model: Any) -> dict[str, float]:
@@ -254,6 +257,7 @@ class MachineMonitor:
         others = np.array([sample["other_cores"] for sample in self.samples])
         loads = np.array([sample["load_average_1min"] for sample in self.samples])
         share_busy = float(np.mean(others > BUSY_SAMPLE_CORES))
+        steal_mean = float(np.mean([sample.get("steal_cores", 0.0) for sample in self.samples]))
         result: dict[str, Any] = {
             "samples": len(self.samples),
             "other_cores_mean": float(others.mean()),
@@ -262,8 +266,7 @@ class MachineMonitor:
             "own_cores_mean": float(np.mean([sample["own_cores"] for sample in self.samples])),
             "load_average_1min_mean": float(loads.mean()),
             "load_average_1min_max": float(loads.max()),
-            # Recorded, not a refusal: the declared rule is about processes; steal is reported beside it.
-            "steal_cores_mean": float(np.mean([sample.get("steal_cores", 0.0) for sample in self.samples])),
+            "steal_cores_mean": steal_mean,
             "busy": False,
         }
         reasons = []
@@ -274,6 +277,8 @@ class MachineMonitor:
                 f"other processes took more than {BUSY_SAMPLE_CORES} core in {share_busy:.0%} of the seconds "
                 f"(limit {BUSY_SAMPLE_SHARE:.0%})"
             )
+        if steal_mean > BUSY_STEAL_MEAN_CORES:
+            reasons.append(f"the hypervisor took {steal_mean:.2f} cores on average (steal; limit {BUSY_STEAL_MEAN_CORES})")
         if reasons:
             result.update(busy=True, reason="; ".join(reasons))
         return result

@@ -137,13 +137,15 @@ class FakeMachine:
 
     def __init__(self):
         self.cpu = {10: 0.0, 11: 0.0, 12: 0.0, 99: 0.0}
+        self.stolen = 0.0
         self.clock = FakeClock()
 
     def parents(self):
         return {10: 1, 11: 10, 12: 11, 99: 1}
 
-    def advance(self, seconds: float, own: float, stranger: float) -> None:
+    def advance(self, seconds: float, own: float, stranger: float, steal: float = 0.0) -> None:
         self.clock.now += seconds
+        self.stolen += steal * seconds
         self.cpu[11] += own * seconds
         self.cpu[99] += stranger * seconds
 
@@ -154,6 +156,7 @@ class FakeMachine:
             cpu_seconds=lambda: dict(self.cpu),
             parents=self.parents,
             load_average=lambda: 1.5,
+            steal_seconds=lambda: self.stolen,
         )
 
 
@@ -161,13 +164,13 @@ def test_descendants_follow_the_process_tree():
     assert descendants(10, FakeMachine().parents()) == {10, 11, 12}
 
 
-def _verdict(seconds: int, own: float, stranger) -> dict:
+def _verdict(seconds: int, own: float, stranger, steal: float = 0.0) -> dict:
     """:param stranger: The other process's cores in each second :return: The monitor's verdict over the run"""
     machine = FakeMachine()
     monitor = machine.monitor()
     monitor.sample()
     for second in range(seconds):
-        machine.advance(1.0, own=own, stranger=stranger(second))
+        machine.advance(1.0, own=own, stranger=stranger(second), steal=steal)
         monitor.sample()
     return monitor.verdict()
 
@@ -190,6 +193,14 @@ def test_a_run_that_shared_the_machine_is_refused_with_its_reason():
 
 def test_a_steady_stranger_is_refused_on_its_mean():
     assert "took 0.30 cores on average" in _verdict(50, own=1.0, stranger=lambda second: 0.3)["reason"]
+
+
+def test_a_host_that_took_the_cores_is_refused_on_steal():
+    # No process of the machine is busy; the hypervisor gave a third of a core to other guests all run long.
+    verdict = _verdict(60, own=1.0, stranger=lambda second: 0.0, steal=0.35)
+    assert verdict["steal_cores_mean"] == pytest.approx(0.35)
+    assert verdict["busy"] and verdict["reason"] == "the hypervisor took 0.35 cores on average (steal; limit 0.2)"
+    assert not _verdict(60, own=1.0, stranger=lambda second: 0.0, steal=0.1)["busy"]
 
 
 def test_no_samples_is_refused():
