@@ -80,16 +80,24 @@ def compute_cell(runs: list[dict]) -> str:
     return f"{critic:.2f} / {actor:.2f} (+{np.median([c['pretrain_updates'] for c in counts]):.0f}) / {learner}"
 
 
+def table_head(title: str, header: str, note: str | None = None) -> list[str]:
+    """
+    :param title: The ``###`` title
+    :param header: The column names, separated by ``" | "``
+    :param note: A line between title and table, if any
+    :return: The table's Markdown lines before its rows
+    """
+    columns = header.count(" | ") + 1
+    return [f"### {title}", "", *([note, ""] if note else []), f"| {header} |", "|" + "---|" * columns]
+
+
 def rq1_table(groups: dict, profile: str = "unskilled") -> list[str]:
-    lines = [
-        f"### RQ1: time to 90 % autonomous success ({profile} human; pure RL has none)",
-        "",
+    lines = table_head(
+        f"RQ1: time to 90 % autonomous success ({profile} human; pure RL has none)",
+        "task | method | seeds | env steps to 90 % | wall-clock to 90 % (s) | final success | final intervention ratio "
+        "| final episode length | compute",
         "Compute: critic / actor updates per env step (+ pre-training updates) / learner seconds, medians over seeds.",
-        "",
-        "| task | method | seeds | env steps to 90 % | wall-clock to 90 % (s) | final success "
-        "| final intervention ratio | final episode length | compute |",
-        "|---|---|---|---|---|---|---|---|---|",
-    ]
+    )
     for (task, method, run_profile), runs in sorted(groups.items()):
         if run_profile not in (profile, "none"):
             continue
@@ -161,15 +169,12 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
 
 def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") -> list[str]:
     """Round 1 against round 2, per task and method (a new SiLRI variant against round 1's ``silri``)."""
-    lines = [
-        "### What changed: the earlier grid (old) against this one (new)",
-        "",
+    lines = table_head(
+        "What changed: the earlier grid (old) against this one (new)",
+        "task | method (new) | old method | seeds old / new | steps to 90 % old → new | final success old → new "
+        "| trials without disturbance old → new",
         "Steps to 90 %: censored median over seeds (a seed that did not reach 90 % counts as slower than the budget).",
-        "",
-        "| task | method (new) | old method | seeds old / new | steps to 90 % old → new | final success old → new "
-        "| trials without disturbance old → new |",
-        "|---|---|---|---|---|---|---|",
-    ]
+    )
 
     def median_steps(runs: list[dict]) -> str:
         value = censored_median([time_to_target(run)[0] for run in runs])
@@ -202,15 +207,12 @@ def human_effort_table(groups: dict, profile: str = "unskilled", baseline: str =
     per task and method, beside the env steps to 90 %; each method's censored median over ``baseline``'s with the
     exact rank test. A seed that never reached 90 % counts as more effort than any that did.
     """
-    lines = [
-        f"### Operator effort: env steps the human drove until 90 % ({profile} human)",
-        "",
+    lines = table_head(
+        f"Operator effort: env steps the human drove until 90 % ({profile} human)",
+        "task | method | seeds | human steps to 90 % | env steps to 90 % | human steps in the whole run "
+        f"| human steps / {baseline}'s | rank test (pairs with less effort, p)",
         f"Censored medians over seeds (not reached: more than any reached); ratio and rank test against {baseline}.",
-        "",
-        "| task | method | seeds | human steps to 90 % | env steps to 90 % | human steps in the whole run "
-        f"| human steps / {baseline}'s | rank test (pairs with less effort, p) |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    )
     for (task, method, run_profile), runs in sorted(groups.items()):
         if run_profile != profile:
             continue
@@ -239,37 +241,41 @@ def human_effort_table(groups: dict, profile: str = "unskilled", baseline: str =
     return lines
 
 
+def table_row(*cells: object) -> str:
+    """:return: A Markdown table row of ``cells``"""
+    return f"| {' | '.join(str(cell) for cell in cells)} |"
+
+
 def rq2_table(groups: dict) -> list[str]:
-    lines = [
-        "### RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
-        "",
-        "| task | method | profile | success without disturbance | success with disturbance |",
-        "|---|---|---|---|---|",
+    def robustness(runs: list[dict], key: str) -> str:
+        # Trials with the disturbance are None where the task has no object to move.
+        return spread([value for run in runs if (value := run["robustness"][key]) is not None or key == "without_disturbance"])
+
+    head = table_head(
+        "RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
+        "task | method | profile | success without disturbance | success with disturbance",
+    )
+    return head + [
+        table_row(*key, robustness(runs, "without_disturbance"), robustness(runs, "with_disturbance"))
+        for key, runs in sorted(groups.items())
     ]
-    for (task, method, profile), runs in sorted(groups.items()):
-        lines.append(
-            f"| {task} | {method} | {profile} | {spread([r['robustness']['without_disturbance'] for r in runs])} | "
-            f"{spread([value for r in runs if (value := r['robustness']['with_disturbance']) is not None])} |"
-        )
-    return lines
 
 
 def rq4_table(groups: dict) -> list[str]:
-    lines = [
-        "### RQ4: skilled vs unskilled human",
-        "",
-        "| task | method | profile | env steps to 90 % | final success | final intervention ratio |",
-        "|---|---|---|---|---|---|",
-    ]
-    for (task, method, profile), runs in sorted(groups.items()):
-        if method not in ("silri", "hg_dagger") or profile == "none":
-            continue
-        lines.append(
-            f"| {task} | {method} | {profile} | {reached_cell([time_to_target(r)[0] for r in runs])} | "
-            f"{spread([final(r, 'autonomous_success') for r in runs])} | "
-            f"{spread([final(r, 'intervention_ratio') for r in runs])} |"
+    head = table_head(
+        "RQ4: skilled vs unskilled human",
+        "task | method | profile | env steps to 90 % | final success | final intervention ratio",
+    )
+    return head + [
+        table_row(
+            *key,
+            reached_cell([time_to_target(run)[0] for run in runs]),
+            spread([final(run, "autonomous_success") for run in runs]),
+            spread([final(run, "intervention_ratio") for run in runs]),
         )
-    return lines
+        for key, runs in sorted(groups.items())
+        if key[1] in ("silri", "hg_dagger") and key[2] != "none"
+    ]
 
 
 def curve(runs: list[dict], key: str, grid: np.ndarray) -> np.ndarray:

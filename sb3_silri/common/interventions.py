@@ -11,7 +11,7 @@ import os
 import pathlib
 import time
 import warnings
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any, ClassVar, TypeVar, cast
 
 import numpy as np
@@ -744,6 +744,22 @@ class InterventionMixin:
     def _critic_step(self, data: Samples) -> Statistic:
         """One critic update on ``data``; each algorithm has its own TD target. :return: The critic loss"""
         raise NotImplementedError
+
+    def _learner_steps(
+        self, gradient_steps: int, critic_steps: int, batch_size: int, stats: dict[str, list[Statistic]]
+    ) -> Iterator[Samples]:
+        """
+        The learner steps of one ``train`` call, each counted in ``_n_updates``.
+
+        :param gradient_steps: Learner steps
+        :param critic_steps: Critic updates per learner step (:meth:`_critic_steps`)
+        :param batch_size: D_R's share of each batch
+        :param stats: The call's statistics: the critic losses go under ``"critic_loss"``
+        :return: Each learner step's last critic batch, for the step's actor (and λ) update
+        """
+        for _ in range(gradient_steps):
+            self._n_updates += 1
+            yield self._critic_steps(critic_steps, batch_size, stats["critic_loss"])
 
     def _critic_steps(self, n_steps: int, batch_size: int, losses: list[Statistic]) -> Samples:
         """

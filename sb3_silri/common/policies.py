@@ -4,7 +4,7 @@ critic classes rebuilt in that style, the discrete gripper head, and :class:`Int
 actor, twin critics and gripper head that SiLRI, ConRFT and (actor and gripper only) HG-DAgger build on."""
 
 import itertools
-from typing import Any
+from typing import Any, ClassVar
 
 import torch as th
 from gymnasium import spaces
@@ -26,6 +26,11 @@ from torch import nn
 from sb3_silri.common.updates import fused_adam_kwargs
 
 
+def attributes(owner: object, *names: str) -> dict[str, Any]:
+    """:return: The named attributes of ``owner``, for a ``_get_constructor_parameters`` to save beside SB3's"""
+    return {name: getattr(owner, name) for name in names}
+
+
 def hidden_layer_modules(layer_norm: bool) -> list[type[nn.Module]] | None:
     """
     :param layer_norm: Whether every hidden linear layer is followed by a LayerNorm (before its activation)
@@ -40,46 +45,16 @@ class LayerNormContinuousCritic(ContinuousCritic):
     and the SiLRI authors' code build their critics: it keeps Q from diverging when half of every batch is
     off-policy data.
 
-    :param observation_space: Observation space
-    :param action_space: Action space
-    :param net_arch: Hidden layer sizes of each Q-network
-    :param features_extractor: Features extractor of the critic
-    :param features_dim: Its output size
-    :param activation_fn: Activation function
-    :param normalize_images: Whether to divide images by 255
-    :param n_critics: Number of Q-networks
-    :param share_features_extractor: Whether the features extractor is the actor's
+    :param kwargs: Every argument of SB3's ``ContinuousCritic`` (keywords)
     """
 
-    def __init__(
-        self,
-        observation_space: spaces.Space,
-        action_space: spaces.Box,
-        net_arch: list[int],
-        features_extractor: BaseFeaturesExtractor,
-        features_dim: int,
-        activation_fn: type[nn.Module] = nn.ReLU,
-        normalize_images: bool = True,
-        n_critics: int = 2,
-        share_features_extractor: bool = True,
-    ):
-        super().__init__(
-            observation_space,
-            action_space,
-            net_arch,
-            features_extractor,
-            features_dim,
-            activation_fn,
-            normalize_images,
-            n_critics,
-            share_features_extractor,
-        )
-        action_dim = get_action_dim(self.action_space)
+    def __init__(self, **kwargs: Any):
+        super().__init__(**kwargs)
+        inputs = kwargs["features_dim"] + get_action_dim(self.action_space)
+        activation_fn = kwargs.get("activation_fn", nn.ReLU)
         self.q_networks = []
-        for index in range(n_critics):
-            layers = create_mlp(
-                features_dim + action_dim, 1, net_arch, activation_fn, post_linear_modules=hidden_layer_modules(True)
-            )
+        for index in range(self.n_critics):
+            layers = create_mlp(inputs, 1, kwargs["net_arch"], activation_fn, post_linear_modules=hidden_layer_modules(True))
             q_network = nn.Sequential(*layers)
             self.add_module(f"qf{index}", q_network)  # replaces the plain MLP registered under the same name
             self.q_networks.append(q_network)
@@ -162,17 +137,8 @@ class StateHead(BaseModel):
         self.latent_dim = net_arch[-1] if len(net_arch) > 0 else features_dim
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            dict(
-                net_arch=self.net_arch,
-                features_dim=self.features_dim,
-                activation_fn=self.activation_fn,
-                features_extractor=self.features_extractor,
-                layer_norm=self.layer_norm,
-            )
-        )
-        return data
+        names = ("net_arch", "features_dim", "activation_fn", "features_extractor", "layer_norm")
+        return {**super()._get_constructor_parameters(), **attributes(self, *names)}
 
     def _latent(self, obs: PyTorchObs) -> th.Tensor:
         return self.latent(self.extract_features(obs, self.features_extractor))
@@ -238,7 +204,22 @@ class GripperNetwork(StateHead):
         return (gripper_actions.unsqueeze(1) - self.command_values).abs().argmin(dim=1)
 
 
-class InterventionTD3Policy(TD3Policy):
+class LayerNormActorMixin:
+    """
+    ``make_actor`` of an SB3 actor-critic policy with a ``layer_norm`` setting: SB3's actor, or with ``layer_norm``
+    the policy's :attr:`layer_norm_actor_class` (the same actor with a LayerNorm after every hidden linear layer).
+    """
+
+    layer_norm_actor_class: ClassVar[type[nn.Module]]
+
+    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Any:
+        if not self.layer_norm:  # type: ignore[attr-defined]
+            return super().make_actor(features_extractor)  # type: ignore[misc]
+        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)  # type: ignore[attr-defined]
+        return self.layer_norm_actor_class(**actor_kwargs).to(self.device)  # type: ignore[attr-defined]
+
+
+class InterventionTD3Policy(LayerNormActorMixin, TD3Policy):
     """
     TD3's deterministic ``tanh`` actor and twin critics (with targets), each network with its own features extractor,
     plus, optionally, a discrete gripper head trained by behavior cloning on the intervention buffer: the networks
@@ -268,6 +249,7 @@ class InterventionTD3Policy(TD3Policy):
         authors' released code (with ``activation_fn=nn.SiLU``: their Linear → LayerNorm → SiLU). False: plain MLPs
     """
 
+    layer_norm_actor_class = LayerNormTD3Actor
     gripper: GripperNetwork | None
 
     def __init__(
@@ -331,12 +313,6 @@ class InterventionTD3Policy(TD3Policy):
         kwargs["layer_norm"] = self.layer_norm
         return kwargs
 
-    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> TD3Actor:
-        if not self.layer_norm:
-            return super().make_actor(features_extractor)
-        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return LayerNormTD3Actor(**actor_kwargs).to(self.device)
-
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
         if not self.layer_norm:
             return super().make_critic(features_extractor)
@@ -358,17 +334,8 @@ class InterventionTD3Policy(TD3Policy):
             )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            dict(
-                behavior_net_arch=self.behavior_net_arch,
-                behavior_learning_rate=self.behavior_learning_rate,
-                discrete_gripper=self.discrete_gripper,
-                gripper_commands=self.gripper_commands,
-                layer_norm=self.layer_norm,
-            )
-        )
-        return data
+        names = ("behavior_net_arch", "behavior_learning_rate", "discrete_gripper", "gripper_commands", "layer_norm")
+        return {**super()._get_constructor_parameters(), **attributes(self, *names)}
 
     def with_gripper_command(self, actions: th.Tensor, obs: PyTorchObs) -> th.Tensor:
         """

@@ -62,6 +62,12 @@ def masked_mean(values: th.Tensor, mask: th.Tensor) -> th.Tensor:
     return (values * mask).sum() / mask.sum()
 
 
+def append_statistics(stats: dict[str, list[Statistic]], step: Mapping[str, Statistic]) -> None:
+    """Append one learner step's statistics to the lists of its ``train`` call (:func:`statistic_means` logs them)."""
+    for key, value in step.items():
+        stats[key].append(value)
+
+
 def statistic_means(stats: Mapping[str, list[Statistic]]) -> dict[str, float]:
     """
     :param stats: Each statistic's values over a ``train`` call's updates; NaN marks an update where it was not defined

@@ -13,7 +13,7 @@ from sb3_silri.common.demonstrations import Episode
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import counts_learner_time
 from sb3_silri.common.losses import squared_action_distance
-from sb3_silri.common.updates import Statistic, frozen, statistic_means
+from sb3_silri.common.updates import Statistic, append_statistics, frozen, statistic_means
 from sb3_silri.conrft.policies import CnnPolicy, MlpPolicy, MultiInputPolicy
 
 #: The name of D_I's per-row column that holds Cal-QL's Monte-Carlo return.
@@ -208,10 +208,8 @@ class ConRFT(InterventionTD3):
         stats: dict[str, list[Statistic]] = defaultdict(list)
         for _ in range(gradient_steps):
             data, mc_returns = self._sample_demonstrations()
-            for key, value in self._calql_critic_step(data, mc_returns).items():
-                stats[key].append(value)
-            for key, value in self._bc_q_actor_step(data, self.offline_bc_weight, self.offline_q_weight).items():
-                stats[key].append(value)
+            append_statistics(stats, self._calql_critic_step(data, mc_returns))
+            append_statistics(stats, self._bc_q_actor_step(data, self.offline_bc_weight, self.offline_q_weight))
             self._update_targets()
             self.n_pretrain_updates += 1
         for key, value in statistic_means(stats).items():
@@ -227,11 +225,8 @@ class ConRFT(InterventionTD3):
         if not self._has_learning_data():
             return
         stats: dict[str, list[Statistic]] = defaultdict(list)
-        for _ in range(gradient_steps):
-            self._n_updates += 1
-            data = self._critic_steps(self.critic_updates_per_step, batch_size, stats["critic_loss"])
-            for key, value in self._bc_q_actor_step(data, self.bc_weight, self.q_weight).items():
-                stats[key].append(value)
+        for data in self._learner_steps(gradient_steps, self.critic_updates_per_step, batch_size, stats):
+            append_statistics(stats, self._bc_q_actor_step(data, self.bc_weight, self.q_weight))
             self.n_actor_updates += 1
             if self.target_update == "learner_step":
                 self._update_targets()

@@ -21,7 +21,7 @@ from sb3_silri.common.interventions import (
     validate_discount,
     validate_max_grad_norm,
 )
-from sb3_silri.common.updates import Statistic, frozen, polyak_update
+from sb3_silri.common.updates import Statistic, append_statistics, frozen, polyak_update
 from sb3_silri.hil_serl.policies import CnnPolicy, HILSERLPolicy, MlpPolicy, MultiInputPolicy
 
 
@@ -296,11 +296,8 @@ class HILSERL(InterventionMixin, SAC):
         if not self._has_learning_data():
             return
         stats: dict[str, list[Statistic]] = defaultdict(list)
-        for _ in range(gradient_steps):
-            self._n_updates += 1
-            data = self._critic_steps(self.critic_actor_ratio, batch_size, stats["critic_loss"])
-            for key, value in self._actor_step(data.observations).items():
-                stats[key].append(value)
+        for data in self._learner_steps(gradient_steps, self.critic_actor_ratio, batch_size, stats):
+            append_statistics(stats, self._actor_step(data.observations))
         self._record_train_stats(stats)
 
     def _excluded_save_params(self) -> list[str]:

@@ -5,14 +5,14 @@ from typing import Any
 import torch as th
 from stable_baselines3.common.policies import ContinuousCritic
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, CombinedExtractor, NatureCNN
-from stable_baselines3.sac.policies import Actor, SACPolicy
+from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
-from sb3_silri.common.policies import LayerNormContinuousCritic, LayerNormSACActor
+from sb3_silri.common.policies import LayerNormActorMixin, LayerNormContinuousCritic, LayerNormSACActor
 from sb3_silri.common.updates import fused_adam_kwargs
 
 
-class HILSERLPolicy(SACPolicy):
+class HILSERLPolicy(LayerNormActorMixin, SACPolicy):
     """
     SAC policy with :class:`LayerNormContinuousCritic` critics (always: they are RLPD's and HIL-SERL's) and, by
     default, Linear → LayerNorm → SiLU in the actor too, as the SiLRI authors build their SAC and SiLRI's networks
@@ -26,6 +26,8 @@ class HILSERLPolicy(SACPolicy):
     :param optimizer_kwargs: Its arguments; Adam gets its fused kernel unless ``fused`` or ``foreach`` is given
     :param kwargs: Every other argument of ``SACPolicy``
     """
+
+    layer_norm_actor_class = LayerNormSACActor
 
     def __init__(
         self,
@@ -47,12 +49,6 @@ class HILSERLPolicy(SACPolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         return {**super()._get_constructor_parameters(), "layer_norm": self.layer_norm}
-
-    def make_actor(self, features_extractor: BaseFeaturesExtractor | None = None) -> Actor:
-        if not self.layer_norm:
-            return super().make_actor(features_extractor)
-        actor_kwargs = self._update_features_extractor(self.actor_kwargs, features_extractor)
-        return LayerNormSACActor(**actor_kwargs).to(self.device)
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)

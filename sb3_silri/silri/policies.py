@@ -17,6 +17,7 @@ from sb3_silri.common.policies import (
     GripperNetwork,
     InterventionTD3Policy,
     StateHead,
+    attributes,
     validate_gripper_commands,
     with_features_extractor,
 )
@@ -172,15 +173,8 @@ class SiLRIPolicy(InterventionTD3Policy):
         self._build_gripper()
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        data = super()._get_constructor_parameters()
-        data.update(
-            dict(
-                lagrange_net_arch=self.lagrange_net_arch,
-                lagrange_learning_rate=self.lagrange_learning_rate,
-                lagrange_output_init=self.lagrange_output_init,
-            )
-        )
-        return data
+        names = ("lagrange_net_arch", "lagrange_learning_rate", "lagrange_output_init")
+        return {**super()._get_constructor_parameters(), **attributes(self, *names)}
 
     def set_training_mode(self, mode: bool) -> None:
         super().set_training_mode(mode)

@@ -12,7 +12,7 @@ from stable_baselines3.common.type_aliases import GymEnv, Schedule
 from sb3_silri.common.intervention_td3 import InterventionTD3
 from sb3_silri.common.interventions import InterventionMixin, counts_learner_time
 from sb3_silri.common.losses import behavior_cloning_loss
-from sb3_silri.common.updates import Statistic, frozen, masked_mean, statistic_means
+from sb3_silri.common.updates import Statistic, append_statistics, frozen, masked_mean, statistic_means
 from sb3_silri.silri.constraints import (
     Constraint,
     LagrangeUpdate,
@@ -423,9 +423,7 @@ class SiLRI(InterventionTD3):
             return
 
         stats: dict[str, list[Statistic]] = defaultdict(list)
-        for _ in range(gradient_steps):
-            self._n_updates += 1
-            data = self._critic_steps(self.critic_updates_per_step, batch_size, stats["critic_loss"])
+        for data in self._learner_steps(gradient_steps, self.critic_updates_per_step, batch_size, stats):
             if self.imitation_ready and self.intervention_buffer.size() > 0:
                 step_stats = self._imitation_step(data.observations, stats)
             elif self.rl_term:
@@ -433,8 +431,7 @@ class SiLRI(InterventionTD3):
             else:
                 # "w/o RL" has nothing to imitate until β is fitted.
                 step_stats = {}
-            for key, value in step_stats.items():
-                stats[key].append(value)
+            append_statistics(stats, step_stats)
             if self.target_update == "learner_step":
                 self._update_targets()
 

@@ -2,15 +2,14 @@
 and the libfranka-protocol simulator ``franky-sim``."""
 
 import contextlib
-import time
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from silri_envs.actions import checked_action, gripper_closes
-from silri_envs.robots.cameras import Camera, open_camera
+from silri_envs.robots.arm import CartesianArmEnv
 from silri_envs.robots.geometry import compose_rotation, limit_rotation
 
 #: franka_ros' "ready" pose: the gripper above the table, pointing down.
@@ -21,7 +20,7 @@ FRANKA_WORKSPACE = ((0.25, -0.25, 0.10), (0.70, 0.25, 0.60))
 GRIPPER_OPEN_WIDTH = 0.08
 
 
-class FrankaEnv(gym.Env):
+class FrankaEnv(CartesianArmEnv):
     """
     End-effector pose increments at a fixed control rate: ``action[:3]`` moves the TCP by up to
     ``translation_step`` metres per axis (base frame), ``action[3:6]`` rotates it by up to ``rotation_step``
@@ -51,8 +50,6 @@ class FrankaEnv(gym.Env):
     :param gripper: A franky ``Gripper`` to use instead of connecting to ``hostname``
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
-
     def __init__(
         self,
         hostname: str = "127.0.0.1",
@@ -72,35 +69,22 @@ class FrankaEnv(gym.Env):
         import franky
 
         self._franky = franky
-        self.low, self.high = (np.asarray(corner, dtype=np.float64) for corner in workspace)
-        if self.low.shape != (3,) or self.high.shape != (3,) or np.any(self.low >= self.high):
-            raise ValueError(f"the workspace box needs three lower bounds below three upper bounds, got {workspace}")
-        if control_hz <= 0:
-            raise ValueError(f"control_hz must be positive, got {control_hz}")
+        self._configure_arm(workspace, control_hz, translation_step, rotation_step, rotation_limit, cameras, image_size)
         self.home_joints = np.asarray(home_joints, dtype=np.float64)
-        self.period = 1.0 / control_hz
-        self.translation_step = translation_step
-        self.rotation_step = rotation_step
-        self.rotation_limit = rotation_limit
         realtime_config = franky.RealtimeConfig.Enforce if realtime else franky.RealtimeConfig.Ignore
         self.robot = robot if robot is not None else franky.Robot(hostname, realtime_config=realtime_config)
         self.robot.relative_dynamics_factor = relative_dynamics_factor
         self.gripper = gripper if gripper is not None else franky.Gripper(hostname)
-        self.cameras: dict[str, Camera] = {key: open_camera(source, image_size) for key, source in (cameras or {}).items()}
-        self.image_size = image_size
+        self._open_cameras()
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
-        spaces: dict[str, gym.spaces.Space] = {
-            "tcp_pose": gym.spaces.Box(-np.inf, np.inf, shape=(7,), dtype=np.float32),
-            "joint_positions": gym.spaces.Box(-np.pi, np.pi, shape=(7,), dtype=np.float32),
-            "gripper_width": gym.spaces.Box(0.0, GRIPPER_OPEN_WIDTH + 0.01, shape=(1,), dtype=np.float32),
-        }
-        for key in self.cameras:
-            spaces[key] = gym.spaces.Box(0, 255, shape=(3, image_size, image_size), dtype=np.uint8)
-        self.observation_space = gym.spaces.Dict(spaces)
-        self._home_orientation: np.ndarray | None = None
-        self._gripper_closed = False
+        self.observation_space = self._observation_space(
+            {
+                "tcp_pose": gym.spaces.Box(-np.inf, np.inf, shape=(7,), dtype=np.float32),
+                "joint_positions": gym.spaces.Box(-np.pi, np.pi, shape=(7,), dtype=np.float32),
+                "gripper_width": gym.spaces.Box(0.0, GRIPPER_OPEN_WIDTH + 0.01, shape=(1,), dtype=np.float32),
+            }
+        )
         self._gripper_future: Any = None
-        self._next_tick = 0.0
 
     # ------------------------------------------------------------------ state
 
@@ -119,9 +103,7 @@ class FrankaEnv(gym.Env):
             "joint_positions": np.asarray(self.robot.current_joint_positions, dtype=np.float32),
             "gripper_width": np.array([width], dtype=np.float32),
         }
-        for key, camera in self.cameras.items():
-            obs[key] = camera.read()
-        return obs
+        return self._with_camera_frames(obs)
 
     # ------------------------------------------------------------------ control
 
@@ -136,13 +118,6 @@ class FrankaEnv(gym.Env):
         if self.rotation_limit is not None and self._home_orientation is not None:
             orientation = limit_rotation(orientation, self._home_orientation, self.rotation_limit)
         return position, orientation
-
-    def _wait_for_tick(self) -> None:
-        delay = self._next_tick - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        # A late step does not shorten the next one: the schedule restarts from now.
-        self._next_tick = max(self._next_tick + self.period, time.monotonic())
 
     def _recover(self) -> bool:
         """:return: Whether the robot had to be recovered from a reflex"""
@@ -181,10 +156,7 @@ class FrankaEnv(gym.Env):
             info["reflex"] = True
         return self._observation(), 0.0, False, bool(info["reflex"]), info
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
+    def _move_home(self) -> None:
         franky = self._franky
         self._recover()
         self.robot.join_motion()
@@ -194,12 +166,9 @@ class FrankaEnv(gym.Env):
         self.gripper.open(0.05)
         self._gripper_closed, self._gripper_future = False, None
         self._home_orientation = self.tcp_orientation()
-        self._next_tick = time.monotonic() + self.period
-        return self._observation(), {}
 
     def close(self) -> None:
-        for camera in self.cameras.values():
-            camera.release()
+        self._release_cameras()
         with contextlib.suppress(self._franky.ControlException):
             self.robot.join_motion()
         if self._gripper_future is not None:

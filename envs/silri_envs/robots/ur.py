@@ -5,15 +5,14 @@ Not yet run on a real UR arm (no UR simulator is available to the project's CI);
 ur_rtde calls is tested.
 """
 
-import time
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 from silri_envs.actions import checked_action, gripper_closes
-from silri_envs.robots.cameras import Camera, open_camera
+from silri_envs.robots.arm import CartesianArmEnv
 from silri_envs.robots.geometry import (
     compose_rotation,
     limit_rotation,
@@ -29,7 +28,7 @@ SAFETY_NORMAL = 1
 CONTROL_MODES = ("servo", "speed")
 
 
-class UREnv(gym.Env):
+class UREnv(CartesianArmEnv):
     """
     End-effector pose increments for a UR arm: ``action[:3]`` moves the TCP by up to ``translation_step``
     metres per axis (base frame), ``action[3:6]`` rotates it by up to ``rotation_step`` radians,
@@ -59,8 +58,6 @@ class UREnv(gym.Env):
     :param dashboard: A ``dashboard_client.DashboardClient``, to unlock protective stops (optional)
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
-
     def __init__(
         self,
         hostname: str = "192.168.1.102",
@@ -81,9 +78,7 @@ class UREnv(gym.Env):
     ):
         if control_mode not in CONTROL_MODES:
             raise ValueError(f"control_mode must be one of {CONTROL_MODES}, got {control_mode!r}")
-        self.low, self.high = (np.asarray(corner, dtype=np.float64) for corner in workspace)
-        if self.low.shape != (3,) or self.high.shape != (3,) or np.any(self.low >= self.high):
-            raise ValueError(f"the workspace box needs three lower bounds below three upper bounds, got {workspace}")
+        self._configure_arm(workspace, control_hz, translation_step, rotation_step, rotation_limit, cameras, image_size)
         if control is None or receive is None or io is None:
             import rtde_control
             import rtde_io
@@ -94,25 +89,17 @@ class UREnv(gym.Env):
             io = io or rtde_io.RTDEIOInterface(hostname)
         self.control, self.receive, self.io, self.dashboard = control, receive, io, dashboard
         self.home_joints = [float(q) for q in home_joints]
-        self.period = 1.0 / control_hz
         self.control_mode = control_mode
-        self.translation_step = translation_step
-        self.rotation_step = rotation_step
-        self.rotation_limit = rotation_limit
         self.gripper_output = gripper_output
-        self.cameras: dict[str, Camera] = {key: open_camera(source, image_size) for key, source in (cameras or {}).items()}
+        self._open_cameras()
         self.action_space = gym.spaces.Box(-1.0, 1.0, shape=(7,), dtype=np.float32)
-        spaces: dict[str, gym.spaces.Space] = {
-            "tcp_pose": gym.spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32),
-            "joint_positions": gym.spaces.Box(-2 * np.pi, 2 * np.pi, shape=(6,), dtype=np.float32),
-            "gripper_closed": gym.spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
-        }
-        for key in self.cameras:
-            spaces[key] = gym.spaces.Box(0, 255, shape=(3, image_size, image_size), dtype=np.uint8)
-        self.observation_space = gym.spaces.Dict(spaces)
-        self._home_orientation: np.ndarray | None = None
-        self._gripper_closed = False
-        self._next_tick = 0.0
+        self.observation_space = self._observation_space(
+            {
+                "tcp_pose": gym.spaces.Box(-np.inf, np.inf, shape=(6,), dtype=np.float32),
+                "joint_positions": gym.spaces.Box(-2 * np.pi, 2 * np.pi, shape=(6,), dtype=np.float32),
+                "gripper_closed": gym.spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),
+            }
+        )
 
     def tcp_pose(self) -> np.ndarray:
         """:return: The measured TCP pose: position (m) and rotation vector (rad), base frame"""
@@ -124,9 +111,7 @@ class UREnv(gym.Env):
             "joint_positions": np.asarray(self.receive.getActualQ(), dtype=np.float32),
             "gripper_closed": np.array([float(self._gripper_closed)], dtype=np.float32),
         }
-        for key, camera in self.cameras.items():
-            obs[key] = camera.read()
-        return obs
+        return self._with_camera_frames(obs)
 
     def clipped_target(self, action: np.ndarray) -> np.ndarray:
         """
@@ -140,12 +125,6 @@ class UREnv(gym.Env):
         if self.rotation_limit is not None and self._home_orientation is not None:
             orientation = limit_rotation(orientation, self._home_orientation, self.rotation_limit)
         return np.concatenate([position, quaternion_to_rotation_vector(orientation)])
-
-    def _wait_for_tick(self) -> None:
-        delay = self._next_tick - time.monotonic()
-        if delay > 0:
-            time.sleep(delay)
-        self._next_tick = max(self._next_tick + self.period, time.monotonic())
 
     def _safe(self) -> bool:
         return int(self.receive.getSafetyMode()) == SAFETY_NORMAL
@@ -183,10 +162,7 @@ class UREnv(gym.Env):
             info["reflex"] = True
         return self._observation(), 0.0, False, bool(info["reflex"]), info
 
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
+    def _move_home(self) -> None:
         self.hold()
         if not self._safe():
             if self.dashboard is None:
@@ -196,11 +172,8 @@ class UREnv(gym.Env):
         self.io.setToolDigitalOut(self.gripper_output, False)
         self._gripper_closed = False
         self._home_orientation = rotation_vector_to_quaternion(self.tcp_pose()[3:])
-        self._next_tick = time.monotonic() + self.period
-        return self._observation(), {}
 
     def close(self) -> None:
-        for camera in self.cameras.values():
-            camera.release()
+        self._release_cameras()
         self.hold()
         self.control.disconnect()
