@@ -168,3 +168,28 @@ def test_human_effort_table_against_hil_serl_by_hand():
     assert "| 150 [100, 200] |" in silri and "| 0.38 |" in silri and "4 of 4, p = 0.33" in silri
     hil_serl = next(line for line in lines if "| hil_serl |" in line)
     assert hil_serl.endswith("| – | – |")
+
+
+def test_robustness_table_by_hand():
+    from sb3_silri.analysis.tables import rq2_table
+
+    groups = {
+        ("FetchReach", "silri", "unskilled"): [
+            {"robustness": {"without_disturbance": 1.0, "with_disturbance": None}},
+            {"robustness": {"without_disturbance": 0.6, "with_disturbance": None}},
+        ],
+        ("FetchPush", "hil_serl", "skilled"): [
+            {"robustness": {"without_disturbance": 0.8, "with_disturbance": 0.4}},
+            {"robustness": {"without_disturbance": 0.6, "with_disturbance": 0.2}},
+            {"robustness": {"without_disturbance": 1.0, "with_disturbance": 0.3}},
+        ],
+    }
+    assert rq2_table(groups) == [
+        "### RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
+        "",
+        "| task | method | profile | success without disturbance | success with disturbance |",
+        "|---|---|---|---|---|",
+        "| FetchPush | hil_serl | skilled | 0.80 [0.60, 1.00] | 0.30 [0.20, 0.40] |",
+        # FetchReach has no object to move: its trials with the disturbance are None, shown as none.
+        "| FetchReach | silri | unskilled | 0.80 [0.60, 1.00] | – |",
+    ]

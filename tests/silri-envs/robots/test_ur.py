@@ -128,3 +128,19 @@ def test_protective_stop_ends_the_episode_and_reset_needs_an_unlock():
     env.dashboard = rtde
     env.reset()
     assert ("unlockProtectiveStop",) in rtde.calls and rtde.safety_mode == 1
+
+
+@pytest.mark.parametrize(
+    ("settings", "message"),
+    [
+        ({"workspace": ((0.2, -0.5, 0.1), (-0.2, -0.3, 0.4))}, "three lower bounds below three upper bounds"),
+        ({"control_hz": 0.0}, "control_hz must be positive"),
+    ],
+)
+def test_bad_settings_are_refused_before_any_command(settings, message):
+    # The checks of CartesianArmEnv, shared with FrankaEnv, run before the env touches the arm.
+    rtde = RTDE()
+    arguments = {"workspace": BOX, "control_hz": 1000} | settings
+    with pytest.raises(ValueError, match=message):
+        UREnv(**arguments, control=rtde, receive=rtde, io=rtde)
+    assert rtde.calls == []
