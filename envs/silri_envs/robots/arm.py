@@ -87,6 +87,11 @@ class CartesianArmEnv(gym.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        """
+        :param seed: Seeds the env's random generator (the arm itself has none)
+        :param options: Unused
+        :return: The observation at the home pose, and an empty info
+        """
         super().reset(seed=seed)
         self._move_home()
         self._next_tick = time.monotonic() + self.period

@@ -137,6 +137,13 @@ class UREnv(CartesianArmEnv):
             self.control.speedStop()
 
     def step(self, action: np.ndarray) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        """
+        One control period: send the clipped target, wait for the period's end, observe.
+
+        :param action: A policy action in [-1, 1]^7
+        :return: Observation, reward 0, never terminated, truncated at a protective or safety stop, and the info
+            (``tcp_target``, ``reflex``)
+        """
         # Nothing non-finite or mis-shaped is ever sent to the arm.
         action = checked_action(action, self.action_space, "the agent (policy or copilot)")
         info: dict[str, Any] = {"reflex": False}
