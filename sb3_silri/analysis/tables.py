@@ -248,8 +248,8 @@ def table_row(*cells: object) -> str:
 
 def rq2_table(groups: dict) -> list[str]:
     def robustness(runs: list[dict], key: str) -> str:
-        # Trials with the disturbance are None where the task has no object to move.
-        return spread([value for run in runs if (value := run["robustness"][key]) is not None or key == "without_disturbance"])
+        # None: trials with the disturbance on a task with no object to move.
+        return spread([run["robustness"][key] for run in runs if run["robustness"][key] is not None])
 
     head = table_head(
         "RQ2: robustness (copilot-free trials per trained policy; the object is moved once per episode)",
