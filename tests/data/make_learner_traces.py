@@ -6,7 +6,11 @@
     git worktree add /tmp/reference 57b5380
     PYTHONPATH=/tmp/reference:/tmp/reference/envs python tests/data/make_learner_traces.py
 
-``test_fast_path.py`` runs :func:`trace` on the current package and compares.
+``test_fast_path.py`` runs :func:`trace` on the current package and compares. Bit-identity holds only on the machine
+that wrote the file: the CPU picks the kernels' rounding (the first file, written on another host, differs from this
+one's by up to 2·10⁻⁶ relative in a loss and 5·10⁻⁶ in a weight's sum after 30 learner steps). So each file records
+:func:`machine`, and the bit-identical tests run where it matches; elsewhere they skip and name the command above,
+and the within-tolerance tests still run.
 """
 
 import json
@@ -26,6 +30,36 @@ SETTINGS: dict[str, tuple[str, dict[str, Any]]] = {
     "ConRFT": ("ConRFT", {"offline_steps": 20}),
 }
 STEPS = 30
+
+
+def machine() -> dict[str, str]:
+    """:return: What decides a trace's rounding: the CPU (vendor, family, model, stepping), torch and its kernels, MuJoCo"""
+    import mujoco
+
+    fields = {}
+    for line in pathlib.Path("/proc/cpuinfo").read_text().splitlines():
+        key, _, value = line.partition(":")
+        if key.strip() in ("vendor_id", "cpu family", "model", "stepping") and key.strip() not in fields:
+            fields[key.strip()] = value.strip()
+    cpu = " ".join(fields.get(key, "?") for key in ("vendor_id", "cpu family", "model", "stepping"))
+    return {"cpu": cpu, "torch": th.__version__, "kernels": th.backends.cpu.get_cpu_capability(), "mujoco": mujoco.__version__}
+
+
+def read_traces(path: pathlib.Path) -> tuple[dict[str, Any], bool]:
+    """
+    :param path: A file :func:`write_traces` wrote
+    :return: Its traces, and whether this machine is the one that wrote them (only then can runs be bit-identical)
+    """
+    data = json.loads(path.read_text())
+    return data["traces"], data["machine"] == machine()
+
+
+def write_traces(path: pathlib.Path, traces: dict[str, Any]) -> None:
+    """:param path: Where to write ``traces`` with this :func:`machine` beside them"""
+    import sb3_silri
+
+    path.write_text(json.dumps({"machine": machine(), "traces": traces}, indent=1, sort_keys=True))
+    print(f"wrote {path} ({len(traces)} traces, {STEPS} learner steps each, package {sb3_silri.__file__})")
 
 
 def _make_env() -> gym.Env:
@@ -102,10 +136,7 @@ def trace_model(class_name: str, kwargs: dict[str, Any], optimizer_kwargs: dict[
 
 
 def main() -> None:
-    traces = {setting: trace(setting) for setting in SETTINGS}
-    path = pathlib.Path(__file__).with_name("learner_traces.json")
-    path.write_text(json.dumps(traces, indent=1, sort_keys=True))
-    print(f"wrote {path} ({len(traces)} settings, {STEPS} learner steps each)")
+    write_traces(pathlib.Path(__file__).with_name("learner_traces.json"), {setting: trace(setting) for setting in SETTINGS})
 
 
 if __name__ == "__main__":

@@ -7,16 +7,16 @@ arguments of that time (:data:`BEFORE`), with this script run against that tree:
     git worktree add /tmp/before-presets c40f29b
     PYTHONPATH=/tmp/before-presets:/tmp/before-presets/envs python tests/data/make_preset_traces.py
 
-``test_presets.py`` runs :data:`AFTER` on the current package and compares.
+``test_presets.py`` runs :data:`AFTER` on the current package and compares (bit-identically on the machine that wrote
+the file, see ``make_learner_traces.py``).
 """
 
-import json
 import pathlib
 import sys
 from typing import Any
 
 sys.path.insert(0, str(pathlib.Path(__file__).parent))
-from make_learner_traces import trace_model
+from make_learner_traces import trace_model, write_traces
 
 _DUAL_ASCENT = dict(
     lagrange_update="dual_ascent",
@@ -50,10 +50,7 @@ AFTER: dict[str, tuple[str, dict[str, Any]]] = {
 
 
 def main() -> None:
-    traces = {name: trace_model(*BEFORE[name]) for name in BEFORE}
-    path = pathlib.Path(__file__).with_name("preset_traces.json")
-    path.write_text(json.dumps(traces, indent=1, sort_keys=True))
-    print(f"wrote {path} ({len(traces)} presets)")
+    write_traces(pathlib.Path(__file__).with_name("preset_traces.json"), {name: trace_model(*BEFORE[name]) for name in BEFORE})
 
 
 if __name__ == "__main__":

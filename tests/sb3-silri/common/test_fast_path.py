@@ -1,7 +1,6 @@
 """The fast learner path (issue 27) learns what the reference path learned: losses and weights of fixed-seed runs
 against the traces the package wrote before it (``data/learner_traces.json``), and each of its pieces on its own."""
 
-import json
 import pathlib
 import sys
 
@@ -15,7 +14,11 @@ DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
 sys.path.insert(0, str(DATA))
 import make_learner_traces  # noqa: E402
 
-REFERENCE = json.loads((DATA / "learner_traces.json").read_text())
+REFERENCE, SAME_MACHINE = make_learner_traces.read_traces(DATA / "learner_traces.json")
+OTHER_MACHINE = (
+    "the reference traces were written on another CPU or torch (bit-identity holds on one machine only): record them "
+    "here as tests/data/make_learner_traces.py says; the within-tolerance test still runs"
+)
 
 
 #: Since issue 28 the logged slack is the λ loss's own, d − κσ̄β − c, where it was d − (κσ̄β + c): one rounding apart.
@@ -41,6 +44,7 @@ def _largest_relative_differences(reference: dict, new: dict) -> tuple[float, fl
     return losses, weights
 
 
+@pytest.mark.skipif(not SAME_MACHINE, reason=OTHER_MACHINE)
 @pytest.mark.parametrize("setting", sorted(make_learner_traces.SETTINGS))
 def test_fast_path_is_the_reference_path_but_for_the_fused_optimizer(setting: str) -> None:
     # Adam's reference kernel: every other change (one host read per train call, foreach target updates, no critic
@@ -52,7 +56,8 @@ def test_fast_path_is_the_reference_path_but_for_the_fused_optimizer(setting: st
 @pytest.mark.parametrize("setting", sorted(make_learner_traces.SETTINGS))
 def test_fast_path_learns_the_same_within_float_tolerance(setting: str) -> None:
     # The fused Adam kernel rounds differently (measured: at most 4e-7 relative in any loss, 6e-6 in a weight's sum,
-    # after 30 learner steps); a wrong update would differ by orders of magnitude more.
+    # after 30 learner steps), as another CPU's kernels do (2e-6 and 5e-6); a wrong update would differ by orders of
+    # magnitude more.
     losses, weights = _largest_relative_differences(REFERENCE[setting], make_learner_traces.trace(setting))
     assert losses < 1e-5 and weights < 1e-4
 

@@ -1,7 +1,6 @@
 """The one table of SiLRI presets (issue 28): each preset learns exactly what its spelling before the table learned
 (``data/preset_traces.json``, written at c40f29b by ``data/make_preset_traces.py``), and every entry point reads it."""
 
-import json
 import pathlib
 import sys
 
@@ -15,9 +14,9 @@ from sb3_silri.zoo.config import default_config
 DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
 sys.path.insert(0, str(DATA))
 import make_preset_traces  # noqa: E402
-from make_learner_traces import trace_model  # noqa: E402
+from make_learner_traces import read_traces, trace_model  # noqa: E402
 
-REFERENCE = json.loads((DATA / "preset_traces.json").read_text())
+REFERENCE, SAME_MACHINE = read_traces(DATA / "preset_traces.json")
 #: The logged slack is now the λ loss's own, d − κσ̄β − c, where it was d − (κσ̄β + c): the same value but for rounding.
 ROUNDED_STATISTICS = {"train/constraint_slack"}
 
@@ -30,15 +29,20 @@ def test_every_preset_has_a_reference_trace():
 @pytest.mark.parametrize("name", sorted(make_preset_traces.AFTER))
 def test_each_preset_learns_bit_identically_to_its_spelling_before_the_table(name):
     reference, new = REFERENCE[name], trace_model(*make_preset_traces.AFTER[name])
-    assert new["weights"] == reference["weights"]
+    # On another CPU or torch the kernels round differently (measured across two hosts: 2e-6 relative in a loss, 5e-6
+    # in a weight's sum): there the runs must agree within that, here bit for bit.
+    loss_tolerance, weight_tolerance = (0.0, 0.0) if SAME_MACHINE else (1e-5, 1e-4)
+    assert new["weights"].keys() == reference["weights"].keys()
+    for tensor, moments in reference["weights"].items():
+        assert new["weights"][tensor] == pytest.approx(moments, rel=weight_tolerance, abs=0.0), tensor
     for old_step, new_step in zip(reference["steps"], new["steps"], strict=True):
         # "w/o BC" is λ ≡ 0 now, so its steps also log the constraint's statistics; nothing it logged before is gone.
         assert set(old_step) <= set(new_step)
         for key, value in old_step.items():
             if key in ROUNDED_STATISTICS:
-                assert new_step[key] == pytest.approx(value, rel=1e-6, abs=1e-7), key
+                assert new_step[key] == pytest.approx(value, rel=max(loss_tolerance, 1e-6), abs=1e-7), key
             else:
-                assert new_step[key] == value, key
+                assert new_step[key] == pytest.approx(value, rel=loss_tolerance, abs=0.0), key
 
 
 def test_preset_merges_the_callers_kwargs_key_by_key():
