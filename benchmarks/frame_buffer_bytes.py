@@ -44,7 +44,7 @@ def intervention_rows(observation_space: spaces.Dict, action_space: spaces.Box, 
         ("frame_sharing", FrameOnceDictReplayBuffer(ROWS, observation_space, action_space, "cpu")),
     ):
         replay = InterventionReplayBuffer(
-            online, make_intervention_buffer(ROWS, observation_space, action_space, "cpu", online), 1, 0.9
+            online, make_intervention_buffer(ROWS, observation_space, action_space, "cpu", online), 0.9
         )
         d_i = replay.interventions
         state_bytes = sum(

@@ -1,6 +1,7 @@
 """Scripted experts for the gymnasium-robotics Fetch tasks and gym-hil's PandaPickCube: the noiseless core of the
 simulated humans."""
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -36,6 +37,7 @@ class ScriptedExpert:
         return obs["observation"][:3]
 
 
+@dataclass(eq=False)
 class FetchReachExpert(ScriptedExpert):
     """
     Moves the gripper straight to the goal; one phase ("reach") until within ``precision_radius``, then
@@ -47,10 +49,8 @@ class FetchReachExpert(ScriptedExpert):
     """
 
     phases = ("reach", "align")
-
-    def __init__(self, gain: float = 0.25, precision_radius: float = 0.08):
-        self.gain = gain
-        self.precision_radius = precision_radius
+    gain: float = 0.25
+    precision_radius: float = 0.08
 
     def phase(self, obs: dict[str, Any]) -> str:
         """
@@ -75,6 +75,7 @@ def _unit(vector: np.ndarray) -> np.ndarray:
     return vector / norm if norm > 1e-8 else np.zeros_like(vector)
 
 
+@dataclass(eq=False)
 class FetchPushExpert(ScriptedExpert):
     """
     Pushes the block to the goal with closed fingers: approach a point behind the block above the table,
@@ -89,20 +90,11 @@ class FetchPushExpert(ScriptedExpert):
     """
 
     phases = ("approach", "descend", "push")
-
-    def __init__(
-        self,
-        gain: float = 1.0,
-        standoff: float = 0.06,
-        hover: float = 0.05,
-        push_speed: float = 0.6,
-        hold_radius: float = 0.02,
-    ):
-        self.gain = gain
-        self.standoff = standoff
-        self.hover = hover
-        self.push_speed = push_speed
-        self.hold_radius = hold_radius
+    gain: float = 1.0
+    standoff: float = 0.06
+    hover: float = 0.05
+    push_speed: float = 0.6
+    hold_radius: float = 0.02
 
     def _geometry(self, obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         grip, block, goal = obs["observation"][:3], obs["observation"][3:6], obs["desired_goal"]
@@ -149,6 +141,7 @@ class FetchPushExpert(ScriptedExpert):
         return action
 
 
+@dataclass(eq=False)
 class FetchPickAndPlaceExpert(ScriptedExpert):
     """
     Picks the block and carries it to the goal (which may be in the air). Phases: "approach" (above the
@@ -161,11 +154,9 @@ class FetchPickAndPlaceExpert(ScriptedExpert):
     """
 
     phases = ("approach", "descend", "grasp", "transport", "place")
-
-    def __init__(self, gain: float = 1.0, hover: float = 0.05, place_radius: float = 0.08):
-        self.gain = gain
-        self.hover = hover
-        self.place_radius = place_radius
+    gain: float = 1.0
+    hover: float = 0.05
+    place_radius: float = 0.08
 
     @staticmethod
     def _parts(obs: dict[str, Any]) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
@@ -208,6 +199,7 @@ class FetchPickAndPlaceExpert(ScriptedExpert):
 GYM_HIL_ACTION_SCALE = 0.025
 
 
+@dataclass(eq=False)
 class PandaPickCubeExpert(ScriptedExpert):
     """
     Lifts the cube of gym-hil's PandaPickCube (``gym_hil/PandaPickCube-v0``, state observations): above the cube
@@ -231,11 +223,9 @@ class PandaPickCubeExpert(ScriptedExpert):
     gripper_close = 2.0
     #: Height of the cube's centre resting on the table (m): above it, a held cube has been lifted.
     cube_rest_height = 0.02
-
-    def __init__(self, gain: float = 1.0, hover: float = 0.05, lift_height: float = 0.15):
-        self.gain = gain
-        self.hover = hover
-        self.lift_height = lift_height
+    gain: float = 1.0
+    hover: float = 0.05
+    lift_height: float = 0.15
 
     @staticmethod
     def gripper_position(obs: dict[str, Any]) -> np.ndarray:

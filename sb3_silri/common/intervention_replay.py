@@ -113,7 +113,6 @@ class InterventionReplayBuffer:
 
     :param online: D_R (any SB3 replay buffer)
     :param interventions: D_I (one env column, next observations stored)
-    :param intervention_batch_size: D_I's share of each learner batch
     :param gamma: Discount for a side of the batch that carries no per-sample discounts
     :param info_keys: The (flag, executed action) info keys of a takeover; None reads every known convention
     :param expect_interventions: Whether a copilot is attached: a run without any takeover report says so once
@@ -125,7 +124,6 @@ class InterventionReplayBuffer:
         self,
         online: ReplayBuffer,
         interventions: ReplayBuffer,
-        intervention_batch_size: int,
         gamma: float,
         info_keys: tuple[str, str] | None = None,
         expect_interventions: bool = False,
@@ -135,7 +133,6 @@ class InterventionReplayBuffer:
             raise ValueError(f"D_I takes interventions one env at a time: build it with n_envs=1, got {interventions.n_envs}")
         self.online = online
         self.interventions = interventions
-        self.intervention_batch_size = intervention_batch_size
         self.gamma = gamma
         self.info_keys = validate_info_keys(info_keys)
         self.expect_interventions = expect_interventions
@@ -327,18 +324,19 @@ class InterventionReplayBuffer:
 
     # ------------------------------------------------------------------ sampling
 
-    def sample(self, batch_size: int, env: VecNormalize | None = None) -> Samples:
+    def sample(self, batch_size: int, intervention_batch_size: int, env: VecNormalize | None = None) -> Samples:
         """
         The symmetric batch: ``batch_size`` transitions of D_R followed by ``intervention_batch_size`` of D_I
         (either side alone while the other is empty).
 
         :param batch_size: How many transitions to draw from D_R
+        :param intervention_batch_size: How many transitions to draw from D_I
         :param env: The VecNormalize whose statistics normalise the observations, if any
         :return: The concatenated samples
         """
         parts = [
             buffer.sample(size, env=env)
-            for buffer, size in ((self.online, batch_size), (self.interventions, self.intervention_batch_size))
+            for buffer, size in ((self.online, batch_size), (self.interventions, intervention_batch_size))
             if buffer.size() > 0
         ]
         return parts[0] if len(parts) == 1 else concatenate_samples(parts[0], parts[1], self.gamma)

@@ -221,7 +221,6 @@ class InterventionMixin:
             make_intervention_buffer(
                 self.intervention_buffer_size, self.observation_space, self.action_space, self.device, self.replay_buffer
             ),
-            self.intervention_batch_size,
             self.gamma,
             info_keys=self.intervention_info_keys,
             expect_interventions=self.expect_interventions,
@@ -725,7 +724,8 @@ class InterventionMixin:
         :param batch_size: How many transitions to draw from D_R
         :return: The concatenated samples
         """
-        return self._augmented(self.intervention_replay.sample(batch_size, env=self._vec_normalize_env))
+        batch = self.intervention_replay.sample(batch_size, self.intervention_batch_size, env=self._vec_normalize_env)
+        return self._augmented(batch)
 
     def _augmented(self, batch: Any) -> Any:
         """

@@ -98,22 +98,10 @@ class KeyboardDevice(TeleopDevice):
     :param failure_key: pygame key name that labels failure
     """
 
-    TRANSLATION_KEYS: ClassVar[dict[str, tuple[int, float]]] = {
-        "w": (0, 1.0),
-        "s": (0, -1.0),
-        "a": (1, 1.0),
-        "d": (1, -1.0),
-        "r": (2, 1.0),
-        "f": (2, -1.0),
-    }
-    ROTATION_KEYS: ClassVar[dict[str, tuple[int, float]]] = {
-        "u": (0, 1.0),
-        "o": (0, -1.0),
-        "i": (1, 1.0),
-        "k": (1, -1.0),
-        "j": (2, 1.0),
-        "l": (2, -1.0),
-    }
+    #: Per axis (x, y, z): the key that commands + and the key that commands −.
+    TRANSLATION_KEYS: ClassVar[tuple[tuple[str, str], ...]] = (("w", "s"), ("a", "d"), ("r", "f"))
+    #: Per axis (roll, pitch, yaw): the key that commands + and the key that commands −.
+    ROTATION_KEYS: ClassVar[tuple[tuple[str, str], ...]] = (("u", "o"), ("i", "k"), ("j", "l"))
 
     def __init__(
         self,
@@ -167,12 +155,9 @@ class KeyboardDevice(TeleopDevice):
         self.state.rotation = self._axes(self.ROTATION_KEYS)
         return self.state
 
-    def _axes(self, mapping: dict[str, tuple[int, float]]) -> np.ndarray:
-        axes = np.zeros(3)
-        for name, (axis, sign) in mapping.items():
-            if self.pygame.key.key_code(name) in self._down:
-                axes[axis] += sign
-        return np.clip(axes, -1.0, 1.0)
+    def _axes(self, keys: tuple[tuple[str, str], ...]) -> np.ndarray:
+        held = [[self.pygame.key.key_code(name) in self._down for name in pair] for pair in keys]
+        return np.array([float(plus) - float(minus) for plus, minus in held])
 
 
 class GamepadDevice(TeleopDevice):

@@ -7,7 +7,7 @@ scripted expert into such a person; a gate decides when that person takes over.
 
 from collections import Counter
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -183,6 +183,7 @@ class DistanceGate(Gate):
         return False
 
 
+@dataclass(eq=False)
 class SOPGate(Gate):
     """
     The paper's Intervention Standard Operating Procedure (appendix), all four rules:
@@ -206,31 +207,22 @@ class SOPGate(Gate):
     :param position_of: Maps an observation to the gripper position; None asks the human's expert
     """
 
-    def __init__(
-        self,
-        initial_full_episodes: int = 4,
-        failures_before_demo: int = 5,
-        deviation_steps: int = 3,
-        deviation_cosine: float = 0.0,
-        repeats_before_early: int = 2,
-        cell_size: float = 0.05,
-        position_of: Callable[[dict[str, Any]], np.ndarray] | None = None,
-    ):
-        self.initial_full_episodes = initial_full_episodes
-        self.failures_before_demo = failures_before_demo
-        self.deviation_steps = deviation_steps
-        self.deviation_cosine = deviation_cosine
-        self.repeats_before_early = repeats_before_early
-        self.cell_size = cell_size
-        self.position_of = position_of
-        self.episodes = 0
-        self.consecutive_failures = 0
-        self.deviation_places: Counter[tuple[Any, ...]] = Counter()
-        self.early_places: set[tuple[Any, ...]] = set()
-        self.mode = "full"
-        self._deviating_steps = 0
-        self._first_deviating_place: tuple[Any, ...] | None = None
-        self._guiding_phase: str | None = None
+    initial_full_episodes: int = 4
+    failures_before_demo: int = 5
+    deviation_steps: int = 3
+    deviation_cosine: float = 0.0
+    repeats_before_early: int = 2
+    cell_size: float = 0.05
+    position_of: Callable[[dict[str, Any]], np.ndarray] | None = None
+    # The gate's memory (``state_dict``) and the current episode's.
+    episodes: int = field(default=0, init=False)
+    consecutive_failures: int = field(default=0, init=False)
+    deviation_places: Counter[tuple[Any, ...]] = field(default_factory=Counter, init=False)
+    early_places: set[tuple[Any, ...]] = field(default_factory=set, init=False)
+    mode: str = field(default="full", init=False)
+    _deviating_steps: int = field(default=0, init=False, repr=False)
+    _first_deviating_place: tuple[Any, ...] | None = field(default=None, init=False, repr=False)
+    _guiding_phase: str | None = field(default=None, init=False, repr=False)
 
     def _place(self, obs: dict[str, Any], phase: str, human: SuboptimalHuman) -> tuple[Any, ...]:
         position = self.position_of(obs) if self.position_of is not None else human.expert.gripper_position(obs)

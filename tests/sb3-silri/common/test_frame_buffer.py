@@ -207,9 +207,7 @@ def _replays(n_envs: int, online_capacity: int, intervention_capacity: int):
     plain_online = DictReplayBuffer(online_capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
     once_online = FrameOnceDictReplayBuffer(online_capacity * n_envs, SPACE, ACTIONS, "cpu", n_envs=n_envs)
     return [
-        InterventionReplayBuffer(
-            online, make_intervention_buffer(intervention_capacity, SPACE, ACTIONS, "cpu", online), 4, 0.9
-        )
+        InterventionReplayBuffer(online, make_intervention_buffer(intervention_capacity, SPACE, ACTIONS, "cpu", online), 0.9)
         for online in (plain_online, once_online)
     ]
 
@@ -320,7 +318,7 @@ def test_a_takeover_in_d_i_holds_no_frame_of_its_own():
     from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED
 
     online = FrameOnceDictReplayBuffer(100, space, ACTIONS, "cpu")
-    replay = InterventionReplayBuffer(online, make_intervention_buffer(50, space, ACTIONS, "cpu", online), 4, 0.9)
+    replay = InterventionReplayBuffer(online, make_intervention_buffer(50, space, ACTIONS, "cpu", online), 0.9)
     obs = {key: np.zeros((1, *value.shape), value.dtype) for key, value in space.spaces.items()}
     for _ in range(20):
         replay.add(

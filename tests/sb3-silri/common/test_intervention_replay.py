@@ -18,7 +18,7 @@ ACTIONS = spaces.Box(np.array([-2.0, 0.0], np.float32), np.array([2.0, 4.0], np.
 def _replay(n_envs: int = 2, intervention_rows: int = 4, **kwargs) -> InterventionReplayBuffer:
     online = ReplayBuffer(50, OBSERVATIONS, ACTIONS, device="cpu", n_envs=n_envs)
     interventions = make_intervention_buffer(intervention_rows, OBSERVATIONS, ACTIONS, "cpu")
-    return InterventionReplayBuffer(online, interventions, intervention_batch_size=3, gamma=0.9, **kwargs)
+    return InterventionReplayBuffer(online, interventions, gamma=0.9, **kwargs)
 
 
 def _step(replay: InterventionReplayBuffer, infos: list[dict], policy_action: float = 0.1, value: float = 0.0) -> None:
@@ -82,7 +82,7 @@ def test_the_batch_is_d_r_then_d_i_drawn_in_that_order_and_either_side_alone_whi
     for step in range(6):
         _step(replay, [{INTERVENED: step % 2 == 0, INTERVENE_ACTION: [2.0, 4.0]}], value=float(step))
     np.random.seed(3)
-    batch = replay.sample(5)
+    batch = replay.sample(5, 3)
     np.random.seed(3)
     expected_online, expected_interventions = replay.online.sample(5), replay.interventions.sample(3)
     np.testing.assert_array_equal(batch.observations[:5].numpy(), expected_online.observations.numpy())
@@ -91,7 +91,7 @@ def test_the_batch_is_d_r_then_d_i_drawn_in_that_order_and_either_side_alone_whi
 
     only_demonstrations = _replay(n_envs=1)
     only_demonstrations.add_episode(np.zeros((3, 3), np.float32), np.zeros((2, 2), np.float32), *np.zeros((3, 2)))
-    assert only_demonstrations.sample(5).actions.shape == (3, 2)
+    assert only_demonstrations.sample(5, 3).actions.shape == (3, 2)
 
 
 def test_scaling_matches_the_policys():
