@@ -133,6 +133,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             checkpoint_every=10**9,
             normalize=normalize,
             torch_threads=args.learner_threads,
+            max_updates_per_transition=args.max_updates_per_transition,
         )
     )
     ray.get(learner.stats.remote())
@@ -180,6 +181,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "control_hz": args.control_hz,
         "learner_threads": args.learner_threads,
+        "max_updates_per_transition": args.max_updates_per_transition,
         "minutes_requested": args.minutes,
         "online_seconds": online_seconds,
         "demonstrations": {"episodes": args.demonstrations, "transitions": n_demonstration_transitions},
@@ -307,6 +309,13 @@ def main() -> None:
     parser.add_argument("--minutes", type=float, default=8.0, help="minutes of online training (real time)")
     parser.add_argument("--control-hz", type=float, default=10.0)
     parser.add_argument("--learner-threads", type=int, default=2, help="torch threads of the learner")
+    parser.add_argument(
+        "--max-updates-per-transition",
+        type=float,
+        default=None,
+        help="hold the learner to this many learner steps per env step (1: the step-based grid's 2 critic + 1 actor "
+        "updates); unset, it runs free, as in the declared cells",
+    )
     parser.add_argument("--demonstrations", type=int, default=20, help="episodes recorded before the clock starts")
     parser.add_argument("--conrft-offline-steps", type=int, default=2000)
     parser.add_argument("--trials", type=int, default=15, help="copilot-free episodes of the final policy (0: none)")
