@@ -261,24 +261,22 @@ class LagrangeUpdate:
 
     #: Whether the update trains λ's network at all.
     trains = True
-    #: Whether its loss takes λ(s) with its graph, so that the learner step's one forward of λ serves both the actor's
-    #: weight and this loss.
-    takes_multiplier_graph = False
 
     def __init__(self, proportional_gain: float | None = None):
         if proportional_gain is not None and proportional_gain <= 0:
             raise ValueError(f"proportional_gain must be > 0 or None (the actor then uses λ(s)), got {proportional_gain}")
         self.proportional_gain = proportional_gain
 
-    def multiplier(self, network: th.nn.Module, obs: Any, like: th.Tensor) -> th.Tensor:
+    def multiplier(self, network: th.nn.Module, obs: Any, like: th.Tensor) -> tuple[th.Tensor | None, th.Tensor]:
         """
         :param network: λ's network
         :param obs: Observations
         :param like: A (batch, ·) tensor of the batch's dtype and device
-        :return: λ(s), without gradient
+        :return: z(s), the pre-activation of λ(s) = softplus(z(s)), with its graph (for :meth:`loss`; None where the
+            update does not train λ), and λ(s) without gradient
         """
-        with th.no_grad():
-            return network(obs)
+        logit = network.logit(obs)
+        return logit, F.softplus(logit.detach())
 
     def actor_multiplier(
         self,
@@ -306,21 +304,12 @@ class LagrangeUpdate:
             relative_slack = constraint.slack(distance, behavior_std, tolerance) / tolerance
             return proportional_lagrange(lagrange, relative_slack, self.proportional_gain)
 
-    def loss(
-        self,
-        network: th.nn.Module,
-        obs: Any,
-        slack: th.Tensor,
-        tolerance: th.Tensor | float,
-        lagrange: th.Tensor | None,
-    ) -> tuple[th.Tensor, th.Tensor]:
+    def loss(self, logit: th.Tensor, slack: th.Tensor, tolerance: th.Tensor | float) -> th.Tensor:
         """
-        :param network: λ's network
-        :param obs: Observations of the learner batch
+        :param logit: z(s) of λ(s) = softplus(z(s)) over the learner batch, with its graph
         :param slack: The constraint's slack there, without gradient
         :param tolerance: The constraint's tolerance there
-        :param lagrange: λ(s) there with its graph, when the caller has it already (λ has not moved since)
-        :return: λ's loss, and λ(s) before this update (without gradient)
+        :return: λ's loss
         """
         raise NotImplementedError
 
@@ -328,19 +317,8 @@ class LagrangeUpdate:
 class GradientLagrangeUpdate(LagrangeUpdate):
     """Eq. (11) minimised by λ's own optimizer (the paper's and the released code's)."""
 
-    takes_multiplier_graph = True
-
-    def loss(
-        self,
-        network: th.nn.Module,
-        obs: Any,
-        slack: th.Tensor,
-        tolerance: th.Tensor | float,
-        lagrange: th.Tensor | None,
-    ) -> tuple[th.Tensor, th.Tensor]:
-        if lagrange is None:
-            lagrange = network(obs)
-        return lagrange_loss(lagrange, slack), lagrange.detach()
+    def loss(self, logit: th.Tensor, slack: th.Tensor, tolerance: th.Tensor | float) -> th.Tensor:
+        return lagrange_loss(F.softplus(logit), slack)
 
 
 class DualAscentLagrangeUpdate(LagrangeUpdate):
@@ -372,17 +350,8 @@ class DualAscentLagrangeUpdate(LagrangeUpdate):
             raise ValueError(f"step_bound must be > 0 or None (unbounded), got {step_bound}")
         self.step_size, self.floor, self.ceiling, self.step_bound = step_size, floor, ceiling, step_bound
 
-    def loss(
-        self,
-        network: th.nn.Module,
-        obs: Any,
-        slack: th.Tensor,
-        tolerance: th.Tensor | float,
-        lagrange: th.Tensor | None,
-    ) -> tuple[th.Tensor, th.Tensor]:
-        logit = network.logit(obs)
-        loss = dual_ascent_lagrange_loss(logit, slack, tolerance, self.step_size, self.floor, self.ceiling, self.step_bound)
-        return loss, F.softplus(logit.detach())
+    def loss(self, logit: th.Tensor, slack: th.Tensor, tolerance: th.Tensor | float) -> th.Tensor:
+        return dual_ascent_lagrange_loss(logit, slack, tolerance, self.step_size, self.floor, self.ceiling, self.step_bound)
 
 
 class ConstantLagrange(LagrangeUpdate):
@@ -401,8 +370,8 @@ class ConstantLagrange(LagrangeUpdate):
         super().__init__(None)
         self.value = float(value)
 
-    def multiplier(self, network: th.nn.Module, obs: Any, like: th.Tensor) -> th.Tensor:
-        return th.full_like(like[:, :1], self.value)
+    def multiplier(self, network: th.nn.Module, obs: Any, like: th.Tensor) -> tuple[th.Tensor | None, th.Tensor]:
+        return None, th.full_like(like[:, :1], self.value)
 
 
 _CONSTRAINT_CLASSES = {

@@ -4,6 +4,7 @@ from collections import defaultdict
 from typing import Any, ClassVar
 
 import torch as th
+import torch.nn.functional as F
 from stable_baselines3.common.buffers import ReplayBuffer
 from stable_baselines3.common.noise import ActionNoise
 from stable_baselines3.common.policies import BasePolicy
@@ -292,15 +293,6 @@ class SiLRI(InterventionTD3):
             self.train_behavior(self.behavior_gradient_steps)
             self._behavior_rounds_done += 1
 
-    def _imitation_targets(self, obs: Any) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """
-        :param obs: Observations of the learner batch
-        :return: μβ(s), σβ(s) and λ(s) (the constant one under ``lagrange_update="constant"``), all without gradient
-        """
-        with th.no_grad():
-            behavior_mean, behavior_std = self.behavior(obs)
-        return behavior_mean, behavior_std, self.lagrange_update.multiplier(self.lagrange, obs, behavior_mean)
-
     def _actor_step(
         self,
         obs: Any,
@@ -359,7 +351,7 @@ class SiLRI(InterventionTD3):
         behavior_mean: th.Tensor,
         behavior_std: th.Tensor,
         tolerance: th.Tensor | float | None = None,
-        lagrange: th.Tensor | None = None,
+        lagrange_logit: th.Tensor | None = None,
     ) -> dict[str, Statistic]:
         """
         One update of λ(s) (Eq. 11) against the actor as it is after its own update, as in Algorithm 1. Under a
@@ -369,7 +361,8 @@ class SiLRI(InterventionTD3):
         :param behavior_mean: μβ(s)
         :param behavior_std: σβ(s)
         :param tolerance: The constraint's tolerance at these states (computed from σβ if None)
-        :param lagrange: λ(s) at ``obs`` with its graph, when the caller has it already (λ has not moved since)
+        :param lagrange_logit: z(s) of λ(s) = softplus(z(s)) at ``obs`` with its graph, when the caller has it already
+            (λ has not moved since)
         :return: Statistics to log
         """
         with th.no_grad():
@@ -387,7 +380,10 @@ class SiLRI(InterventionTD3):
         }
         if not self.lagrange_update.trains:
             return stats
-        loss, lagrange_before = self.lagrange_update.loss(self.lagrange, obs, slack, tolerance, lagrange)
+        if lagrange_logit is None:
+            lagrange_logit = self.lagrange.logit(obs)
+        lagrange_before = F.softplus(lagrange_logit.detach())
+        loss = self.lagrange_update.loss(lagrange_logit, slack, tolerance)
         # NaN where no state of the batch is violated (satisfied): statistic_means leaves such updates out.
         stats["lambda_where_violated"] = masked_mean(lagrange_before, violated)
         stats["lambda_where_satisfied"] = masked_mean(lagrange_before, ~violated)
@@ -396,22 +392,26 @@ class SiLRI(InterventionTD3):
         stats["lagrange_loss"] = loss.detach()
         return stats
 
+    def _imitation_targets(self, obs: Any) -> tuple[th.Tensor, th.Tensor, th.Tensor, th.Tensor | None]:
+        """
+        :param obs: Observations of the learner batch
+        :return: μβ(s), σβ(s) and λ(s) (the constant one under ``lagrange_update="constant"``), without gradient, and
+            λ's pre-activation z(s) with its graph (None under a constant λ)
+        """
+        with th.no_grad():
+            behavior_mean, behavior_std = self.behavior(obs)
+        lagrange_logit, lagrange = self.lagrange_update.multiplier(self.lagrange, obs, behavior_mean)
+        return behavior_mean, behavior_std, lagrange, lagrange_logit
+
     def _imitation_step(self, obs: Any, stats: dict[str, list[Statistic]]) -> dict[str, Statistic]:
         """The actor's (Eq. 10) and λ's (Eq. 11) updates of one learner step, β and its tolerance fixed during both."""
-        lagrange_graph = None
-        if self.lagrange_update.takes_multiplier_graph:
-            # One forward of λ for the actor's weight and λ's own loss: the actor's update does not move λ.
-            with th.no_grad():
-                behavior_mean, behavior_std = self.behavior(obs)
-            lagrange_graph = self.lagrange(obs)
-            lagrange = lagrange_graph.detach()
-        else:
-            behavior_mean, behavior_std, lagrange = self._imitation_targets(obs)
+        # One forward of λ for the actor's weight and λ's own loss: the actor's update does not move λ.
+        behavior_mean, behavior_std, lagrange, lagrange_logit = self._imitation_targets(obs)
         stats["lambda_mean"].append(lagrange.mean())
         stats["lambda_max"].append(lagrange.max())
         tolerance = self.constraint.tolerance(behavior_std)
         step_stats = self._actor_step(obs, behavior_mean, lagrange, behavior_std, tolerance)
-        step_stats.update(self._lagrange_step(obs, behavior_mean, behavior_std, tolerance, lagrange_graph))
+        step_stats.update(self._lagrange_step(obs, behavior_mean, behavior_std, tolerance, lagrange_logit))
         return step_stats
 
     @counts_learner_time

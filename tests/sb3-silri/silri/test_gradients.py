@@ -58,13 +58,13 @@ def _moved_by(model: SiLRI, step) -> set[str]:
 
 def test_actor_step_moves_only_the_actor(fitted_model):
     data = fitted_model._sample_learner_batch(32)
-    mean, _, lagrange = fitted_model._imitation_targets(data.observations)
+    mean, _, lagrange, _ = fitted_model._imitation_targets(data.observations)
     assert _moved_by(fitted_model, lambda: fitted_model._actor_step(data.observations, mean, lagrange)) == {"actor"}
 
 
 def test_lagrange_step_moves_only_lambda(fitted_model):
     data = fitted_model._sample_learner_batch(32)
-    mean, std, _ = fitted_model._imitation_targets(data.observations)
+    mean, std, _, _ = fitted_model._imitation_targets(data.observations)
     assert _moved_by(fitted_model, lambda: fitted_model._lagrange_step(data.observations, mean, std)) == {"lagrange"}
 
 

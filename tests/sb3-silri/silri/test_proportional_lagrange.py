@@ -32,7 +32,7 @@ def test_the_actor_weighs_imitation_by_the_proportional_multiplier_of_its_own_ac
     model = _model(**THIRD_VARIANT, constraint_kwargs=dict(proportional_gain=1.0))
     model.learn(40)
     obs = th.as_tensor(np.random.default_rng(1).normal(size=(64, 3)), dtype=th.float32)
-    mean, std, lagrange = model._imitation_targets(obs)
+    mean, std, lagrange, _ = model._imitation_targets(obs)
     with th.no_grad():
         actions = model.actor(obs)
         bound = model.constraint.tolerance(std)
