@@ -27,42 +27,76 @@ from stable_baselines3.common.vec_env import VecNormalize
 from sb3_silri.common.vision import image_keys
 
 
-def samples_with_frames(
-    buffer: DictReplayBuffer,
-    batch_inds: np.ndarray,
-    env_indices: np.ndarray,
-    frames: dict[str, np.ndarray],
-    next_frames: dict[str, np.ndarray],
-    env: VecNormalize | None,
-) -> DictReplayBufferSamples:
+class FrameKeyedDictReplayBuffer(DictReplayBuffer):
     """
-    SB3's ``DictReplayBuffer._get_samples`` for a buffer that holds some frames outside its arrays.
-
-    :param buffer: The buffer
-    :param batch_inds: The rows drawn
-    :param env_indices: The env column of each
-    :param frames: The image keys of the observations that the buffer's arrays lack, one per row drawn
-    :param next_frames: The same for the next observations
-    :param env: The VecNormalize whose statistics normalise the observations, if any
-    :return: The samples, as SB3's buffer would return them
+    A ``DictReplayBuffer`` that keeps its image keys' frames outside SB3's arrays; a subclass says where (its
+    :meth:`_forget_row`, :meth:`_keep_frames` and :meth:`_sampled_frames`). Everything else is stored, and sampled,
+    as SB3's buffer does.
     """
-    keys = list(buffer.obs_shape)
-    raw = {key: value[batch_inds, env_indices] for key, value in buffer.observations.items()} | frames
-    next_raw = {key: value[batch_inds, env_indices] for key, value in buffer.next_observations.items()} | next_frames
-    obs_ = buffer._normalize_obs({key: raw[key] for key in keys}, env)
-    next_obs_ = buffer._normalize_obs({key: next_raw[key] for key in keys}, env)
-    assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
-    dones = buffer.dones[batch_inds, env_indices] * (1 - buffer.timeouts[batch_inds, env_indices])
-    return DictReplayBufferSamples(
-        observations={key: buffer.to_torch(obs) for key, obs in obs_.items()},
-        actions=buffer.to_torch(buffer.actions[batch_inds, env_indices]),
-        next_observations={key: buffer.to_torch(obs) for key, obs in next_obs_.items()},
-        dones=buffer.to_torch(dones).reshape(-1, 1),
-        rewards=buffer.to_torch(buffer._normalize_reward(buffer.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
-    )
+
+    frame_keys: list[str]
+
+    def _drop_frame_arrays(self, *arrays: dict[str, np.ndarray]) -> None:
+        for key in self.frame_keys:
+            for array in arrays:
+                # Allocated by SB3 (lazily: the pages were never touched), never used here.
+                del array[key]
+
+    def _forget_row(self, row: int) -> None:
+        """Row ``row`` is about to be overwritten: whatever it held or referred to goes."""
+        raise NotImplementedError
+
+    def _keep_frames(self, row: int, obs: dict[str, np.ndarray], next_obs: dict[str, np.ndarray], done: np.ndarray) -> None:
+        """Keep the frames of the step just written to row ``row`` that SB3's arrays do not hold."""
+        raise NotImplementedError
+
+    def _sampled_frames(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """:return: The image keys that SB3's arrays lack, of the observations and of the next observations drawn"""
+        raise NotImplementedError
+
+    def _write_row(self, *transition: Any) -> int:
+        """SB3's ``add`` (it stores only the keys it holds arrays for) of a step as :meth:`add` takes it. :return: Its row"""
+        row = self.pos
+        self._forget_row(row)
+        super().add(*transition)
+        return row
+
+    def add(  # type: ignore[override]
+        self,
+        obs: dict[str, np.ndarray],
+        next_obs: dict[str, np.ndarray],
+        action: np.ndarray,
+        reward: np.ndarray,
+        done: np.ndarray,
+        infos: list[dict[str, Any]],
+    ) -> None:
+        row = self._write_row(obs, next_obs, action, reward, done, infos)
+        self._keep_frames(row, obs, next_obs, done)
+
+    def _get_samples(  # type: ignore[override]
+        self, batch_inds: np.ndarray, env: VecNormalize | None = None
+    ) -> DictReplayBufferSamples:
+        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
+        frames, next_frames = self._sampled_frames(batch_inds, env_indices)
+        keys = list(self.obs_shape)
+        raw = {key: value[batch_inds, env_indices] for key, value in self.observations.items()} | frames
+        next_raw = {key: value[batch_inds, env_indices] for key, value in self.next_observations.items()} | next_frames
+        obs_ = self._normalize_obs({key: raw[key] for key in keys}, env)
+        next_obs_ = self._normalize_obs({key: next_raw[key] for key in keys}, env)
+        assert isinstance(obs_, dict) and isinstance(next_obs_, dict)
+        dones = self.dones[batch_inds, env_indices] * (1 - self.timeouts[batch_inds, env_indices])
+        return DictReplayBufferSamples(
+            observations={key: self.to_torch(obs) for key, obs in obs_.items()},
+            actions=self.to_torch(self.actions[batch_inds, env_indices]),
+            next_observations={key: self.to_torch(obs) for key, obs in next_obs_.items()},
+            dones=self.to_torch(dones).reshape(-1, 1),
+            rewards=self.to_torch(self._normalize_reward(self.rewards[batch_inds, env_indices].reshape(-1, 1), env)),
+        )
 
 
-class FrameOnceDictReplayBuffer(DictReplayBuffer):
+class FrameOnceDictReplayBuffer(FrameKeyedDictReplayBuffer):
     """
     ``DictReplayBuffer`` with each image key's frames stored once (see the module docstring). For
     ``replay_buffer_class=FrameOnceDictReplayBuffer``; every argument as SB3's.
@@ -98,36 +132,24 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
             optimize_memory_usage=optimize_memory_usage,
             handle_timeout_termination=handle_timeout_termination,
         )
-        for key in self.frame_keys:
-            # Allocated by SB3 (lazily: the pages were never touched), never used here.
-            del self.next_observations[key]
+        self._drop_frame_arrays(self.next_observations)
         # (row, env) → the terminal frame of a step that ended its episode; and the newest step's next frame per env.
         self.terminal_frames: dict[tuple[int, int], dict[str, np.ndarray]] = {}
         self.pending_frames: dict[str, np.ndarray] = {
             key: np.zeros((self.n_envs, *self.obs_shape[key]), dtype=observation_space[key].dtype) for key in self.frame_keys
         }
 
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        row = self.pos
+    def _forget_row(self, row: int) -> None:
         for env in range(self.n_envs):
-            # The row is being overwritten: a terminal frame kept for its old step goes with it.
+            # A terminal frame kept for the row's old step goes with it.
             self.terminal_frames.pop((row, env), None)
-        frames = {key: next_obs[key] for key in self.frame_keys}
-        state_next = {key: value for key, value in next_obs.items() if key not in self.frame_keys}
-        super().add(obs, state_next, action, reward, done, infos)
+
+    def _keep_frames(self, row: int, obs: dict[str, np.ndarray], next_obs: dict[str, np.ndarray], done: np.ndarray) -> None:
         for env in np.flatnonzero(np.asarray(done).reshape(-1)):
             # The next row of this env starts a new episode: keep this step's own (terminal) next frame.
-            self.terminal_frames[(row, int(env))] = {key: np.array(frames[key][env]) for key in self.frame_keys}
+            self.terminal_frames[(row, int(env))] = {key: np.array(next_obs[key][env]) for key in self.frame_keys}
         for key in self.frame_keys:
-            self.pending_frames[key][:] = np.asarray(frames[key]).reshape(self.pending_frames[key].shape)
+            self.pending_frames[key][:] = np.asarray(next_obs[key]).reshape(self.pending_frames[key].shape)
 
     def _next_frames(self, batch_inds: np.ndarray, env_indices: np.ndarray) -> dict[str, np.ndarray]:
         newest = (self.pos - 1) % self.buffer_size
@@ -143,11 +165,10 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
                     frames[key][index] = self.pending_frames[key][env]
         return frames
 
-    def _get_samples(  # type: ignore[override]
-        self, batch_inds: np.ndarray, env: VecNormalize | None = None
-    ) -> DictReplayBufferSamples:
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))
-        return samples_with_frames(self, batch_inds, env_indices, {}, self._next_frames(batch_inds, env_indices), env)
+    def _sampled_frames(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        return {}, self._next_frames(batch_inds, env_indices)
 
     def npz_extras(self) -> dict[str, np.ndarray]:
         """
@@ -181,7 +202,7 @@ class FrameOnceDictReplayBuffer(DictReplayBuffer):
         return int(sum(array.nbytes for array in arrays) + self.timeouts.nbytes)
 
 
-class FrameSharingInterventionBuffer(DictReplayBuffer):
+class FrameSharingInterventionBuffer(FrameKeyedDictReplayBuffer):
     """
     D_I for camera observations beside a :class:`FrameOnceDictReplayBuffer` D_R: an online takeover's row refers to
     its D_R row for the frames instead of copying them, and a demonstration's frames are stored once (a step's next
@@ -211,9 +232,7 @@ class FrameSharingInterventionBuffer(DictReplayBuffer):
         super().__init__(buffer_size, observation_space, action_space, device, n_envs=1, handle_timeout_termination=True)
         self.online = online
         self.frame_keys = online.frame_keys
-        for key in self.frame_keys:
-            # Allocated by SB3 (lazily: the pages were never touched), never used here.
-            del self.observations[key], self.next_observations[key]
+        self._drop_frame_arrays(self.observations, self.next_observations)
         self._clear_frames()
 
     def _clear_frames(self) -> None:
@@ -230,7 +249,6 @@ class FrameSharingInterventionBuffer(DictReplayBuffer):
         self._clear_frames()
 
     def _forget_row(self, row: int) -> None:
-        """Row ``row`` is about to be overwritten: whatever it held or referred to goes."""
         source = self.references.pop(row, None)
         if source is not None:
             self.referrers[source].discard(row)
@@ -239,33 +257,9 @@ class FrameSharingInterventionBuffer(DictReplayBuffer):
         self.own_frames.pop(row, None)
         self.own_next_frames.pop(row, None)
 
-    def _write_state(
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> int:
-        """SB3's ``add`` for everything but the frames (it stores only the keys it holds arrays for). :return: the row"""
-        row = self.pos
-        self._forget_row(row)
-        super().add(obs, next_obs, action, reward, done, infos)
-        return row
-
-    def add(  # type: ignore[override]
-        self,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
-        """A row with its own frames (a demonstration step); every argument as SB3's, one env."""
-        previous = (self.pos - 1) % self.buffer_size
-        row = self._write_state(obs, next_obs, action, reward, done, infos)
+    def _keep_frames(self, row: int, obs: dict[str, np.ndarray], next_obs: dict[str, np.ndarray], done: np.ndarray) -> None:
+        # A row with its own frames (a demonstration step, one env).
+        previous = (row - 1) % self.buffer_size
         frames = {key: np.array(obs[key][0]) for key in self.frame_keys}
         self.own_frames[row] = frames
         self.own_next_frames[row] = {key: np.array(next_obs[key][0]) for key in self.frame_keys}
@@ -274,30 +268,16 @@ class FrameSharingInterventionBuffer(DictReplayBuffer):
             # The previous step's next frame is this step's frame (one episode): stored once, here.
             del self.own_next_frames[previous]
 
-    def add_reference(
-        self,
-        online_row: int,
-        online_env: int,
-        obs: dict[str, np.ndarray],
-        next_obs: dict[str, np.ndarray],
-        action: np.ndarray,
-        reward: np.ndarray,
-        done: np.ndarray,
-        infos: list[dict[str, Any]],
-    ) -> None:
+    def add_reference(self, online_row: int, online_env: int, *transition: Any) -> None:
         """
         A takeover's row, whose frames are those of D_R's row ``online_row``, env ``online_env`` (written already).
 
         :param online_row: The D_R row
         :param online_env: The D_R env column
-        :param obs: The step's observation, one env (its frames are not read)
-        :param next_obs: Its next observation
-        :param action: The executed action, policy units
-        :param reward: The reward
-        :param done: The done flag
-        :param infos: The step's info
+        :param transition: The step as :meth:`add` takes it (obs, next_obs, executed action in policy units, reward,
+            done, infos), one env; the frames of its observations are not read
         """
-        row = self._write_state(obs, next_obs, action, reward, done, infos)
+        row = self._write_row(*transition)
         self.references[row] = (online_row, online_env)
         self.referrers.setdefault((online_row, online_env), set()).add(row)
 
@@ -344,12 +324,10 @@ class FrameSharingInterventionBuffer(DictReplayBuffer):
             {key: np.stack([next_frames[key] for _, next_frames in pairs]) for key in self.frame_keys},
         )
 
-    def _get_samples(  # type: ignore[override]
-        self, batch_inds: np.ndarray, env: VecNormalize | None = None
-    ) -> DictReplayBufferSamples:
-        env_indices = np.random.randint(0, high=self.n_envs, size=(len(batch_inds),))  # one env; drawn as SB3 does
-        frames, next_frames = self._stacked_frames(batch_inds)
-        return samples_with_frames(self, batch_inds, env_indices, frames, next_frames, env)
+    def _sampled_frames(
+        self, batch_inds: np.ndarray, env_indices: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        return self._stacked_frames(batch_inds)  # one env column
 
     def frames_in_order(self) -> dict[str, np.ndarray]:
         """
