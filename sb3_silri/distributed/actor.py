@@ -3,6 +3,7 @@ streams what happened to the learner."""
 
 import threading
 import time
+import uuid
 from collections import deque
 from collections.abc import Callable
 from typing import Any
@@ -13,6 +14,7 @@ import torch as th
 
 from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics, unpack_statistics
 from sb3_silri.distributed.learner import learner_env
+from sb3_silri.distributed.spool import ActorSpool
 from sb3_silri.info_keys import INTERVENED
 
 
@@ -29,7 +31,7 @@ class LearnerLink:
     def insert(self, chunk: TransitionChunk) -> bool:
         raise NotImplementedError
 
-    def confirmed(self, actor_id: str) -> int:
+    def confirmed(self, stream: str) -> int:
         raise NotImplementedError
 
     def get_parameters(self, known_version: int) -> tuple[int, dict[str, np.ndarray] | None]:
@@ -98,8 +100,9 @@ class RobotActor:
     takeovers coming through the env's intervention wrapper. Each finished episode, and every ``chunk_size``
     steps of a long one, becomes a numbered :class:`TransitionChunk` in the outbox; the outbox is sent in
     order and a chunk leaves it only when the learner confirms it is in a checkpoint, so a learner crash
-    loses nothing the actor recorded. New parameters are fetched after every episode and every
-    ``sync_period`` seconds.
+    loses nothing the actor recorded. With a ``spool_dir`` every step is also on disk until then, and a
+    restarted actor sends what its killed predecessor left there before its own steps. New parameters are
+    fetched after every episode and every ``sync_period`` seconds.
 
     When the learner stops answering, the actor ends the episode, calls ``hold()`` on the env if it has one
     (a robot stops and keeps its pose), and retries every ``retry_period`` seconds until the learner is back.
@@ -108,6 +111,10 @@ class RobotActor:
     :param make_model: Builds a model of the learner's class from the env (the actor uses its policy only)
     :param link: The connection to the learner
     :param actor_id: This actor's name (unique per learner)
+    :param incarnation: This run of the actor (None: a fresh random one). The learner numbers chunks per
+        incarnation, so a restarted actor's chunks are never taken for its predecessor's
+    :param spool_dir: Folder on the actor's disk that holds every step until a learner checkpoint does (one per
+        ``actor_id``; None keeps them in memory only, and a kill of the actor's process loses them)
     :param control_hz: Control rate
     :param chunk_size: Longest chunk, in steps
     :param sync_period: Seconds between parameter fetches within an episode
@@ -129,6 +136,8 @@ class RobotActor:
         make_model: Callable[[gym.Env], Any],
         link: LearnerLink,
         actor_id: str = "actor-0",
+        incarnation: str | None = None,
+        spool_dir: str | None = None,
         control_hz: float = 10.0,
         chunk_size: int = 50,
         sync_period: float = 2.0,
@@ -148,15 +157,30 @@ class RobotActor:
             self.normalizer.training = False
         self.link = link
         self.actor_id = actor_id
+        self.incarnation = incarnation if incarnation is not None else uuid.uuid4().hex[:12]
+        self.spool = ActorSpool(spool_dir) if spool_dir is not None else None
         self.period = 1.0 / control_hz
         self.chunk_size = chunk_size
         self.sync_period = sync_period
         self.retry_period = retry_period
         self.outbox: deque[TransitionChunk] = deque()
+        # Per stream, the last sequence number the current learner has received.
+        self._sent_through: dict[str, int] = {}
+        if self.spool is not None:
+            # What a killed predecessor recorded and the learner had not checkpointed goes first.
+            self.outbox.extend(self.spool.left_by_earlier_incarnations(self.incarnation))
         self.sequence = 0
         self.version = -1
         self.connected = True
-        self.counters = {"steps": 0, "episodes": 0, "sent_transitions": 0, "parameter_updates": 0, "disconnects": 0}
+        self.counters = {
+            "steps": 0,
+            "episodes": 0,
+            # Transitions a learner checkpoint holds, this incarnation's and those recovered from the spool.
+            "stored_transitions": 0,
+            "recovered_transitions": sum(len(chunk) for chunk in self.outbox),
+            "parameter_updates": 0,
+            "disconnects": 0,
+        }
         self.periods: list[float] = []
         #: How long each reset took (s): homing a real arm is its own motion, not a control period.
         self.reset_seconds: list[float] = []
@@ -178,27 +202,31 @@ class RobotActor:
 
     # ------------------------------------------------------------------ learner traffic
 
-    _sent_through = 0  # the last sequence number the current learner has received
-    # The last sequence number any learner has answered for. An answer that timed out may still have been
-    # delivered; its resend then comes back as a duplicate, and is counted here once all the same.
-    _answered_through = 0
+    @property
+    def stream(self) -> str:
+        """The key the learner numbers this incarnation's chunks under."""
+        return TransitionChunk(self.actor_id, 0, incarnation=self.incarnation).stream
 
     def _flush(self) -> None:
-        """Send what the learner has not got yet, then drop what it has checkpointed."""
+        """Send what the learner has not got yet, then drop (and count) what it has checkpointed."""
         try:
             for chunk in list(self.outbox):
-                if chunk.sequence > self._sent_through:
+                if chunk.sequence > self._sent_through.get(chunk.stream, 0):
                     self.link.insert(chunk)
-                    self._sent_through = chunk.sequence
-                    if chunk.sequence > self._answered_through:
-                        self.counters["sent_transitions"] += len(chunk)
-                        self._answered_through = chunk.sequence
-            confirmed = self.link.confirmed(self.actor_id)
+                    self._sent_through[chunk.stream] = chunk.sequence
+            confirmed = {stream: self.link.confirmed(stream) for stream in {chunk.stream for chunk in self.outbox}}
         except LearnerUnavailable:
             self._lost_learner()
             return
-        while self.outbox and self.outbox[0].sequence <= confirmed:
-            self.outbox.popleft()
+        kept: deque[TransitionChunk] = deque()
+        for chunk in self.outbox:
+            if chunk.sequence <= confirmed[chunk.stream]:
+                self.counters["stored_transitions"] += len(chunk)
+                if self.spool is not None:
+                    self.spool.forget(chunk)
+            else:
+                kept.append(chunk)
+        self.outbox = kept
 
     def _sync_parameters(self) -> None:
         try:
@@ -221,7 +249,7 @@ class RobotActor:
             self.counters["disconnects"] += 1
         self.connected = False
         # Whatever the old learner had not checkpointed must go again to the new one.
-        self._sent_through = 0
+        self._sent_through = {}
 
     def _reconnect(self) -> None:
         hold = getattr(self.env.unwrapped, "hold", None)  # the robot holds its pose while the learner is away
@@ -253,7 +281,10 @@ class RobotActor:
             self.outbox.append(chunk)
             self._flush()
         self.sequence += 1
-        return TransitionChunk(self.actor_id, self.sequence + 1)
+        return self._new_chunk()
+
+    def _new_chunk(self) -> TransitionChunk:
+        return TransitionChunk(self.actor_id, self.sequence + 1, incarnation=self.incarnation)
 
     # ------------------------------------------------------------------ the sender thread
 
@@ -313,6 +344,23 @@ class RobotActor:
 
     # ------------------------------------------------------------------ control loop
 
+    def send_recovered(self) -> int:
+        """
+        Send what earlier incarnations left in the spool and wait until the learner has it (stored, not yet
+        checkpointed), so that the learner's step count includes it before this incarnation steps.
+
+        :return: Transitions recovered from the spool
+        """
+        if self.outbox:
+            self._sent_through = {}
+            while True:
+                if not self.connected:
+                    self._reconnect()
+                self._flush()
+                if self.connected:
+                    break
+        return self.counters["recovered_transitions"]
+
     def run(self, n_steps: int, seed: int | None = None, stop: Callable[[], bool] | None = None) -> dict[str, Any]:
         """
         Run ``n_steps`` env steps (finishing with a partial chunk), then wait until the learner has
@@ -330,13 +378,13 @@ class RobotActor:
             # The control thread only: the sender thread stays at normal priority.
             self.scheduling = request_realtime_priority()
         obs = self._timed_reset(seed=seed)
-        chunk = TransitionChunk(self.actor_id, self.sequence + 1)
+        chunk = self._new_chunk()
         last_sync = next_tick = time.monotonic()
         last_tick = None
         for _ in range(n_steps):
             if not self.connected:
                 if len(chunk):
-                    chunk.truncations[-1] = True  # the episode ends here, cut short
+                    self._cut_short(chunk)
                     chunk = self._seal(chunk)
                 self._reconnect()
                 obs = self._timed_reset()
@@ -351,6 +399,8 @@ class RobotActor:
             action = exploration_action(self.model, obs if self.normalizer is None else self.normalizer.normalize_obs(obs))
             next_obs, reward, terminated, truncated, info = self.env.step(action)
             chunk.append(obs, action, next_obs, float(reward), terminated, truncated, info)
+            if self.spool is not None:
+                self.spool.write_last_step(chunk)
             self.counters["steps"] += 1
             obs = next_obs
             if terminated or truncated:
@@ -372,7 +422,7 @@ class RobotActor:
             if stop is not None and stop():
                 break
         if len(chunk):
-            chunk.truncations[-1] = True
+            self._cut_short(chunk)
             self._seal(chunk)
         self._stop_sender()
         while self.outbox:
@@ -387,6 +437,12 @@ class RobotActor:
             if self.outbox:
                 time.sleep(self.retry_period)
         return dict(self.counters)
+
+    def _cut_short(self, chunk: TransitionChunk) -> None:
+        """End the chunk's episode at its last step, as a truncation (in the spool too)."""
+        chunk.truncations[-1] = True
+        if self.spool is not None:
+            self.spool.write_last_step(chunk)
 
     def _timed_reset(self, seed: int | None = None) -> Any:
         started = time.monotonic()

@@ -15,8 +15,10 @@ Observation = np.ndarray | dict[str, np.ndarray]
 class TransitionChunk:
     """
     Consecutive transitions of one episode, in the env's units (actions as executed: the human's where the
-    human intervened). ``sequence`` numbers the chunks of one actor from 1 without gaps, which lets the
-    learner drop a chunk it already has when the actor re-sends after a reconnection.
+    human intervened). ``sequence`` numbers the chunks of one actor incarnation from 1 without gaps, which lets
+    the learner drop a chunk it already has when the actor re-sends after a reconnection. A restarted actor is a
+    new incarnation, numbering from 1 again: the learner keeps its record per :attr:`stream`, so the new
+    numbers never collide with the old incarnation's.
 
     :param actor_id: Name of the actor that recorded the chunk
     :param sequence: 1, 2, ... per actor
@@ -28,6 +30,7 @@ class TransitionChunk:
     :param truncations: Whether each step ended the episode by truncation
     :param intervened: Whether the human executed each step
     :param episode_stats: The intervention wrapper's episode statistics when the chunk ends an episode
+    :param incarnation: Which run of the actor recorded the chunk ("" for a chunk of before 0.3.0)
     """
 
     actor_id: str
@@ -40,6 +43,12 @@ class TransitionChunk:
     truncations: list[bool] = field(default_factory=list)
     intervened: list[bool] = field(default_factory=list)
     episode_stats: dict[str, Any] | None = None
+    incarnation: str = ""
+
+    @property
+    def stream(self) -> str:
+        """The key the learner numbers this chunk under: one actor incarnation's chunks."""
+        return f"{self.actor_id}@{self.incarnation}" if self.incarnation else self.actor_id
 
     def __len__(self) -> int:
         return len(self.actions)

@@ -14,6 +14,7 @@ one already running under that name, and then drives the robot in this process.
 
 import argparse
 import json
+import os
 import signal
 import socket
 import sys
@@ -100,6 +101,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--checkpoint-dir", required=True)
     parser.add_argument("--checkpoint-every", type=int, default=1_000, help="transitions between checkpoints")
     parser.add_argument("--resume", action="store_true", help="start the learner from its latest checkpoint")
+    parser.add_argument(
+        "--spool-dir",
+        default=None,
+        help="the actor's folder holding every step until a learner checkpoint does (default: CHECKPOINT_DIR/spool/ACTOR_ID); "
+        "a restarted actor sends what a killed one left there",
+    )
+    parser.add_argument(
+        "--max-updates-per-transition",
+        type=float,
+        default=None,
+        help="cap on the learner's steps per received env step (default: none, the learner runs free)",
+    )
+    parser.add_argument(
+        "--learner-restarts", type=int, default=3, help="restarts of a learner whose process dies (each from its checkpoint)"
+    )
     parser.add_argument("--steps", type=int, default=None, help="env steps to run (default: the config's n_timesteps)")
     parser.add_argument("--address", default=None, help="Ray cluster address; none starts a private local instance")
     parser.add_argument("--connect-timeout", type=float, default=10.0, help="seconds to reach --address before giving up")
@@ -155,7 +171,9 @@ def main(argv: list[str] | None = None) -> None:
             checkpoint_every=args.checkpoint_every,
             resume=args.resume,
             detached=args.address is not None,
+            max_restarts=args.learner_restarts,
             normalize=normalize,
+            max_updates_per_transition=args.max_updates_per_transition,
         )
         print(f"sb3-silri-distributed: learner {args.learner_name!r} started, checkpoints in {args.checkpoint_dir}")
     actor = RobotActor(
@@ -163,13 +181,21 @@ def main(argv: list[str] | None = None) -> None:
         make_actor_model,
         RayLearnerLink(args.learner_name),
         actor_id=args.actor_id,
+        spool_dir=args.spool_dir or os.path.join(args.checkpoint_dir, "spool", args.actor_id),
         control_hz=args.control_hz,
         normalize=normalize,
         realtime_priority=args.realtime,
     )
+    # A killed predecessor's steps go first, so that the budget counts them: like the zoo's --resume, a resumed split
+    # continues to the same total of env steps.
+    actor.send_recovered()
+    total = args.steps or budget
+    done = ray.get(learner.stats.remote())["num_timesteps"]
+    if done:
+        print(f"sb3-silri-distributed: {done} env steps already with the learner, {max(total - done, 0)} to go")
     # Ctrl-C or SIGTERM: the actor finishes its control step, and every step so far reaches a learner checkpoint.
     interrupts.install("finishing the control step, then sending every step to the learner's checkpoint")
-    counters = actor.run(args.steps or budget, seed=args.seed, stop=lambda: interrupts.requested() is not None)
+    counters = actor.run(max(total - done, 0), seed=args.seed, stop=lambda: interrupts.requested() is not None)
     print(f"sb3-silri-distributed: control loop scheduling {actor.scheduling}")
     print(f"sb3-silri-distributed: learner {json.dumps(ray.get(learner.stats.remote()))}")
     print(f"sb3-silri-distributed: {json.dumps(counters)}")
@@ -177,7 +203,8 @@ def main(argv: list[str] | None = None) -> None:
     if signum is not None:
         print(
             f"sb3-silri-distributed: stopped by {signal.Signals(signum).name} after {counters['steps']} env steps, all of "
-            f"them in the learner's checkpoint in {args.checkpoint_dir}; continue with the same command and --resume",
+            f"them ({counters['stored_transitions']} transitions with those recovered) in the learner's checkpoint in "
+            f"{args.checkpoint_dir}; continue with the same command and --resume",
             file=sys.stderr,
         )
         raise SystemExit(128 + signum)

@@ -62,8 +62,10 @@ class Learner:
     synchronous training (:class:`HILCheckpointCallback`).
 
     Delivery is at-least-once from the actor and exactly-once into the buffers: a chunk whose sequence
-    number the learner already has is dropped, and :meth:`confirmed` tells the actor which chunks are in a
-    checkpoint, so that the actor keeps every chunk a crash of the learner could still lose.
+    number the learner already has for its stream (one actor incarnation) is dropped, and :meth:`confirmed`
+    tells the actor which chunks are in a checkpoint, so that the actor keeps every chunk a crash of the
+    learner could still lose. The record is per stream and checkpointed, so a restarted actor (a new
+    incarnation, numbering from 1) is never taken for the one before it.
 
     :param make_model: Builds the model from an env that carries the spaces (``SpacesEnv``)
     :param observation_space: The actor env's observation space
@@ -93,7 +95,7 @@ class Learner:
         th.set_num_threads(1)
         self.model = make_model(learner_env(observation_space, action_space, normalize))
         self.model.set_logger(configure(checkpoint_dir, ["csv", "tensorboard"]))
-        # Each actor's last stored chunk: the learner's own record, checkpointed beside the model's.
+        # Each stream's (actor incarnation's) last stored chunk: the learner's own record, checkpointed with the model.
         self.delivered_chunks: dict[str, int] = {}
         self.callback = HILCheckpointCallback(checkpoint_dir, save_freq=checkpoint_every, resume=resume)
         self.callback.extra_state = lambda: {"delivered_chunks": dict(self.delivered_chunks)}
@@ -136,16 +138,16 @@ class Learner:
         :return: True if it was new, False if it was a duplicate (already accepted) and dropped
         """
         with self._inbox_lock:
-            last = self._accepted.get(chunk.actor_id, 0)
+            last = self._accepted.get(chunk.stream, 0)
             if chunk.sequence <= last:
                 return False
             if chunk.sequence != last + 1:
                 raise ValueError(
-                    f"chunk {chunk.sequence} of actor {chunk.actor_id!r} arrived before chunk {last + 1}: the actor "
-                    f"must send its chunks in order"
+                    f"chunk {chunk.sequence} of {chunk.stream!r} arrived before chunk {last + 1}: the actor must send "
+                    "its chunks in order (a spool from another run? move the actor's --spool-dir aside)"
                 )
             self._inbox.append(chunk)
-            self._accepted[chunk.actor_id] = chunk.sequence
+            self._accepted[chunk.stream] = chunk.sequence
         return True
 
     def _drain(self) -> None:
@@ -156,7 +158,7 @@ class Learner:
                     break
                 chunk = self._inbox.popleft()
             self._store(chunk)
-            self.delivered_chunks[chunk.actor_id] = chunk.sequence
+            self.delivered_chunks[chunk.stream] = chunk.sequence
         if self.callback.checkpoint_due():
             self._checkpoint()
 
@@ -193,9 +195,12 @@ class Learner:
         """:return: True, at once: the learner answers (it takes none of the locks that training holds)"""
         return True
 
-    def confirmed(self, actor_id: str) -> int:
-        """:return: The last sequence number of ``actor_id`` that a checkpoint holds (0 for none)"""
-        return self._confirmed.get(actor_id, 0)
+    def confirmed(self, stream: str) -> int:
+        """
+        :param stream: A chunk's :attr:`~sb3_silri.distributed.chunks.TransitionChunk.stream`
+        :return: The last sequence number of ``stream`` that a checkpoint holds (0 for none)
+        """
+        return self._confirmed.get(stream, 0)
 
     # ------------------------------------------------------------------ learning
 

@@ -49,19 +49,34 @@ def init_local(num_cpus: int | None = None) -> None:
         )
 
 
-def start_learner(name: str = "learner", num_gpus: float = 0, detached: bool = False, **learner_kwargs: Any) -> Any:
+class RestartableLearner(Learner):
+    """A :class:`Learner` as a Ray actor that Ray may restart when its process dies: a restart resumes the latest
+    checkpoint, whatever the first start was asked, and the actors resend what that checkpoint lacks."""
+
+    def __init__(self, *args: Any, resume: bool = False, **kwargs: Any):
+        import ray
+
+        restarted = ray.get_runtime_context().was_current_actor_reconstructed
+        super().__init__(*args, resume=resume or restarted, **kwargs)
+
+
+def start_learner(
+    name: str = "learner", num_gpus: float = 0, detached: bool = False, max_restarts: int = 0, **learner_kwargs: Any
+) -> Any:
     """
     :param name: The learner's Ray actor name (the robot actor finds it by this name)
     :param num_gpus: GPUs to reserve for it (1 puts it on a GPU node of the cluster)
     :param detached: Keep the learner (and its buffers) alive when the process that started it ends
+    :param max_restarts: How often Ray restarts the learner when its process dies (each restart resumes the latest
+        checkpoint; -1: without limit)
     :param learner_kwargs: Arguments of :class:`~sb3_silri.distributed.learner.Learner`
     :return: The learner's Ray actor handle
     """
     import ray
 
     options: dict[str, Any] = {"name": name, "namespace": NAMESPACE, "max_concurrency": 4, "num_cpus": 1}
-    options.update(num_gpus=num_gpus, max_restarts=0, lifetime="detached" if detached else None)
-    remote = ray.remote(Learner).options(**options)
+    options.update(num_gpus=num_gpus, max_restarts=max_restarts, lifetime="detached" if detached else None)
+    remote = ray.remote(RestartableLearner).options(**options)
     handle = remote.remote(**learner_kwargs)
     ray.get(handle.stats.remote())  # fail here, with the learner's own error, if it cannot start
     return handle
@@ -127,8 +142,8 @@ class RayLearnerLink(LearnerLink):
     def insert(self, chunk: TransitionChunk) -> bool:
         return self._call("insert", chunk)
 
-    def confirmed(self, actor_id: str) -> int:
-        return self._call("confirmed", actor_id)
+    def confirmed(self, stream: str) -> int:
+        return self._call("confirmed", stream)
 
     def get_parameters(self, known_version: int) -> tuple[int, dict[str, np.ndarray] | None]:
         return self._call("get_parameters", known_version)

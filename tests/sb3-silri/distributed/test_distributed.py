@@ -83,7 +83,7 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     counters = ray.get(actor.run.remote(300, seed=0), timeout=600)
     report = ray.get(actor.report.remote())
     stats = ray.get(learner.stats.remote())
-    assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == stats["online_buffer"] == 300
+    assert counters["steps"] == counters["stored_transitions"] == stats["num_timesteps"] == stats["online_buffer"] == 300
     # D_I holds exactly the intervened steps, with the human's actions.
     buffers = ray.get(learner.buffers.remote())
     intervened = report["intervened"]
@@ -263,7 +263,7 @@ def test_a_signal_to_the_split_stops_it_with_every_step_checkpointed(tmp_path, s
     steps = int(line.split(" after ")[1].split(" env steps")[0])
     assert steps > 0 and f"stopped by {stop_signal}" in line and "--resume" in line
     counters = json.loads(stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
-    assert counters["steps"] == counters["sent_transitions"] == steps
+    assert counters["steps"] == counters["stored_transitions"] == steps
     latest = json.loads((tmp_path / "run" / "latest.json").read_text())
     assert latest["num_timesteps"] == steps  # every step the actor took is in the checkpoint
     assert os.path.isdir(tmp_path / "run" / latest["checkpoint"])

@@ -24,8 +24,8 @@ class InProcessLink(LearnerLink):
     def insert(self, chunk):
         return self.learner.insert(chunk)
 
-    def confirmed(self, actor_id):
-        return self.learner.confirmed(actor_id)
+    def confirmed(self, stream):
+        return self.learner.confirmed(stream)
 
     def get_parameters(self, known_version):
         return self.learner.get_parameters(known_version)
@@ -66,7 +66,7 @@ def test_each_algorithm_learns_through_the_split(algorithm, tmp_path):
         )
         counters = actor.run(150, seed=0)
         stats = learner.stats()
-        assert counters["steps"] == counters["sent_transitions"] == stats["num_timesteps"] == 150
+        assert counters["steps"] == counters["stored_transitions"] == stats["num_timesteps"] == 150
         assert 0 < stats["n_updates"] <= 150 and counters["parameter_updates"] >= 1
         report = actor.report()
         assert stats["intervention_buffer"] == report["intervened"].sum() > 0

@@ -122,7 +122,7 @@ def test_distributed_launcher_drives_the_simulated_franka(franky_sim, tmp_path):
     completed = subprocess.run(command, capture_output=True, text=True, timeout=600, cwd=tmp_path)
     assert completed.returncode == 0, completed.stdout[-2000:] + completed.stderr[-2000:]
     counters = json.loads(completed.stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
-    assert counters["steps"] == counters["sent_transitions"] == 60 and counters["episodes"] == 0
+    assert counters["steps"] == counters["stored_transitions"] == 60 and counters["episodes"] == 0
     latest = json.loads((tmp_path / "run" / "latest.json").read_text())
     assert latest["num_timesteps"] == 60
 
