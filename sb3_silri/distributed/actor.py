@@ -240,7 +240,8 @@ class RobotActor:
     def _load_parameters(self, version: int, parameters: dict[str, np.ndarray]) -> None:
         """Load a published policy (with the observation statistics, when the learner normalises) into the actor."""
         policy = unpack_statistics(parameters, self.normalizer)
-        self.model.policy.load_state_dict({key: th.as_tensor(value) for key, value in policy.items()})
+        # A copy: the arrays Ray hands over are read-only.
+        self.model.policy.load_state_dict({key: th.tensor(value) for key, value in policy.items()})
         self.version = version
         self.counters["parameter_updates"] += 1
 
