@@ -16,7 +16,6 @@ import argparse
 import inspect
 import json
 import pathlib
-import pickle
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -39,15 +38,14 @@ from sb3_silri.analysis.lagrange_probe import (
 
 
 def snapshot(args: argparse.Namespace) -> None:
-    from sb3_silri import SiLRI
-    from sb3_silri.analysis.constraint import run_folder_parts
+    from sb3_silri.analysis.constraint import load_run_model, run_folder_parts
+    from sb3_silri.common.safe_pickle import load_vecnormalize
 
     results = {}
     for run in args.runs:
         model_path, statistics_path, task, profile = run_folder_parts(run)
-        model = SiLRI.load(model_path, device="cpu")
-        with open(statistics_path, "rb") as file:
-            normalizer = pickle.load(file)
+        model = load_run_model(model_path, task)
+        normalizer = load_vecnormalize(statistics_path)
         raw_obs, phases = human_states(task, profile, args.episodes, args.seed)
         values = probe(model, normalizer.normalize_obs(raw_obs), ASCENT_STEPS, ASCENT_STEP_LENGTH)
         results[run.name] = held_high_summary(values, phases)

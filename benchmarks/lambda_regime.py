@@ -38,10 +38,11 @@ PAPER_EARLY_LAMBDA, PAPER_SETTLED_LAMBDA = 1.0, 0.3
 
 def constraint_settings(run_folder: pathlib.Path) -> tuple[float, float, str]:
     """:return: κ, c and the distance kind of the run's saved model"""
-    from sb3_silri import SiLRI
+    from sb3_silri.analysis.constraint import load_run_model
+    from sb3_silri.analysis.grid import Run
 
     path = next(p for p in glob.glob(str(run_folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
-    model = SiLRI.load(path, device="cpu")
+    model = load_run_model(pathlib.Path(path), Run.parse(run_folder.name).task)
     return model.constraint.kappa, float(model.constraint.relaxation), model.constraint.kind
 
 

@@ -27,6 +27,7 @@ import torch as th
 import silri_envs  # noqa: F401
 from sb3_silri import SiLRI
 from sb3_silri.analysis.grid import Run
+from sb3_silri.common.safe_load import load_weights_only
 from sb3_silri.common.safe_pickle import load_vecnormalize
 from silri_envs.copilots.simulated import SimulatedCopilot
 
@@ -39,6 +40,13 @@ def run_folder_parts(run: pathlib.Path) -> tuple[pathlib.Path, pathlib.Path, str
     model = models[-1]
     parsed = Run.parse(run.name)
     return model, model.with_suffix("") / "vecnormalize.pkl", parsed.task, parsed.profile
+
+
+def load_run_model(model_path: pathlib.Path, task: str) -> SiLRI:
+    """:return: A grid run's trained SiLRI, read without unpickling (:func:`~sb3_silri.common.safe_load.load_weights_only`)"""
+    import gymnasium as gym
+
+    return load_weights_only(SiLRI, model_path, gym.make(f"silri/{task}-v0", copilot_profile=None))
 
 
 @dataclasses.dataclass
@@ -91,7 +99,7 @@ def visit_states(run: pathlib.Path, episodes: int, seed: int) -> VisitedStates:
     :return: Every state visited, with the trained model's β, λ and constraint there
     """
     model_path, statistics_path, task, profile = run_folder_parts(run)
-    model = SiLRI.load(model_path, device="cpu")
+    model = load_run_model(model_path, task)
     normalizer = load_vecnormalize(statistics_path)
     policy = model.policy
     observations, phases, rows = collections.defaultdict(list), [], []

@@ -196,15 +196,20 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
 
     th.set_num_threads(1)
     model_path = next(p for p in glob.glob(str(folder / "logs" / "**" / "*.zip"), recursive=True) if "best" not in p)
+    from sb3_silri.common.safe_load import load_weights_only
+
+    # Read without unpickling: a run folder is a user's, and SB3's loader would run what a crafted zip names.
     if run.method in NO_HUMAN:
         from sb3_contrib import TQC
 
-        # A HER model loads only with an env to relabel goals with.
-        model = TQC.load(model_path, env=gym.make(f"silri/{run.task}-v0", copilot_profile=None, reward_mode="env"))
+        env = gym.make(f"silri/{run.task}-v0", copilot_profile=None, reward_mode="env")
+        model = load_weights_only(TQC, model_path, env)
         # One critic and one actor step per gradient step; SB3 does not time its learner.
         counts = {"critic_updates": model._n_updates, "actor_updates": model._n_updates, "pretrain_updates": 0}
     else:
-        model = ALGORITHMS[run.algorithm].load(model_path, device="cpu")
+        model = load_weights_only(
+            ALGORITHMS[run.algorithm], model_path, gym.make(f"silri/{run.task}-v0", copilot_profile=None)
+        )
         counts = model.update_counts
     statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
     normalize_obs = None

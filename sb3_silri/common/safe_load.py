@@ -20,7 +20,16 @@ import gymnasium as gym
 CLASS_PACKAGES = ("torch.nn.", "torch.optim.", "stable_baselines3.", "sb3_contrib.", "sb3_silri.")
 
 #: Constructor arguments not taken from the file: the env and device are the caller's, the buffers are not loaded.
-NOT_FROM_THE_FILE = {"policy", "env", "device", "_init_setup_model", "tensorboard_log", "demonstrations", "seed"}
+NOT_FROM_THE_FILE = {
+    "policy",
+    "env",
+    "device",
+    "_init_setup_model",
+    "tensorboard_log",
+    "demonstrations",
+    "seed",
+    "replay_buffer_kwargs",
+}
 
 
 def _class_named(text: str, where: str) -> type:
@@ -97,7 +106,14 @@ def load_weights_only(algorithm: type, path: str | os.PathLike, env: gym.Env, de
     policy = "MultiInputPolicy" if isinstance(env.observation_space, gym.spaces.Dict) else "MlpPolicy"
     model = algorithm(policy, env, device=device, **{**arguments, **kwargs})
     # SB3's set_parameters reads only the .pth files, with torch.load(weights_only=True), and never the pickled data.
-    model.set_parameters(str(path), exact_match=True, device=device)
+    try:
+        model.set_parameters(str(path), exact_match=True, device=device)
+    except (RuntimeError, ValueError, KeyError) as error:
+        first = str(error).strip().splitlines()[0]
+        raise ValueError(
+            f"{path}: its weights do not fit a {algorithm.__name__} built from its settings on this env ({first}): give "
+            "the env the model was trained on, or the model's own class"
+        ) from None
     for key, value in settings.items():
         # The counters a model keeps beside its weights (num_timesteps, _n_updates, the β schedule's, ...).
         if key not in parameters and isinstance(value, int | float | bool | str) and hasattr(model, key):

@@ -69,12 +69,16 @@ def _stand_in(qualified: str) -> type[Inert]:
     return _STAND_INS[qualified]
 
 
+class RefusedName(pickle.UnpicklingError):
+    """The pickle names something a VecNormalize's statistics never hold."""
+
+
 class StatisticsUnpickler(pickle.Unpickler):
     """An unpickler that resolves only the exact names of :data:`ALLOWED_GLOBALS`, each to an inert stand-in."""
 
     def find_class(self, module: str, name: str) -> Any:
         if "." in name or name not in ALLOWED_GLOBALS.get(module, frozenset()):
-            raise pickle.UnpicklingError(
+            raise RefusedName(
                 f"the pickle asks for {module}.{name}, which a VecNormalize's statistics never hold: it was not written by "
                 "rl_zoo3 for this run, so it is not read"
             )
@@ -149,8 +153,8 @@ def load_vecnormalize(path: str | pathlib.Path) -> Any:
     data = pathlib.Path(path).read_bytes()
     try:
         record = StatisticsUnpickler(io.BytesIO(data)).load()
-    except pickle.UnpicklingError as error:
-        raise pickle.UnpicklingError(f"{path}: {error}") from None
+    except RefusedName as error:
+        raise RefusedName(f"{path}: {error}") from None
     except Exception as error:  # a cut-off or garbled file: EOFError, ValueError, struct errors, ...
         raise pickle.UnpicklingError(
             f"{path} is not a readable pickle ({type(error).__name__}: {error}): the run's statistics are damaged"
