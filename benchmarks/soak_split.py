@@ -2,7 +2,7 @@
 learner's Ray actor killed once), resumed with ``--resume`` after each, then checked for lost or doubled steps.
 
     python benchmarks/soak_split.py                  # FetchReach, 10 stops, seed 0
-    python benchmarks/soak_split.py --stops 3 --steps 1200
+    python benchmarks/soak_split.py --stops 3 --steps 1500
 
 Runs ``sb3-silri-distributed --algo silri`` as a real subprocess on a private Ray instance. The env is FetchReach
 with its simulated human behind a ledger wrapper that appends one line per env step to a file the split never reads
@@ -95,6 +95,12 @@ def rows(path: pathlib.Path) -> int:
         return len(saved["rewards"])
 
 
+def actor_counters(text: str) -> dict | None:
+    """:return: The counters the launcher prints at its end (None after a SIGKILL, which prints nothing)"""
+    lines = [line for line in text.splitlines() if line.startswith("sb3-silri-distributed: {")]
+    return json.loads(lines[-1].split(": ", 1)[1]) if lines else None
+
+
 def wait_for_stepping(process: subprocess.Popen, log: pathlib.Path, timeout: float) -> None:
     """Until the launcher says its learner is up (the actor steps right after)."""
     deadline = time.monotonic() + timeout
@@ -108,7 +114,7 @@ def wait_for_stepping(process: subprocess.Popen, log: pathlib.Path, timeout: flo
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stops", type=int, default=10, help="stops of the launcher (SIGTERM, SIGINT or SIGKILL)")
-    parser.add_argument("--steps", type=int, default=3_000, help="the run's env-step budget")
+    parser.add_argument("--steps", type=int, default=5_000, help="the run's env-step budget")
     parser.add_argument("--control-hz", type=float, default=20.0)
     parser.add_argument("--seed", type=int, default=0, help="the stops' kinds and moments")
     parser.add_argument("--min-delay", type=float, default=8.0, help="earliest stop, seconds after the actor starts")
@@ -167,6 +173,7 @@ def main() -> None:
                         "after_seconds": round(delay, 1),
                         "ledger_env_steps": len(ledger.read_text().split()),
                         "exit": process.returncode,
+                        "actor_counters": actor_counters(text),
                     }
                 )
                 print(f"attempt {attempts}: {kind} after {delay:.1f} s, ledger {events[-1]['ledger_env_steps']}", flush=True)

@@ -1,5 +1,10 @@
 """Helpers around SB3 replay buffers for the two-buffer (online D_R + intervention D_I) scheme."""
 
+import contextlib
+import os
+import zipfile
+import zlib
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -9,6 +14,25 @@ from stable_baselines3.common.buffers import DictReplayBuffer, ReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples, ReplayBufferSamples
 
 Samples = ReplayBufferSamples | DictReplayBufferSamples
+
+
+@contextlib.contextmanager
+def reading_npz(path: str | os.PathLike) -> Iterator[Any]:
+    """
+    ``np.load`` of a buffer file without pickle, whose damage (a cut-off or garbled file) is one error naming the file.
+
+    :param path: The ``.npz`` file
+    :raises ValueError: If the file cannot be read as a whole
+    """
+    try:
+        with open(path, "rb") as file, np.load(file, allow_pickle=False) as data:
+            yield data
+    except FileNotFoundError:
+        raise
+    except (OSError, EOFError, zipfile.BadZipFile, zlib.error) as error:
+        raise ValueError(
+            f"{path} could not be read ({type(error).__name__}: {error}): the file is damaged; restore it from a copy"
+        ) from None
 
 
 def make_intervention_buffer(
@@ -191,7 +215,7 @@ def read_buffer_npz(
     """
     import json
 
-    with np.load(path, allow_pickle=False) as data:
+    with reading_npz(path) as data:
         if "header" not in data.files:
             raise ValueError(f"{path} is not a buffer written by this package (no header)")
         header = json.loads(str(data["header"]))
@@ -247,7 +271,7 @@ def read_row_columns(path: str) -> dict[str, np.ndarray]:
     :param path: A ``.npz`` file written by :func:`save_buffer_npz`
     :return: The per-row columns it holds beside the buffer's rows (none for files written without them)
     """
-    with np.load(path, allow_pickle=False) as data:
+    with reading_npz(path) as data:
         return {name[len("row/") :]: data[name] for name in data.files if name.startswith("row/")}
 
 

@@ -2,8 +2,10 @@
 
 import csv
 import errno
+import json
 import os
 import time
+import zipfile
 from collections.abc import Callable
 from typing import Any
 
@@ -118,6 +120,38 @@ RUN_LOCK = "run.lock"
 RUN_IDENTITY = "run.json"
 
 
+def _process_started(pid: int) -> str | None:
+    """:return: When ``pid`` started, in clock ticks since boot (Linux's /proc), or None where that cannot be read"""
+    try:
+        with open(f"/proc/{pid}/stat") as file:
+            return file.read().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _lock_record() -> dict[str, Any]:
+    """:return: What a run's lock file says of its owner: process, host and the process's start"""
+    import datetime
+    import socket
+
+    return {
+        "pid": os.getpid(),
+        "host": socket.gethostname(),
+        "process_started": _process_started(os.getpid()),
+        "since": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+    }
+
+
+def _lock_owner_alive(record: dict[str, Any]) -> bool:
+    """Whether the lock's process still runs: same id, and (where it was recorded) the same start, so that a stale lock
+    whose id the OS has given to another process does not block a run."""
+    pid = record.get("pid")
+    if not isinstance(pid, int) or pid == os.getpid() or not _process_alive(pid):
+        return False
+    started = record.get("process_started")
+    return started is None or _process_started(pid) in (None, started)
+
+
 def _process_alive(pid: int) -> bool:
     try:
         os.kill(pid, 0)
@@ -177,8 +211,13 @@ class HILCheckpointCallback(HILMetricsCallback):
         #: written into each checkpoint's state, and read back on resume into :attr:`restored_extra_state`.
         self.extra_state: Callable[[], dict[str, Any]] | None = None
         self.restored_extra_state: dict[str, Any] = {}
+        # Set once the run has started on what it resumed (or afresh): only then may it write a checkpoint. rl_zoo3
+        # calls on_training_end in a finally, also after a resume that failed, and that must not write over the
+        # checkpoint it could not read.
+        self._started = False
 
     def _on_training_start(self) -> None:
+        self._started = False
         self._claim_folder()
         if self.resume:
             self._restore_latest()
@@ -186,12 +225,13 @@ class HILCheckpointCallback(HILMetricsCallback):
         if self.resume and self.csv_path is not None:
             self._rewrite_csv()
         self._last_saved = self.num_timesteps = self.model.num_timesteps
+        self._started = True
 
     def _on_training_end(self) -> None:
         # The steps since the last periodic checkpoint are a person's time too: a finished run checkpoints them, so
         # that --resume with a larger budget continues from the end, not from up to save_freq steps before it.
         try:
-            if self.model.num_timesteps > self._last_saved:
+            if self._started and self.model.num_timesteps > self._last_saved:
                 self.save_checkpoint()
         finally:
             self._release_folder()
@@ -213,15 +253,26 @@ class HILCheckpointCallback(HILMetricsCallback):
         except FileExistsError:
             with open(lock) as file:
                 text = file.read().strip()
-            owner = int(text) if text.isdigit() else None
-            if owner is not None and owner != os.getpid() and _process_alive(owner):
+            try:
+                # A lock written before 0.3.0 holds the process id alone.
+                record = {"pid": int(text)} if text.isdigit() else json.loads(text)
+            except ValueError:
+                record = {}
+            here = _lock_record()["host"]
+            if record.get("host") not in (None, here):
                 raise FileExistsError(
-                    f"another run (process {owner}) is writing checkpoints into {self.checkpoint_dir}: wait for it to end, "
-                    "or give this run another folder"
+                    f"a run on host {record['host']} (process {record.get('pid')}, since {record.get('since')}) holds "
+                    f"{lock}: if that run has ended, remove the file; if it runs, give this run another folder"
+                ) from None
+            if _lock_owner_alive(record):
+                raise FileExistsError(
+                    f"another run (process {record['pid']}, since {record.get('since', 'an unknown time')}) is writing "
+                    f"checkpoints into {self.checkpoint_dir}: wait for it to end, or give this run another folder (if no "
+                    f"such run exists, remove {lock})"
                 ) from None
             descriptor = os.open(lock, os.O_WRONLY | os.O_TRUNC)  # a crashed run's lock, or this process's own
         with os.fdopen(descriptor, "w") as file:
-            file.write(str(os.getpid()))
+            json.dump(_lock_record(), file)
         identity = os.path.join(self.checkpoint_dir, RUN_IDENTITY)
         latest = self.latest_checkpoint()
         owner_run: dict[str, Any] = {}
@@ -267,11 +318,15 @@ class HILCheckpointCallback(HILMetricsCallback):
         lock = os.path.join(self.checkpoint_dir, RUN_LOCK)
         try:
             with open(lock) as file:
-                mine = file.read().strip() == str(os.getpid())
-            if mine:
-                os.remove(lock)
+                text = file.read().strip()
         except FileNotFoundError:
-            pass
+            return
+        try:
+            owner = int(text) if text.isdigit() else json.loads(text).get("pid")
+        except (ValueError, AttributeError):
+            owner = None
+        if owner == os.getpid():
+            os.remove(lock)
 
     def _on_rollout_end(self) -> None:
         # Not in _on_step: SB3 stores a step's transition after the step callbacks, so a checkpoint taken
@@ -293,8 +348,16 @@ class HILCheckpointCallback(HILMetricsCallback):
         pointer = os.path.join(self.checkpoint_dir, "latest.json")
         if not os.path.exists(pointer):
             return None
-        with open(pointer) as file:
-            return os.path.join(self.checkpoint_dir, json.load(file)["checkpoint"])
+        try:
+            with open(pointer) as file:
+                name = json.load(file)["checkpoint"]
+            if not (isinstance(name, str) and name.startswith("step_") and name[5:].isdigit()):
+                raise ValueError(f"it names {name!r}, not a step_<n> folder")
+        except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as error:
+            found = sorted(e for e in os.listdir(self.checkpoint_dir) if e.startswith("step_") and "." not in e)
+            fix = f'write {{"checkpoint": "{found[-1]}"}} into it' if found else "restore it from a copy"
+            raise ValueError(f"{pointer} could not be read ({error}): {fix}; nothing else was changed") from None
+        return os.path.join(self.checkpoint_dir, name)
 
     def _off_policy_model(self) -> OffPolicyAlgorithm:
         """:return: The model, which has replay buffers to checkpoint"""
@@ -365,7 +428,6 @@ class HILCheckpointCallback(HILMetricsCallback):
         os.replace(pointer + ".tmp", pointer)
 
     def _restore_latest(self) -> None:
-        import json
 
         folder = self.latest_checkpoint()
         if folder is None:
@@ -373,12 +435,21 @@ class HILCheckpointCallback(HILMetricsCallback):
                 print(f"no checkpoint in {self.checkpoint_dir}: starting afresh")
             return
         model = self._off_policy_model()
-        if hasattr(model, "load_checkpoint"):
-            model.load_checkpoint(folder, allow_pickle=self.allow_pickle)
-        else:
-            load_model_checkpoint(model, folder, allow_pickle=self.allow_pickle)
-        with open(os.path.join(folder, "state.json")) as file:
-            state = json.load(file)
+        # The run's own state first: a damaged one is found before anything of the model has changed.
+        state = self._read_state(folder)
+        try:
+            if hasattr(model, "load_checkpoint"):
+                model.load_checkpoint(folder, allow_pickle=self.allow_pickle)
+            else:
+                load_model_checkpoint(model, folder, allow_pickle=self.allow_pickle)
+        except (FileNotFoundError, ValueError) as error:
+            raise type(error)(f"{error}; nothing in {self.checkpoint_dir} was changed") from None
+        except (OSError, KeyError, RuntimeError, EOFError, zipfile.BadZipFile) as error:
+            detail = str(error).strip().splitlines()[0] if str(error).strip() else ""
+            raise ValueError(
+                f"{folder} could not be restored ({type(error).__name__}: {detail}): the checkpoint is damaged; nothing in "
+                f"{self.checkpoint_dir} was changed; {self._previous_checkpoint_hint(folder)}"
+            ) from None
         self.history = state["history"]
         self.restored_extra_state = state.get("extra", {})
         copilots = state.get("copilots")
@@ -392,6 +463,37 @@ class HILCheckpointCallback(HILMetricsCallback):
                 self.training_env.env_method("load_copilot_state", copilot, indices=[index])
         if self.verbose:
             print(f"resumed from {folder} at {model.num_timesteps} env steps")
+
+    def _read_state(self, folder: str) -> dict[str, Any]:
+        """:return: A checkpoint's ``state.json``, checked for what a resume reads from it"""
+        import json
+
+        path = os.path.join(folder, "state.json")
+        try:
+            with open(path) as file:
+                state = json.load(file)
+            if not isinstance(state, dict) or not isinstance(state.get("history"), list):
+                raise ValueError("it has no episode history")
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            raise ValueError(
+                f"{path} could not be read ({error}): nothing in {self.checkpoint_dir} was changed; "
+                f"{self._previous_checkpoint_hint(folder)}"
+            ) from None
+        return state
+
+    def _previous_checkpoint_hint(self, folder: str) -> str:
+        """:return: How to resume without the damaged checkpoint ``folder``"""
+        others = sorted(
+            entry
+            for entry in os.listdir(self.checkpoint_dir)
+            if entry.startswith("step_") and "." not in entry and entry != os.path.basename(folder)
+        )
+        if not others:
+            return "restore it from a copy, or start a new run with --new-run"
+        return (
+            f'restore it from a copy, or resume from the previous checkpoint: write {{"checkpoint": "{others[-1]}"}} '
+            f"into {os.path.join(self.checkpoint_dir, 'latest.json')}"
+        )
 
     def _copilot_states(self) -> list[dict[str, Any]] | None:
         """:return: Each training env's copilot state, or None when the envs have no intervention wrapper"""

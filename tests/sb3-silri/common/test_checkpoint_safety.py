@@ -1,6 +1,7 @@
 """What a checkpoint must never do (issue 29): hold non-finite weights, run code from a shared folder, or miss a NaN in
 an episode's last observation."""
 
+import json
 import pathlib
 import pickle
 
@@ -173,7 +174,10 @@ def test_a_checkpoint_folder_belongs_to_one_run(tmp_path):
     writer = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
     try:
         (folder / "run.lock").write_text(str(writer.pid))
-        with pytest.raises(FileExistsError, match=rf"another run \(process {writer.pid}\) is writing checkpoints"):
+        with pytest.raises(
+            FileExistsError,
+            match=rf"another run \(process {writer.pid}, since .*\) is writing checkpoints .* remove .*run\.lock",
+        ):
             pendulum_model(seed=2).learn(25, callback=HILCheckpointCallback(str(folder), save_freq=20, resume=True))
     finally:
         writer.kill()
@@ -268,3 +272,77 @@ def test_rl_zoo3s_normaliser_pickle_is_read_without_running_code(tmp_path):
     with pytest.raises(pickle.UnpicklingError, match=r"asks for posix\.system, which a VecNormalize's statistics never hold"):
         load_vecnormalize(tmp_path / "crafted.pkl")
     assert not marker.exists()
+
+
+def pendulum(seed: int = 0) -> SiLRI:
+    return SiLRI("MlpPolicy", gym.make("Pendulum-v1", max_episode_steps=10), learning_starts=5, seed=seed)
+
+
+def folder_contents(folder: pathlib.Path) -> dict[str, bytes]:
+    return {
+        str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file() and p.name != "run.lock"
+    }
+
+
+@pytest.mark.parametrize("damage", ["state.json", "model.zip", "replay_buffer.npz", "latest.json"])
+def test_a_failed_resume_writes_over_nothing(tmp_path, damage):
+    """rl_zoo3 calls on_training_end in a finally: after a resume that could not read the checkpoint, it used to save
+    one anyway (a damaged state.json became one with 0 episodes)."""
+    folder = tmp_path / "ckpt"
+    pendulum().learn(30, callback=HILCheckpointCallback(str(folder), save_freq=20))
+    checkpoint = folder / json.loads((folder / "latest.json").read_text())["checkpoint"]
+    target = folder / damage if damage == "latest.json" else checkpoint / damage
+    target.write_bytes(target.read_bytes()[: len(target.read_bytes()) // 2])
+    before = folder_contents(folder)
+    model = pendulum(seed=1)
+    callback = HILCheckpointCallback(str(folder), save_freq=20, resume=True)
+    callback.init_callback(model)
+    with pytest.raises(ValueError) as refused:
+        callback.on_training_start({}, {})
+    callback.on_training_end()  # what rl_zoo3's finally does
+    message = str(refused.value)
+    assert "\n" not in message and damage in message and "nothing" in message and "was changed" in message
+    assert folder_contents(folder) == before and not (folder / "run.lock").exists()
+
+
+def test_the_lock_names_its_host_and_process_and_a_reused_process_id_is_stale(tmp_path):
+    import os
+    import socket
+    import subprocess
+    import sys
+
+    folder = tmp_path / "ckpt"
+    pendulum().learn(20, callback=HILCheckpointCallback(str(folder), save_freq=20))
+    lock = folder / "run.lock"
+    # Another machine's run (a shared folder): refused, with how to clear the lock.
+    lock.write_text(json.dumps({"pid": 1, "host": "robot-pc", "process_started": "5", "since": "2026-12-24T10:00:00+00:00"}))
+    with pytest.raises(
+        FileExistsError,
+        match=r"a run on host robot-pc \(process 1, since 2026-12-24T10:00:00\+00:00\) holds .*remove the file",
+    ):
+        pendulum(seed=1).learn(25, callback=HILCheckpointCallback(str(folder), save_freq=20, resume=True))
+    # A live process whose id the lock names, but which started after the lock's owner: the id was reused.
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        record = {"pid": other.pid, "host": socket.gethostname(), "process_started": "1", "since": "then"}
+        lock.write_text(json.dumps(record))
+        resumed = pendulum(seed=1)
+        resumed.learn(25, callback=HILCheckpointCallback(str(folder), save_freq=20, resume=True))
+        assert resumed.num_timesteps == 25
+    finally:
+        other.kill()
+        other.wait()
+    # While a run holds the folder, its lock says who it is.
+    from stable_baselines3.common.logger import configure
+
+    holder = pendulum(seed=2)
+    holder.set_logger(configure(None, []))
+    callback = HILCheckpointCallback(str(folder), save_freq=20, resume=True)
+    callback.init_callback(holder)
+    callback.on_training_start({}, {})
+    try:
+        held = json.loads(lock.read_text())
+        assert held["pid"] == os.getpid() and held["host"] == socket.gethostname() and held["process_started"]
+    finally:
+        callback.on_training_end()
+    assert not lock.exists()
