@@ -7,6 +7,7 @@ real robot the labels come from a person instead (see ``LabelBuffer`` and ``Clas
 """
 
 import argparse
+import itertools
 import os
 import pathlib
 import signal
@@ -319,6 +320,29 @@ def save_labelled_frames(path: pathlib.Path, frames: dict[str, np.ndarray], labe
     os.replace(temporary, path)
 
 
+def append_labelled_frames(path: pathlib.Path, frames: dict[str, np.ndarray], labels: np.ndarray) -> int:
+    """
+    Add labelled frames to those ``path`` already holds (a second labelling session), or start the file.
+
+    :return: How many frames the file held before
+    :raises ValueError: If the file's cameras or image size differ from these frames' (nothing is written then)
+    """
+    if not path.exists():
+        save_labelled_frames(path, frames, labels)
+        return 0
+    held, held_labels = load_labelled_frames(path)
+    if set(held) != set(frames) or any(held[key].shape[1:] != frames[key].shape[1:] for key in frames):
+        shapes = {key: value.shape[1:] for key, value in held.items()}
+        new = {key: value.shape[1:] for key, value in frames.items()}
+        raise ValueError(
+            f"{path} holds frames of {shapes}, this session's are {new}: label into another --output, or use the same "
+            "--image-keys and --image-size"
+        )
+    merged = {key: np.concatenate([held[key], frames[key]]) for key in frames}
+    save_labelled_frames(path, merged, np.concatenate([held_labels, labels]))
+    return len(held_labels)
+
+
 def load_labelled_frames(path: pathlib.Path) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """:return: The frames and labels :func:`save_labelled_frames` wrote"""
     with np.load(path, allow_pickle=False) as saved:
@@ -354,7 +378,20 @@ def main(argv: list[str] | None = None) -> None:
         )
         env.close()
         saved = args.output.with_suffix(".frames.npz")
-        save_labelled_frames(saved, frames, labels)
+        # A second session into the same file adds its frames to the first's: a person's labels are never replaced.
+        try:
+            before = append_labelled_frames(saved, frames, labels)
+        except ValueError as error:
+            aside = next(
+                path
+                for number in itertools.count(2)
+                if not (path := saved.with_name(f"{saved.name.removesuffix('.frames.npz')}.{number}.frames.npz")).exists()
+            )
+            save_labelled_frames(aside, frames, labels)
+            raise SystemExit(f"silri_envs.classifier: {error}; this session's {len(labels)} frames are in {aside}") from None
+        if before:
+            print(f"silri_envs.classifier: {len(labels)} labelled frames added to the {before} already in {saved}")
+            frames, labels = load_labelled_frames(saved)
         signum = interrupts.requested()
         if signum is not None:
             print(

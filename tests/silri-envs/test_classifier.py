@@ -201,3 +201,27 @@ def test_a_signal_during_labelling_keeps_the_labelled_frames(tmp_path):
     )  # fmt: skip
     assert trained.returncode == 0, trained.stderr[-2000:]
     assert f"trained on {n_frames} frames" in trained.stdout
+
+
+def test_a_second_labelling_session_adds_to_the_first(tmp_path, capsys):
+    """The issue's fault: a second session into the same --output replaced the first's 300 labelled frames by its 96."""
+    from silri_envs.classifier import main
+
+    output = tmp_path / "classifier.pt"
+    common = ["--episodes", "1", "--image-size", "32", "--epochs", "1", "--output", str(output)]
+    main(common)
+    with np.load(tmp_path / "classifier.frames.npz") as first:
+        n_first = len(first["labels"])
+        first_frames = first["frames/side_image"].copy()
+    main(common)
+    assert f"labelled frames added to the {n_first} already in" in capsys.readouterr().out
+    with np.load(tmp_path / "classifier.frames.npz") as both:
+        assert len(both["labels"]) == 2 * n_first
+        np.testing.assert_array_equal(both["frames/side_image"][:n_first], first_frames)
+    # Frames of another size cannot join them: refused in one line, and this session's frames kept beside.
+    with pytest.raises(
+        SystemExit, match=r"holds frames of .* label into another --output.* frames are in .*classifier\.2\.frames\.npz"
+    ):
+        main([*common[:2], "--image-size", "24", *common[4:]])
+    with np.load(tmp_path / "classifier.frames.npz") as kept, np.load(tmp_path / "classifier.2.frames.npz") as aside:
+        assert len(kept["labels"]) == 2 * n_first and aside["frames/side_image"].shape[-1] == 24
