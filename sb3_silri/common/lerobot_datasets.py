@@ -303,6 +303,64 @@ def _check_features(
     return indices
 
 
+#: What meta/episodes says of where each episode's frames are.
+EPISODE_BOUNDS = ["episode_index", "length", "dataset_from_index", "dataset_to_index"]
+
+
+def check_against_metadata(root: pathlib.Path, info: dict[str, Any], table: Any, episode_rows: list[dict]) -> None:
+    """
+    The data files must hold exactly the frames ``meta/info.json`` and ``meta/episodes`` list: every episode complete,
+    its ``frame_index`` 0, 1, ... without a gap and its rows where meta/episodes puts them. A missing data file would
+    otherwise drop episodes unnoticed, and a gap would pair a frame with the wrong next observation.
+
+    :param root: The dataset's folder
+    :param info: Its ``meta/info.json``
+    :param table: Its data files' rows, in ``index`` order
+    :param episode_rows: Its ``meta/episodes`` rows
+    :raises DemonstrationError: Naming the first mismatch and the fix
+    """
+    restore = "restore the dataset's data/ from a copy (or record the episodes again)"
+    total_frames, total_episodes = info.get("total_frames"), info.get("total_episodes")
+    if total_frames is not None and total_frames != len(table):
+        raise DemonstrationError(
+            f"{root}: meta/info.json counts {total_frames} frames, its data files hold {len(table)}: a data file is missing "
+            f"or cut off; {restore}"
+        )
+    bounds = {int(row["episode_index"]): row for row in episode_rows}
+    if total_episodes is not None and total_episodes != len(bounds):
+        raise DemonstrationError(
+            f"{root}: meta/info.json counts {total_episodes} episodes, meta/episodes lists {len(bounds)}: the metadata is "
+            "damaged; restore meta/ from a copy"
+        )
+    episode_index = _column(table, "episode_index").astype(np.int64)
+    frame_index = _column(table, "frame_index").astype(np.int64)
+    index = _column(table, "index").astype(np.int64)
+    present = np.unique(episode_index)
+    absent = sorted(set(bounds) - set(present.tolist()))
+    unlisted = sorted(set(present.tolist()) - set(bounds))
+    if absent or unlisted:
+        what = f"lack episodes {absent[:5]}" if absent else f"hold episodes {unlisted[:5]} that meta/episodes does not list"
+        raise DemonstrationError(f"{root}: the data files {what}: {restore}")
+    for number in present:
+        rows = np.flatnonzero(episode_index == number)
+        frames = frame_index[rows]
+        jump = np.flatnonzero(frames != np.arange(len(frames)))
+        if len(jump):
+            at = int(jump[0])
+            before = f"from {int(frames[at - 1])} to {int(frames[at])}" if at else f"starts at {int(frames[0])}"
+            raise DemonstrationError(
+                f"{root}, episode {int(number)}: frame_index {before}: frames are missing, and a frame would be paired "
+                f"with the wrong next observation; {restore}"
+            )
+        row = bounds[int(number)]
+        start, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
+        if int(row["length"]) != len(rows) or not np.array_equal(index[rows], np.arange(start, stop)):
+            raise DemonstrationError(
+                f"{root}, episode {int(number)}: meta/episodes puts {int(row['length'])} frames at index {start}-{stop - 1}, "
+                f"the data files hold {len(rows)} at {int(index[rows[0]])}-{int(index[rows[-1]])}: {restore}"
+            )
+
+
 def read_lerobot_dataset(
     root: str | os.PathLike,
     observation_space: spaces.Space,
@@ -334,7 +392,12 @@ def read_lerobot_dataset(
         raise DemonstrationError(f"the data files of {root} lack the columns {absent} that meta/info.json lists: restore it")
     table = table.take(np.argsort(_column(table, "index"), kind="stable"))
     has_videos = any(features[feature]["dtype"] == "video" for feature in observation_features.values())
-    episode_rows = _read_parquet_folder(root / "meta" / "episodes").to_pylist() if has_videos else []
+    episode_rows = (
+        _read_parquet_folder(root / "meta" / "episodes").to_pylist()
+        if has_videos
+        else _read_parquet_folder(root / "meta" / "episodes", columns=EPISODE_BOUNDS).to_pylist()
+    )
+    check_against_metadata(root, info, table, episode_rows)
 
     episode_index = _column(table, "episode_index").astype(np.int64)
     n_frames = len(episode_index)

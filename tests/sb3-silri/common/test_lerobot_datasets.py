@@ -291,3 +291,36 @@ def test_the_fixture_lerobot_recorded_reads_as_lerobot_reads_it():
     flagged = np.concatenate([e.intervened for e in episodes])
     np.testing.assert_array_equal(flagged, expected["intervention"] > 0.5)
     assert 0 < flagged.mean() < 1
+
+
+@pytest.mark.parametrize("damage", ["deleted data file", "frame gap", "unlisted frames"])
+def test_the_data_files_are_checked_against_the_metadata(tmp_path, damage):
+    """The issue's faults: with a data file deleted the reader read 51 of 71 transitions without a word, and a gap in
+    frame_index paired a frame with the wrong next observation."""
+    import pyarrow.parquet as pq
+
+    root = tmp_path / "ds"
+    write(
+        root,
+        [episode(6, 0, terminated=True), episode(5, 1, terminated=True), episode(4, 2, terminated=False)],
+        use_videos=False,
+    )
+    assert len(read_lerobot_dataset(root, OBSERVATION_SPACE, ACTION_SPACE)) == 3
+    files = sorted((root / "data").glob("*/*.parquet"))
+    assert len(files) == 3  # the writer's file per episode, as LeRobot splits a large dataset into files
+    info = json.loads((root / "meta" / "info.json").read_text())
+    if damage == "deleted data file":
+        files[1].unlink()
+        message = r"meta/info.json counts 15 frames, its data files hold 10: a data file is missing"
+    elif damage == "frame gap":
+        pq.write_table(pq.read_table(files[0]).take([0, 1, 3, 4, 5]), files[0])
+        info["total_frames"] = 14  # the count agrees: only the frames tell
+        message = r"episode 0: frame_index from 1 to 3: frames are missing, and a frame would be paired with the wrong"
+    else:
+        files[2].unlink()
+        info["total_frames"] = 11
+        message = r"the data files lack episodes \[2\]: restore the dataset's data/ from a copy"
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    with pytest.raises(DemonstrationError, match=message) as raised:
+        read_lerobot_dataset(root, OBSERVATION_SPACE, ACTION_SPACE)
+    assert "\n" not in str(raised.value)
