@@ -30,6 +30,7 @@ from sb3_silri.analysis.real_time import (
     merge_rows,
     summarize_run,
 )
+from sb3_silri.common.cli_types import positive_float
 
 METHODS = ("silri", "hil_serl", "hg_dagger", "conrft")
 NAMES = {"silri": "SiLRI as released", "hil_serl": "HIL-SERL", "hg_dagger": "HG-DAgger", "conrft": "ConRFT"}
@@ -306,8 +307,8 @@ def main() -> None:
     parser.add_argument("--env-id", default=None, help="the env id, when it is not silri/<task>-v0")
     parser.add_argument("--profile", default="unskilled", help="the simulated human")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--minutes", type=float, default=8.0, help="minutes of online training (real time)")
-    parser.add_argument("--control-hz", type=float, default=10.0)
+    parser.add_argument("--minutes", type=positive_float, default=8.0, help="minutes of online training (real time)")
+    parser.add_argument("--control-hz", type=positive_float, default=10.0)
     parser.add_argument("--learner-threads", type=int, default=2, help="torch threads of the learner")
     parser.add_argument(
         "--max-updates-per-transition",

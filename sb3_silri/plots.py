@@ -21,6 +21,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from sb3_silri.analysis.metrics import CSV_NAME, find_runs, read_run, sliding_mean, superseded  # noqa: F401
+from sb3_silri.common.cli_types import positive_int
 
 METRICS = (
     ("autonomous_success", "autonomous success"),
@@ -148,7 +149,7 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Plot human-in-the-loop runs from their hil_metrics.csv files.")
     parser.add_argument("runs", nargs="+", type=pathlib.Path, help="run folders or folders above them")
     parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("plots"))
-    parser.add_argument("--window", type=int, default=10)
+    parser.add_argument("--window", type=positive_int, default=10)
     args = parser.parse_args(argv)
     for path in plot_runs(args.runs, args.output, args.window):
         print(f"wrote {path}")

@@ -19,6 +19,7 @@ import torch as th
 from torch import nn
 
 from sb3_silri.common import interrupts
+from sb3_silri.common.cli_types import positive_int
 from sb3_silri.info_keys import IS_SUCCESS
 
 
@@ -358,10 +359,10 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Train a success classifier from labelled frames of a task.")
     parser.add_argument("--env-id", default="silri/FetchReachImage-v0")
     parser.add_argument("--profile", default="unskilled")
-    parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--image-size", type=int, default=84)
+    parser.add_argument("--episodes", type=positive_int, default=20)
+    parser.add_argument("--image-size", type=positive_int, default=84)
     parser.add_argument("--image-keys", nargs="+", default=["side_image"])
-    parser.add_argument("--epochs", type=int, default=30)
+    parser.add_argument("--epochs", type=positive_int, default=30)
     parser.add_argument("--output", type=pathlib.Path, default=pathlib.Path("success_classifier.pt"))
     parser.add_argument("--frames", type=pathlib.Path, help="train on labelled frames saved earlier (.frames.npz)")
     args = parser.parse_args(argv)

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 
 from sb3_silri.common import interrupts
+from sb3_silri.common.cli_types import positive_int
 from silri_envs.copilots.base import Copilot
 from silri_envs.episodes import record_episodes
 
@@ -126,11 +127,13 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--env-id", default="silri/FetchPush-v0", help="a registered silri/ task id")
     parser.add_argument("--device", default="simulated", choices=["simulated", "keyboard", "gamepad", "spacemouse"])
     parser.add_argument("--profile", default="unskilled", help="simulated human: skilled, unskilled or noiseless")
-    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--episodes", type=positive_int, default=20)
     parser.add_argument("--format", default="minari", choices=["minari", "lerobot"], help="the dataset's format")
     parser.add_argument("--dataset-id", help="Minari: e.g. silri/FetchPush-unskilled-v0")
     parser.add_argument("--root", help="LeRobot: the new dataset's folder")
-    parser.add_argument("--fps", type=int, default=10, help="LeRobot: the control frequency recorded (the paper's 10 Hz)")
+    parser.add_argument(
+        "--fps", type=positive_int, default=10, help="LeRobot: the control frequency recorded (the paper's 10 Hz)"
+    )
     parser.add_argument("--task", help="LeRobot: the task's description (default: the env id)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of extra make_task keyword arguments")
