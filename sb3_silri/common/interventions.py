@@ -66,6 +66,10 @@ def validate_discount(gamma: float) -> None:
         raise ValueError(f"gamma must be a discount factor in [0, 1], got {gamma}")
 
 
+#: Where D_I's arrays travel inside a replay-buffer pickle written to a file object (one pickle, no file beside it).
+EMBEDDED_INTERVENTION_BUFFER = "_sb3_silri_intervention_buffer_npz"
+
+
 def _intervention_path_beside(path: Any) -> str | None:
     """:return: Where D_I goes beside SB3's replay-buffer pickle at ``path`` (None for a file object)"""
     if not isinstance(path, str | os.PathLike):
@@ -287,16 +291,24 @@ class InterventionMixin:
         ``load`` and ``load_replay_buffer``) keeps the human's data. :meth:`save_checkpoint` keeps everything a run
         needs, without pickle.
 
-        :param path: Where SB3 writes D_R (a path; a file object gets D_R only, with a warning)
+        :param path: Where SB3 writes D_R (a path), or a file object: one pickle then, D_I's arrays inside it on D_R's
+            buffer object, which SB3's ``load_replay_buffer`` reads as it is and this class's takes D_I back from
         """
-        super().save_replay_buffer(path)  # type: ignore[misc]
         beside = _intervention_path_beside(path)
-        if beside is None:
-            warnings.warn(
-                "save_replay_buffer to a file object writes D_R only: save D_I with save_intervention_buffer()", stacklevel=2
-            )
+        if beside is not None:
+            super().save_replay_buffer(path)  # type: ignore[misc]
+            self.save_intervention_buffer(beside)
             return
-        self.save_intervention_buffer(beside)
+        import tempfile
+
+        with tempfile.TemporaryDirectory() as folder:
+            self.save_intervention_buffer(os.path.join(folder, "intervention_buffer.npz"))
+            with open(os.path.join(folder, "intervention_buffer.npz"), "rb") as file:
+                self.replay_buffer.__dict__[EMBEDDED_INTERVENTION_BUFFER] = file.read()
+        try:
+            super().save_replay_buffer(path)  # type: ignore[misc]
+        finally:
+            del self.replay_buffer.__dict__[EMBEDDED_INTERVENTION_BUFFER]
 
     def load_replay_buffer(self, path: Any, truncate_last_traj: bool = True) -> None:
         """
@@ -308,9 +320,17 @@ class InterventionMixin:
         """
         super().load_replay_buffer(path, truncate_last_traj)  # type: ignore[misc]
         assert self.replay_buffer is not None
+        embedded = self.replay_buffer.__dict__.pop(EMBEDDED_INTERVENTION_BUFFER, None)
         self.intervention_replay.replace_online(self.replay_buffer)
         beside = _intervention_path_beside(path)
-        if beside is not None and os.path.exists(beside):
+        if embedded is not None:
+            import tempfile
+
+            with tempfile.TemporaryDirectory() as folder:
+                with open(os.path.join(folder, "intervention_buffer.npz"), "wb") as file:
+                    file.write(embedded)
+                self.load_intervention_buffer(os.path.join(folder, "intervention_buffer.npz"))
+        elif beside is not None and os.path.exists(beside):
             self.load_intervention_buffer(beside)
         elif self.intervention_buffer.size() == 0 and self.n_intervened_transitions + self.n_demonstration_transitions > 0:
             warnings.warn(

@@ -176,3 +176,33 @@ def test_loading_another_algorithms_zip_says_so_in_one_line(tmp_path):
         ValueError, match=r"holds a model with HGDAggerPolicy whose networks SiLRI does not have.*the algorithm"
     ):
         SiLRI.load(tmp_path / "hg_dagger.zip")
+
+
+def test_a_replay_buffer_saved_to_a_file_object_keeps_d_i_without_a_warning(trained):
+    """SB3's own test_no_resource_warning saves to a file object: that used to keep D_R only, with a warning."""
+    import io
+    import warnings
+
+    from stable_baselines3.common.buffers import DictReplayBuffer
+
+    model, path, env = trained
+    assert model.intervention_buffer.size() > 0
+    stream = io.BytesIO()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        model.save_replay_buffer(stream)
+        stream.seek(0)
+        loaded = SiLRI.load(path, env=env)
+        loaded.load_replay_buffer(stream)
+    assert loaded.intervention_buffer.size() == model.intervention_buffer.size()
+    np.testing.assert_array_equal(
+        loaded.intervention_buffer.actions[: model.intervention_buffer.size()],
+        model.intervention_buffer.actions[: model.intervention_buffer.size()],
+    )
+    assert "_sb3_silri_intervention_buffer_npz" not in vars(model.replay_buffer)
+    assert "_sb3_silri_intervention_buffer_npz" not in vars(loaded.replay_buffer)
+    # Read by SB3's own loader, the pickle is a plain dict replay buffer (D_I's bytes ride along on it).
+    from stable_baselines3.common.save_util import load_from_pkl
+
+    stream.seek(0)
+    assert isinstance(load_from_pkl(stream), DictReplayBuffer)
