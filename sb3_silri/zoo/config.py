@@ -53,6 +53,27 @@ def parse_policy_kwargs(text: str) -> dict[str, Any]:
 ZOO_ONLY_KEYS = ("n_timesteps", "env_kwargs", "callback", "env_wrapper", "frame_stack", "n_envs", "normalize")
 
 
+def read_yaml(path: str) -> dict[str, Any]:
+    """
+    :param path: A zoo config
+    :return: Its entries (``yaml.safe_load``: no Python tags)
+    :raises SystemExit: Naming the file, line and column of a YAML error, or saying the file holds no mapping
+    """
+    import yaml
+
+    try:
+        with open(path) as file:
+            configs = yaml.safe_load(file) or {}
+    except yaml.YAMLError as error:
+        mark = getattr(error, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        problem = getattr(error, "problem", None) or str(error).splitlines()[0]
+        raise SystemExit(f"{path} is not valid YAML{where} ({problem}): fix the file") from None
+    if not isinstance(configs, dict):
+        raise SystemExit(f"{path} holds a {type(configs).__name__}, not entries by env id: give a zoo config")
+    return configs
+
+
 def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any], int, dict[str, Any] | None]:
     """
     One entry of a zoo config, for code that builds the model itself (the actor–learner split, benchmarks).
@@ -63,10 +84,7 @@ def read_config(path: str, env_id: str) -> tuple[dict[str, Any], dict[str, Any],
         arguments, the step budget, and VecNormalize's arguments (None when the entry does not normalise)
     :raises SystemExit: If the file has no entry for ``env_id``
     """
-    import yaml
-
-    with open(path) as file:
-        configs = yaml.safe_load(file)
+    configs = read_yaml(path)
     if env_id not in configs:
         raise SystemExit(f"{path} has no entry for {env_id!r}; its entries: {sorted(k for k in configs if k != 'default')}")
     hyperparams = dict(configs[env_id])
@@ -108,12 +126,9 @@ def config_callbacks(conf_file: str | None, env_id: str) -> list[Any]:
     :param env_id: Its entry
     :return: The entry's callback list as rl_zoo3 reads it (a single callback becomes a list of one)
     """
-    import yaml
-
     if conf_file is None or not os.path.exists(conf_file) or not conf_file.endswith((".yml", ".yaml")):
         return []
-    with open(conf_file) as file:
-        config = yaml.safe_load(file) or {}
+    config = read_yaml(conf_file)
     entry = config.get(env_id) or {}
     if env_id in config and "n_timesteps" not in entry:
         # rl_zoo3 needs the key even when -n gives the budget, and would stop with a bare KeyError.

@@ -293,3 +293,19 @@ def test_a_policy_kwargs_string_that_is_not_a_literal_is_refused_by_name(text):
 
     with pytest.raises(ValueError, match="policy_kwargs"):
         parse_policy_kwargs(text)
+
+
+def test_a_damaged_zoo_config_is_named_with_its_line(tmp_path):
+    from sb3_silri.zoo.config import config_callbacks, read_config
+
+    broken = tmp_path / "broken.yml"
+    broken.write_text("silri/FetchReach-v0:\n  n_timesteps: [1\n")
+    for read in (lambda: read_config(str(broken), "silri/FetchReach-v0"), lambda: config_callbacks(str(broken), "x")):
+        with pytest.raises(
+            SystemExit, match=r"broken\.yml is not valid YAML at line 3, column 1 \(expected ',' or ']'.*fix the file"
+        ):
+            read()
+    listed = tmp_path / "listed.yml"
+    listed.write_text("- 1\n- 2\n")
+    with pytest.raises(SystemExit, match=r"listed\.yml holds a list, not entries by env id"):
+        read_config(str(listed), "silri/FetchReach-v0")
