@@ -193,19 +193,22 @@ def _record_lerobot(env: gym.Env, args: argparse.Namespace) -> None:
         writer = LeRobotDatasetWriter(
             args.root, env.observation_space, env.action_space, fps=args.fps, task=args.task or args.env_id
         )
-    except (FileExistsError, ImportError, ValueError) as error:
+    except (OSError, ImportError, ValueError) as error:  # FileExistsError and an unwritable --root are OSErrors
         raise SystemExit(f"silri_envs.record: {error}") from None
     interrupts.install("keeping the complete episodes (each is written as it completes)")
     idle = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
-    record_episodes(
-        env,
-        lambda obs: idle,
-        args.episodes,
-        successful_only=True,
-        seed=args.seed,
-        stop=lambda: interrupts.requested() is not None,
-        on_episode=lambda episode: writer.add_episode(**episode),
-    )
+    try:
+        record_episodes(
+            env,
+            lambda obs: idle,
+            args.episodes,
+            successful_only=True,
+            seed=args.seed,
+            stop=lambda: interrupts.requested() is not None,
+            on_episode=lambda episode: writer.add_episode(**episode),
+        )
+    except OSError as error:  # a full disk: the writer kept the episodes before the one it could not write
+        raise SystemExit(f"silri_envs.record: {error}") from None
     written = f"{len(writer.episodes)} complete episodes ({writer.total_frames} steps) in LeRobotDataset {args.root}"
     signum = interrupts.requested()
     if signum is not None:

@@ -10,6 +10,7 @@ bootstrap when the episode terminated). A human-in-the-loop log flags takeovers 
 ``complementary_info.is_intervention``, as LeRobot's ``ReplayBuffer.to_lerobot_dataset`` writes it.
 """
 
+import contextlib
 import json
 import os
 import pathlib
@@ -336,15 +337,16 @@ def check_against_metadata(root: pathlib.Path, info: dict[str, Any], table: Any,
     frame_index = _column(table, "frame_index").astype(np.int64)
     index = _column(table, "index").astype(np.int64)
     present = np.unique(episode_index)
-    absent = sorted(set(bounds) - set(present.tolist()))
-    unlisted = sorted(set(present.tolist()) - set(bounds))
-    if absent or unlisted:
-        what = f"lack episodes {absent[:5]}" if absent else f"hold episodes {unlisted[:5]} that meta/episodes does not list"
-        raise DemonstrationError(f"{root}: the data files {what}: {restore}")
     for number in present:
         rows = np.flatnonzero(episode_index == number)
         frames = frame_index[rows]
         jump = np.flatnonzero(frames != np.arange(len(frames)))
+        if len(jump) and frames[int(jump[0])] == 0:
+            raise DemonstrationError(
+                f"{root}, episode {int(number)}: frame_index starts again at 0 at its frame {int(jump[0])}: the frames of "
+                "two recordings were merged under one episode_index; give each episode its own episode_index (and its "
+                "own row in meta/episodes)"
+            )
         if len(jump):
             at = int(jump[0])
             before = f"from {int(frames[at - 1])} to {int(frames[at])}" if at else f"starts at {int(frames[0])}"
@@ -352,13 +354,20 @@ def check_against_metadata(root: pathlib.Path, info: dict[str, Any], table: Any,
                 f"{root}, episode {int(number)}: frame_index {before}: frames are missing, and a frame would be paired "
                 f"with the wrong next observation; {restore}"
             )
-        row = bounds[int(number)]
+        row = bounds.get(int(number))
+        if row is None:
+            continue  # named below
         start, stop = int(row["dataset_from_index"]), int(row["dataset_to_index"])
         if int(row["length"]) != len(rows) or not np.array_equal(index[rows], np.arange(start, stop)):
             raise DemonstrationError(
                 f"{root}, episode {int(number)}: meta/episodes puts {int(row['length'])} frames at index {start}-{stop - 1}, "
                 f"the data files hold {len(rows)} at {int(index[rows[0]])}-{int(index[rows[-1]])}: {restore}"
             )
+    absent = sorted(set(bounds) - set(present.tolist()))
+    unlisted = sorted(set(present.tolist()) - set(bounds))
+    if absent or unlisted:
+        what = f"lack episodes {absent[:5]}" if absent else f"hold episodes {unlisted[:5]} that meta/episodes does not list"
+        raise DemonstrationError(f"{root}: the data files {what}: {restore}")
 
 
 def read_lerobot_dataset(
@@ -549,11 +558,21 @@ def _video_info(path: pathlib.Path) -> dict[str, Any]:
         }
 
 
+def _os_reason(error: OSError) -> str:
+    """:return: The OS's words for ``error`` (pyarrow's OSErrors carry the number without them)"""
+    return os.strerror(error.errno) if error.errno else (error.strerror or str(error))
+
+
 def _write_atomically(path: pathlib.Path, write: Any) -> None:
-    """Write through a temporary sibling and rename it into place: an interrupted write leaves the old file."""
+    """Write through a temporary sibling and rename it into place: an interrupted or failed write leaves the old file
+    (and no partial one)."""
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_name(f".{path.name}.partial")
-    write(temporary)
+    try:
+        write(temporary)
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
     os.replace(temporary, path)
 
 
@@ -591,6 +610,14 @@ class LeRobotDatasetWriter:
         self.root = pathlib.Path(root)
         if self.root.exists() and (not self.root.is_dir() or any(self.root.iterdir())):
             raise FileExistsError(f"{self.root} exists and is not empty: give a new folder for the LeRobotDataset")
+        try:
+            self.root.mkdir(parents=True, exist_ok=True)
+            (self.root / ".writable").write_bytes(b"")
+            (self.root / ".writable").unlink()
+        except OSError as error:
+            raise OSError(
+                error.errno, f"{self.root} cannot be written ({error.strerror or error}): give a --root this user can write"
+            ) from None
         if not isinstance(fps, int) or fps <= 0:
             raise ValueError(f"fps must be a positive integer (the control frequency), got {fps!r}")
         _require("pyarrow")
@@ -706,40 +733,63 @@ class LeRobotDatasetWriter:
 
         data_path = self.root / DATA_PATH.format(chunk_index=chunk_index, file_index=file_index)
         table = pa.table(columns)
-        _write_atomically(data_path, lambda path: pq.write_table(table, path, compression="snappy"))
-        row: dict[str, Any] = {
-            "episode_index": episode_index,
-            "tasks": [self.task],
-            "length": n_steps,
-            "data/chunk_index": chunk_index,
-            "data/file_index": file_index,
-            "dataset_from_index": self.total_frames,
-            "dataset_to_index": self.total_frames + n_steps,
-        }
-        for feature in self.video_keys:
-            video_path = self.root / VIDEO_PATH.format(video_key=feature, chunk_index=chunk_index, file_index=file_index)
-            images = np.ascontiguousarray(frames[feature].transpose(0, 2, 3, 1))
-            if images.shape[-1] == 1:
-                images = np.repeat(images, 3, axis=-1)
-            _write_atomically(video_path, lambda path, images=images: _encode_video(path, images, self.fps, self.video_codecs))
-            if "info" not in self.features[feature]:
-                self.features[feature]["info"] = _video_info(video_path)
-            row.update(
-                {
-                    f"videos/{feature}/chunk_index": chunk_index,
-                    f"videos/{feature}/file_index": file_index,
-                    f"videos/{feature}/from_timestamp": 0.0,
-                    f"videos/{feature}/to_timestamp": n_steps / self.fps,
-                }
-            )
-        row["meta/episodes/chunk_index"], row["meta/episodes/file_index"] = 0, 0
-        for feature, feature_stats in stats.items():
-            for name, value in feature_stats.items():
-                row[f"stats/{feature}/{name}"] = value
-        self.episodes.append(row)
-        self.episode_stats.append(stats)
-        self.total_frames += n_steps
-        self._write_metadata()
+        written: list[pathlib.Path] = []
+        try:
+            _write_atomically(data_path, lambda path: pq.write_table(table, path, compression="snappy"))
+            written.append(data_path)
+            row: dict[str, Any] = {
+                "episode_index": episode_index,
+                "tasks": [self.task],
+                "length": n_steps,
+                "data/chunk_index": chunk_index,
+                "data/file_index": file_index,
+                "dataset_from_index": self.total_frames,
+                "dataset_to_index": self.total_frames + n_steps,
+            }
+            for feature in self.video_keys:
+                video_path = self.root / VIDEO_PATH.format(video_key=feature, chunk_index=chunk_index, file_index=file_index)
+                images = np.ascontiguousarray(frames[feature].transpose(0, 2, 3, 1))
+                if images.shape[-1] == 1:
+                    images = np.repeat(images, 3, axis=-1)
+                written.append(video_path)
+                _write_atomically(
+                    video_path, lambda path, images=images: _encode_video(path, images, self.fps, self.video_codecs)
+                )
+                if "info" not in self.features[feature]:
+                    self.features[feature]["info"] = _video_info(video_path)
+                row.update(
+                    {
+                        f"videos/{feature}/chunk_index": chunk_index,
+                        f"videos/{feature}/file_index": file_index,
+                        f"videos/{feature}/from_timestamp": 0.0,
+                        f"videos/{feature}/to_timestamp": n_steps / self.fps,
+                    }
+                )
+            row["meta/episodes/chunk_index"], row["meta/episodes/file_index"] = 0, 0
+            for feature, feature_stats in stats.items():
+                for name, value in feature_stats.items():
+                    row[f"stats/{feature}/{name}"] = value
+            self.episodes.append(row)
+            self.episode_stats.append(stats)
+            self.total_frames += n_steps
+            self._write_metadata()
+        except OSError as error:
+            self._forget_episode(episode_index, written)
+            raise OSError(
+                error.errno,
+                f"episode {episode_index} could not be written into {self.root} ({_os_reason(error)}): free space on "
+                f"that disk, or give another --root; the {len(self.episodes)} episodes before it are intact",
+            ) from None
+
+    def _forget_episode(self, episode_index: int, written: list[pathlib.Path]) -> None:
+        """Undo an episode that failed part-way: its files go, and the metadata lists the episodes before it again."""
+        for path in written:
+            path.unlink(missing_ok=True)
+        if self.episodes and self.episodes[-1]["episode_index"] == episode_index:
+            self.total_frames -= self.episodes.pop()["length"]
+            self.episode_stats.pop()
+            with contextlib.suppress(OSError):  # the disk may still be full: the previous metadata then stays
+                self._write_metadata()
 
     def _write_metadata(self) -> None:
         pa, pq = _require("pyarrow"), _require("pyarrow.parquet")

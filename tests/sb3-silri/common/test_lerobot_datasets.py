@@ -293,7 +293,7 @@ def test_the_fixture_lerobot_recorded_reads_as_lerobot_reads_it():
     assert 0 < flagged.mean() < 1
 
 
-@pytest.mark.parametrize("damage", ["deleted data file", "frame gap", "unlisted frames"])
+@pytest.mark.parametrize("damage", ["deleted data file", "frame gap", "unlisted frames", "merged episodes"])
 def test_the_data_files_are_checked_against_the_metadata(tmp_path, damage):
     """The issue's faults: with a data file deleted the reader read 51 of 71 transitions without a word, and a gap in
     frame_index paired a frame with the wrong next observation."""
@@ -316,6 +316,16 @@ def test_the_data_files_are_checked_against_the_metadata(tmp_path, damage):
         pq.write_table(pq.read_table(files[0]).take([0, 1, 3, 4, 5]), files[0])
         info["total_frames"] = 14  # the count agrees: only the frames tell
         message = r"episode 0: frame_index from 1 to 3: frames are missing, and a frame would be paired with the wrong"
+    elif damage == "merged episodes":
+        # Episode 1's frames relabelled as episode 0's: before, the reader blamed the done flags.
+        import pyarrow as pa
+
+        second = pq.read_table(files[1])
+        relabelled = second.set_column(
+            second.column_names.index("episode_index"), "episode_index", pa.array(np.zeros(len(second), np.int64))
+        )
+        pq.write_table(relabelled, files[1])
+        message = r"episode 0: frame_index starts again at 0 at its frame 6: the frames of two recordings were merged"
     else:
         files[2].unlink()
         info["total_frames"] = 11
@@ -324,3 +334,41 @@ def test_the_data_files_are_checked_against_the_metadata(tmp_path, damage):
     with pytest.raises(DemonstrationError, match=message) as raised:
         read_lerobot_dataset(root, OBSERVATION_SPACE, ACTION_SPACE)
     assert "\n" not in str(raised.value)
+
+
+def test_a_full_disk_keeps_the_episodes_written_before_and_an_unwritable_root_is_one_line(tmp_path):
+    """A real write failure (the OS's file-size limit, as a full disk refuses a write) in a real subprocess: one line,
+    the episode that failed leaves no file, and the dataset reads with the episodes before it."""
+    import subprocess
+    import sys
+
+    root = tmp_path / "ds"
+    script = f"""
+import resource, signal, sys
+sys.path.insert(0, {str(pathlib.Path(__file__).parent)!r})
+from test_lerobot_datasets import episode, OBSERVATION_SPACE, ACTION_SPACE
+from sb3_silri.common.lerobot_datasets import LeRobotDatasetWriter
+signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # a write past the limit fails with EFBIG instead of killing
+writer = LeRobotDatasetWriter({str(root)!r}, OBSERVATION_SPACE, ACTION_SPACE, fps=10, use_videos=False)
+first = episode(5, 0, terminated=True)
+writer.add_episode(first["observations"], first["actions"], first["rewards"], first["terminations"], first["truncations"])
+resource.setrlimit(resource.RLIMIT_FSIZE, (2048, resource.RLIM_INFINITY))
+big = episode(200, 1, terminated=True)
+try:
+    writer.add_episode(big["observations"], big["actions"], big["rewards"], big["terminations"], big["truncations"])
+except OSError as error:
+    print("refused:", error)
+"""
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    refused = [line for line in done.stdout.splitlines() if line.startswith("refused:")]
+    assert len(refused) == 1, done.stderr[-2000:]
+    assert f"episode 1 could not be written into {root} (File too large): free space" in refused[0]
+    assert refused[0].endswith("the 1 episodes before it are intact")
+    assert not list(root.rglob("*.partial")) and len(list((root / "data").rglob("*.parquet"))) == 1
+    assert [e.episode_index for e in read_lerobot_dataset(root, OBSERVATION_SPACE, ACTION_SPACE)] == [0]
+
+    # A --root that cannot be made (under a file: even root cannot write there).
+    blocked = tmp_path / "a_file"
+    blocked.write_text("")
+    with pytest.raises(OSError, match=r"a_file/ds cannot be written \(Not a directory\): give a --root this user can write"):
+        LeRobotDatasetWriter(blocked / "ds", OBSERVATION_SPACE, ACTION_SPACE, fps=10, use_videos=False)
