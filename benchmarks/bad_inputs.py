@@ -378,6 +378,190 @@ def _crafted_pickle_for_the_analysis() -> None:
     load_vecnormalize(path)
 
 
+# ---------------------------------------------------------------------------------------------------- issue 41's cases
+
+
+def _failed_resume(damage: str) -> str:
+    """A checkpoint damaged as a crash or a disk would leave it, then --resume: one line, and nothing written over."""
+    folder = pathlib.Path(tempfile.mkdtemp())
+    _train_into(str(folder))
+    checkpoint = folder / __import__("json").loads((folder / "latest.json").read_text())["checkpoint"]
+    target = folder / damage if damage == "latest.json" else checkpoint / damage
+    target.write_bytes(target.read_bytes()[: len(target.read_bytes()) // 2])
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file() and p.name != "run.lock"}
+    try:
+        return _train_into(str(folder), "--resume")
+    finally:
+        after = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file() and p.name != "run.lock"}
+        if {p: v for p, v in after.items() if p.suffix not in (".csv",) and "tfevents" not in p.name} != {
+            p: v for p, v in before.items() if p.suffix not in (".csv",) and "tfevents" not in p.name
+        }:
+            raise _Traceback(f"the failed resume changed {sorted(str(p) for p in set(after) ^ set(before)) or 'a file'}")
+
+
+def _lock_of_another_host() -> str:
+    folder = tempfile.mkdtemp()
+    _train_into(folder)
+    lock = {"pid": 4242, "host": "robot-pc", "process_started": "1", "since": "2026-12-24T09:00:00+00:00"}
+    pathlib.Path(folder, "run.lock").write_text(__import__("json").dumps(lock))
+    return _train_into(folder, "--resume")
+
+
+def _vecnormalize_naming(module: str, name: str) -> None:
+    from sb3_silri.common.safe_pickle import load_vecnormalize
+
+    path = pathlib.Path(tempfile.mkdtemp()) / "vecnormalize.pkl"
+    named = b"\x8c" + bytes([len(module)]) + module.encode() + b"\x8c" + bytes([len(name)]) + name.encode() + b"\x93"
+    path.write_bytes(b"\x80\x04" + named + b"\x8c\x07print(1)\x85R.")
+    load_vecnormalize(path)
+
+
+def _crafted_model_zip_for_the_analysis() -> None:
+    """A run folder whose model zip carries a payload where SB3 pickles a setting: the analysis evaluates the policy."""
+    import base64
+    import json
+    import pickle
+    import zipfile
+
+    from sb3_silri.analysis.grid import Run, robustness
+
+    run = Run("silri", "FetchReach", "unskilled", 0, 100)
+    folder = pathlib.Path(tempfile.mkdtemp()) / run.name
+    path = folder / "logs" / "silri" / "silri-FetchReach-v0_1" / "silri-FetchReach-v0.zip"
+    path.parent.mkdir(parents=True)
+    SiLRI("MultiInputPolicy", gym.make("silri/FetchReach-v0", copilot_profile=None), buffer_size=10).save(path)
+    marker = folder / "the_zip_ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (pathlib.Path.touch, (marker,))
+
+    with zipfile.ZipFile(path) as archive:
+        files = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(files["data"])
+    data["action_noise"] = {":type:": "<class 'object'>", ":serialized:": base64.b64encode(pickle.dumps(Payload())).decode()}
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, content in files.items():
+            archive.writestr(name, content)
+    results, _ = robustness(run, folder, trials=1)
+    if marker.exists():
+        raise _Traceback("the crafted model zip ran its code")
+    raise _CliError(
+        f"evaluated (success {results['without_disturbance']:.2f}) from the weights alone; the payload did not run"
+    )
+
+
+def _zip_naming_another_class() -> None:
+    import json
+    import zipfile
+
+    from sb3_silri.common.safe_load import load_weights_only
+
+    env = gym.make("silri/FetchReach-v0", copilot_profile=None)
+    path = pathlib.Path(tempfile.mkdtemp()) / "model.zip"
+    SiLRI("MultiInputPolicy", env, buffer_size=10).save(path)
+    with zipfile.ZipFile(path) as archive:
+        files = {name: archive.read(name) for name in archive.namelist()}
+    data = json.loads(files["data"])
+    data["policy_kwargs"] = {":type:": "<class 'dict'>", ":serialized:": "", "activation_fn": "<class 'subprocess.Popen'>"}
+    files["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(path, "w") as archive:
+        for name, content in files.items():
+            archive.writestr(name, content)
+    load_weights_only(SiLRI, path, env)
+
+
+def _lerobot_metadata_case(damage: str) -> None:
+    """A LeRobotDataset of three episodes (a data file each), then a file gone, a frame gone or two episodes merged."""
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from sb3_silri.common.lerobot_datasets import LeRobotDatasetWriter, read_lerobot_dataset
+
+    env = gym.make("silri/FetchReach-v0", copilot_profile=None)
+    root = pathlib.Path(tempfile.mkdtemp()) / "dataset"
+    writer = LeRobotDatasetWriter(root, env.observation_space, env.action_space, fps=10, use_videos=False)
+    for length in (6, 5, 4):
+        obs = {key: np.zeros((length + 1, *space.shape), space.dtype) for key, space in env.observation_space.items()}
+        writer.add_episode(obs, np.zeros((length, 4), np.float32), np.zeros(length), np.eye(length, dtype=bool)[-1])
+    files = sorted((root / "data").rglob("*.parquet"))
+    info = json.loads((root / "meta" / "info.json").read_text())
+    if damage == "file":
+        files[1].unlink()
+    elif damage == "gap":
+        pq.write_table(pq.read_table(files[0]).take([0, 1, 3, 4, 5]), files[0])
+        info["total_frames"] -= 1
+    else:
+        second = pq.read_table(files[1])
+        column = pa.array(np.zeros(len(second), np.int64))
+        pq.write_table(second.set_column(second.column_names.index("episode_index"), "episode_index", column), files[1])
+    (root / "meta" / "info.json").write_text(json.dumps(info))
+    read_lerobot_dataset(root, env.observation_space, env.action_space)
+
+
+def _second_labelling_session() -> str:
+    command = ["--episodes", "1", "--image-size", "24", "--epochs", "1", "--output", "classifier.pt"]
+    folder = tempfile.mkdtemp()
+    for _ in range(2):
+        completed = subprocess.run(
+            [sys.executable, "-m", "silri_envs.classifier", *command], capture_output=True, text=True, timeout=300,
+            cwd=folder, env={**os.environ, "MUJOCO_GL": "egl"},
+        )  # fmt: skip
+    lines = [line for line in completed.stdout.splitlines() if "added to the" in line]
+    if not lines:
+        _cli_result(completed)
+        raise _Traceback("the second session did not say it added its frames")
+    raise _CliError(lines[0])
+
+
+def _script(name: str, *arguments: str) -> str:
+    completed = subprocess.run(
+        [sys.executable, str(ROOT / "benchmarks" / name), *arguments], capture_output=True, text=True, timeout=120,
+        cwd=tempfile.mkdtemp(), env={**os.environ, "MUJOCO_GL": "egl"},
+    )  # fmt: skip
+    return _cli_result(completed)
+
+
+def _module(name: str, *arguments: str) -> str:
+    completed = subprocess.run(
+        [sys.executable, "-m", name, *arguments], capture_output=True, text=True, timeout=120,
+        cwd=tempfile.mkdtemp(), env={**os.environ, "MUJOCO_GL": "egl"},
+    )  # fmt: skip
+    return _cli_result(completed)
+
+
+def _replay_buffer_to_a_file_object() -> None:
+    import io
+
+    model = SiLRI(
+        "MlpPolicy", _Reporter(_pendulum(), lambda a: {"intervened": True, "intervene_action": a}), learning_starts=5, seed=0
+    )
+    model.learn(20)
+    stream = io.BytesIO()
+    model.save_replay_buffer(stream)
+    stream.seek(0)
+    loaded = _model()
+    loaded.load_replay_buffer(stream)
+    raise _CliError(
+        f"D_R {loaded.replay_buffer.size()} and D_I {loaded.intervention_buffer.size()} of {model.intervention_buffer.size()} rows back from one file object, no warning"
+    )
+
+
+def _lerobot_unwritable_root() -> str:
+    blocked = pathlib.Path(tempfile.mkdtemp()) / "a_file"
+    blocked.write_text("")
+    return _record("--env-id", "silri/FetchReach-v0", "--episodes", "1", "--format", "lerobot", "--root", str(blocked / "ds"))
+
+
+def _damaged_yaml() -> str:
+    path = pathlib.Path(tempfile.mkdtemp()) / "broken.yml"
+    path.write_text("silri/FetchReach-v0:\n  n_timesteps: [1\n")
+    return _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "-n", "10", "-conf", str(path))
+
+
 def cases(yaml_dir: pathlib.Path) -> list[Case]:
     from silri_envs.fetch_tasks import make_task
 
@@ -484,6 +668,27 @@ def cases(yaml_dir: pathlib.Path) -> list[Case]:
         Case("CLI", "`python -m silri_envs.record --format lerobot --root` of a used folder", _record_lerobot_into_used_folder),
         Case("CLI", "`--new-run` with `--resume`", lambda: _zoo("train", "--algo", "silri", "--env", "silri/FetchReach-v0", "--checkpoint-dir", "c", "--new-run", "--resume")),
         Case("files", "vecnormalize.pkl that asks for another function, read by the analysis", _crafted_pickle_for_the_analysis),
+        # ---------------------------------------------------------------- issue 41: resumes, crafted files, partial datasets
+        Case("files", "`--resume` with a cut-off `state.json` (nothing may be written over)", lambda: _failed_resume("state.json")),
+        Case("files", "`--resume` with a cut-off `model.zip`", lambda: _failed_resume("model.zip")),
+        Case("files", "`--resume` with a cut-off `replay_buffer.npz`", lambda: _failed_resume("replay_buffer.npz")),
+        Case("files", "`--resume` with a damaged `latest.json`", lambda: _failed_resume("latest.json")),
+        Case("CLI", "`--resume` into a folder whose lock names another host", _lock_of_another_host),
+        Case("files", "vecnormalize.pkl naming a whole module (`numpy.random._pickle` `np`)", lambda: _vecnormalize_naming("numpy.random._pickle", "np")),
+        Case("files", "vecnormalize.pkl naming a dotted name (`numpy` `ndarray.__class__`)", lambda: _vecnormalize_naming("numpy", "ndarray.__class__")),
+        Case("files", "a run folder's model zip with a pickled payload, read by the analysis", _crafted_model_zip_for_the_analysis),
+        Case("files", "a model zip whose `policy_kwargs` name `subprocess.Popen`", _zip_naming_another_class),
+        Case("files", "`add_lerobot_dataset` with one data file deleted", lambda: _lerobot_metadata_case("file")),
+        Case("files", "`add_lerobot_dataset` with a gap in `frame_index`", lambda: _lerobot_metadata_case("gap")),
+        Case("files", "`add_lerobot_dataset` with two episodes merged under one index", lambda: _lerobot_metadata_case("merged")),
+        Case("CLI", "`python -m silri_envs.record --format lerobot --root` that cannot be made", _lerobot_unwritable_root),
+        Case("CLI", "a second `python -m silri_envs.classifier` session into the same `--output`", _second_labelling_session),
+        Case("CLI", "`benchmarks/real_time.py --minutes 0`", lambda: _script("real_time.py", "--minutes", "0")),
+        Case("CLI", "`benchmarks/real_time.py --control-hz 0`", lambda: _script("real_time.py", "--control-hz", "0")),
+        Case("CLI", "`python -m silri_envs.record --episodes 0`", lambda: _record("--env-id", "silri/FetchReach-v0", "--episodes", "0")),
+        Case("CLI", "`python -m sb3_silri.plots runs --window 0`", lambda: _module("sb3_silri.plots", "runs", "--window", "0")),
+        Case("YAML", "a zoo config that is not valid YAML", _damaged_yaml),
+        Case("files", "`save_replay_buffer` to a file object (SB3's test_no_resource_warning)", _replay_buffer_to_a_file_object),
     ]  # fmt: skip
 
 
