@@ -299,3 +299,29 @@ def test_a_learner_resumes_a_checkpoint_written_before_the_record_moved(tmp_path
         assert not hasattr(resumed.model, "delivered_chunks")
     finally:
         resumed.stop()
+
+
+@pytest.mark.slow
+def test_the_split_stopped_and_resumed_keeps_every_step_of_the_actors_and_the_human(tmp_path):
+    """The issue's fault, with real signals to the real launcher: SIGTERM (and SIGKILL) then the documented --resume
+    stored a fraction of the resumed session's steps. The soak's short form: the final checkpoint's D_R and D_I against
+    a ledger of every env step the actors took."""
+    import json
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parents[3]
+    output = tmp_path / "soak.json"
+    command = [
+        sys.executable, str(root / "benchmarks" / "soak_split.py"), "--stops", "3", "--steps", "700",
+        "--min-delay", "5", "--max-delay", "9", "--seed", "3", "--output", str(output),
+    ]  # fmt: skip
+    done = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+    result = json.loads(output.read_text())
+    kinds = [event["kind"] for event in result["events"]]
+    assert "learner SIGKILL" in kinds and sum(kind != "learner SIGKILL" for kind in kinds) == 3
+    assert result["ledger_env_steps"] == result["d_r_rows"] == result["final_num_timesteps"] == 700
+    assert result["d_i_rows"] == result["ledger_human_steps"] > 0
+    assert result["history_numbered_once_in_order"] and len(result["streams"]) == result["attempts"]
