@@ -124,7 +124,9 @@ def _cli_result(completed: subprocess.CompletedProcess) -> str:
         return "exit 0"
     # The last line on stderr is the error; a usage text is shown by its first line.
     lines = [line for line in completed.stderr.splitlines() if line.strip()]
-    message = lines[0] if lines and lines[0].startswith("usage:") else (lines[-1] if lines else "")
+    # argparse prints its usage, then the error on the last line: that line is what a user reads.
+    errors = [line for line in lines if ": error: " in line]
+    message = errors[-1] if errors else lines[0] if lines and lines[0].startswith("usage:") else (lines[-1] if lines else "")
     raise _CliError(f"exit {completed.returncode}: {message.strip()}")
 
 
