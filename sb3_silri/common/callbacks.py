@@ -15,7 +15,11 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 
 from sb3_silri.common import interrupts
 from sb3_silri.common.checkpoints import load_model_checkpoint, save_model_checkpoint
+from sb3_silri.common.health import HealthProbe
 from sb3_silri.info_keys import EPISODE_STATS, IS_SUCCESS
+
+#: The file beside the metrics CSV that holds each health measurement as a JSON line.
+HEALTH_FILE = "learner_health.jsonl"
 
 #: Key of the per-episode statistics that ``silri_envs.wrappers.InterventionWrapper`` puts in the final info.
 CSV_FIELDS = (
@@ -39,15 +43,25 @@ class HILMetricsCallback(BaseCallback):
     episode and its ``window - 1`` predecessors (the paper's smoothing). TensorBoard gets them under
     ``hil/``; ``csv_path`` gets one row per episode, appended to when the file exists (a resumed run).
 
+    Every ``health_every`` episodes it also measures the learner's health (:class:`~sb3_silri.common.health.HealthProbe`:
+    Q against the Monte-Carlo return, TD error, the critics' spread, λ and β, gradient and parameter norms, dormant units,
+    feature rank, the policy's churn per publication in the split), logs it under ``train/`` and appends it as a JSON
+    line to ``learner_health.jsonl`` beside the CSV.
+
     :param csv_path: CSV file to write; None writes ``hil_metrics.csv`` into the logger's folder, if it has one
     :param window: Sliding-window length in episodes (paper: 10)
+    :param health_every: Episodes between health measurements (None: none)
     :param verbose: Verbosity
     """
 
-    def __init__(self, csv_path: str | None = None, window: int = 10, verbose: int = 0):
+    def __init__(self, csv_path: str | None = None, window: int = 10, health_every: int | None = 1, verbose: int = 0):
         super().__init__(verbose)
         self.csv_path = csv_path
         self.window = window
+        self.health_every = health_every
+        self.health_probe = HealthProbe()
+        #: Each health measurement, with the episode and env step it was taken at.
+        self.health_history: list[dict[str, float]] = []
         self.history: list[dict[str, Any]] = []
         self._start_time = 0.0
         self._elapsed_before = 0.0
@@ -105,6 +119,25 @@ class HILMetricsCallback(BaseCallback):
         if self.csv_path is not None:
             with open(self.csv_path, "a", newline="") as file:
                 csv.DictWriter(file, CSV_FIELDS).writerow(row)
+        if self.health_every is not None and row["episode"] % self.health_every == 0:
+            self.record_health(row)
+
+    def record_health(self, row: dict[str, Any]) -> None:
+        """Measure the learner's health now, log it under ``train/`` and keep it (the models of this package only)."""
+        if not hasattr(self.model, "intervention_replay"):
+            return
+        health = self.health_probe.measure(self.model)
+        churn = getattr(self.model, "last_publication_churn", None)
+        if churn is not None:
+            health["policy_churn_per_publication"] = float(churn)
+        for key, value in health.items():
+            self.logger.record(f"train/{key}", value)
+        entry = {"episode": row["episode"], "env_steps": row["env_steps"], "learner_updates": row["learner_updates"]}
+        entry.update(health)
+        self.health_history.append(entry)
+        if self.csv_path is not None:
+            with open(os.path.join(os.path.dirname(os.path.abspath(self.csv_path)), HEALTH_FILE), "a") as file:
+                file.write(json.dumps(entry) + "\n")
 
     def sliding_mean(self, key: str) -> list[float]:
         """
@@ -183,6 +216,7 @@ class HILCheckpointCallback(HILMetricsCallback):
         only for a folder nobody else could write to
     :param csv_path: As for :class:`HILMetricsCallback`
     :param window: As for :class:`HILMetricsCallback`
+    :param health_every: As for :class:`HILMetricsCallback`
     :param verbose: Verbosity
     """
 
@@ -195,9 +229,10 @@ class HILCheckpointCallback(HILMetricsCallback):
         allow_pickle: bool = False,
         csv_path: str | None = None,
         window: int = 10,
+        health_every: int | None = 1,
         verbose: int = 0,
     ):
-        super().__init__(csv_path=csv_path, window=window, verbose=verbose)
+        super().__init__(csv_path=csv_path, window=window, health_every=health_every, verbose=verbose)
         self.allow_pickle = allow_pickle
         self._run_id: str | None = None
         if save_freq < 1:

@@ -243,7 +243,7 @@ class InterventionTD3(InterventionMixin, TD3):
     # ------------------------------------------------------------------ saving
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "gripper", "intervention_replay"]
+        return [*super()._excluded_save_params(), "gripper", "intervention_replay", "last_grad_norms"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

@@ -351,10 +351,19 @@ class InterventionMixin:
         """
         optimizer.zero_grad()
         loss.backward()
-        if self.max_grad_norm is not None:
-            parameters = [parameter for group in optimizer.param_groups for parameter in group["params"]]
-            th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm)
+        parameters = [parameter for group in optimizer.param_groups for parameter in group["params"]]
+        # The norm before clipping, kept as a tensor (no device sync here): the health probe reads the last one.
+        norm = th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm if self.max_grad_norm is not None else float("inf"))
+        self.__dict__.setdefault("last_grad_norms", {})[self._optimizer_name(optimizer)] = norm.detach()
         optimizer.step()
+
+    def _optimizer_name(self, optimizer: th.optim.Optimizer) -> str:
+        """:return: Which network ``optimizer`` trains (for the gradient norms the health probe reports)"""
+        for name in ("critic", "actor", "lagrange", "behavior", "gripper"):
+            network = getattr(self.policy, name, None)
+            if network is not None and getattr(network, "optimizer", None) is optimizer:
+                return name
+        return "temperature" if optimizer is getattr(self, "ent_coef_optimizer", None) else "other"
 
     #: What a resumed run takes over besides networks, optimizers and buffers (learn() resets SB3's step counters and
     #: set_parameters restores none of these); each algorithm adds its own schedule's.

@@ -301,4 +301,4 @@ class HILSERL(InterventionMixin, SAC):
         self._record_train_stats(stats)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "intervention_replay"]
+        return [*super()._excluded_save_params(), "intervention_replay", "last_grad_norms"]
