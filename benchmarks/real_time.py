@@ -159,6 +159,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     learner_counters = ray.get(learner.counters.remote())
     learner_package = ray.get(learner.package_file.remote())
     stats = ray.get(learner.stats.remote())
+    health = ray.get(learner.health.remote())
     # The policy the learner held when the clock stopped: a published copy is made on request, between two bursts.
     ray.get(learner.get_parameters.remote(actor.version))
     time.sleep(1.0)
@@ -206,6 +207,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "summary": summarize_run(rows, period),
         "copilot_free_trials": trials,
         "episodes": rows,
+        # Per episode, what Q, λ, β and the networks did (sb3_silri.common.health), with the churn per publication.
+        "learner_health": health,
         "commit": subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip(),
         "package": {"actor": sb3_silri.__file__, "learner": learner_package},
         "config": {key: repr(value) for key, value in model_kwargs.items()},

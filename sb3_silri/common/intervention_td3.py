@@ -70,6 +70,10 @@ class InterventionTD3(InterventionMixin, TD3):
         (observations and next observations); 0 switches it off, and state-only observations refuse any other value
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
+    :param scaling_kwargs: What lets more learner steps per env step help (:mod:`sb3_silri.common.scaling`):
+        ``target_critics`` (REDQ's random subset for the TD target's minimum, with ``policy_kwargs=dict(n_critics=N)``),
+        ``reset_interval`` and ``reset_catch_up`` (resets of the actor and critics, trained back on D_R ∪ D_I before the
+        robot runs them), ``seed``; None: none of them
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
     :param verbose: Verbosity level: 0 no output, 1 info, 2 debug
     :param seed: Seed for the pseudo random generators
@@ -116,6 +120,7 @@ class InterventionTD3(InterventionMixin, TD3):
         image_augmentation_pad: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
+        scaling_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         verbose: int = 0,
         seed: int | None = None,
@@ -132,6 +137,7 @@ class InterventionTD3(InterventionMixin, TD3):
             raise ValueError(f"target_update must be one of {TARGET_UPDATES}, got {target_update!r}")
         validate_max_grad_norm(max_grad_norm)
         validate_discount(gamma)
+        self.scaling_kwargs = scaling_kwargs
         super().__init__(
             policy,
             env,
@@ -179,6 +185,7 @@ class InterventionTD3(InterventionMixin, TD3):
         self._choose_replay_buffer_class()
         super()._setup_model()
         self._setup_human_side()
+        self._setup_scaling()
 
     def _setup_human_side(self) -> None:
         """D_I and, unless ``action_noise`` was given, Gaussian exploration noise off the discrete gripper."""
@@ -221,7 +228,7 @@ class InterventionTD3(InterventionMixin, TD3):
             next_actions = self.policy.with_gripper_command(
                 self.actor_target(data.next_observations) + noise, data.next_observations
             )
-            next_q_values = self.critic_target(data.next_observations, next_actions)
+            next_q_values = self.scaling.target_subset(self.critic_target(data.next_observations, next_actions))
         current_q_values = self.critic(data.observations, data.actions)
         return td_loss(current_q_values, next_q_values, data.rewards, data.dones, discounts), current_q_values
 
@@ -243,7 +250,7 @@ class InterventionTD3(InterventionMixin, TD3):
     # ------------------------------------------------------------------ saving
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "gripper", "intervention_replay", "last_grad_norms"]
+        return [*super()._excluded_save_params(), "gripper", "intervention_replay", "last_grad_norms", "scaling"]
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         state_dicts, variables = super()._get_torch_save_params()

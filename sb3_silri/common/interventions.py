@@ -41,6 +41,7 @@ from sb3_silri.common.intervention_replay import (  # noqa: F401  (re-exported: 
     validate_info_keys,
 )
 from sb3_silri.common.lerobot_datasets import LeRobotEpisode, LeRobotKeys, read_lerobot_dataset
+from sb3_silri.common.scaling import Scaling, reset_networks
 from sb3_silri.common.updates import Statistic, statistic_means
 from sb3_silri.common.vision import augment_observations, image_keys
 from sb3_silri.info_keys import INTERVENE_ACTION, INTERVENED, INTERVENTION_INFO_KEYS  # noqa: F401  (re-exported)
@@ -376,6 +377,8 @@ class InterventionMixin:
         "n_actor_updates",
         "n_pretrain_updates",
         "learner_seconds",
+        "n_resets",
+        "n_catch_up_updates",
     )
 
     def add_transitions(
@@ -789,6 +792,25 @@ class InterventionMixin:
         for _ in range(gradient_steps):
             self._n_updates += 1
             yield self._critic_steps(critic_steps, batch_size, stats["critic_loss"])
+            if self.scaling.reset_due(self._n_updates - self.n_catch_up_updates):
+                # Fresh actor and critics, trained back on D_R ∪ D_I in this same call: the robot never runs them fresh.
+                reset_networks(self._reset_networks())
+                self.n_resets += 1
+                for _ in range(self.scaling.reset_catch_up):
+                    self._n_updates += 1
+                    self.n_catch_up_updates += 1
+                    yield self._critic_steps(critic_steps, batch_size, stats["critic_loss"])
+
+    def _setup_scaling(self) -> None:
+        """The target subset and reset schedule of ``scaling_kwargs`` (:mod:`sb3_silri.common.scaling`)."""
+        n_critics = getattr(getattr(self.policy, "critic", None), "n_critics", 1)
+        self.scaling = Scaling.from_kwargs(self.scaling_kwargs, n_critics, self.seed)
+        self.__dict__.setdefault("n_resets", 0)
+        self.__dict__.setdefault("n_catch_up_updates", 0)
+
+    def _reset_networks(self) -> list[tuple[th.nn.Module, th.nn.Module | None]]:
+        """:return: What a reset starts afresh: the actor and the critics, with their targets (TD3-style) or without"""
+        return [(self.actor, getattr(self, "actor_target", None)), (self.critic, self.critic_target)]
 
     def _critic_steps(self, n_steps: int, batch_size: int, losses: list[Statistic]) -> Samples:
         """

@@ -1,5 +1,6 @@
 """The learner side of the actor–learner split: it owns the model and both buffers and trains without pause."""
 
+import inspect
 import threading
 import time
 from collections import deque
@@ -13,7 +14,11 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 from sb3_silri.common.callbacks import HILCheckpointCallback
+from sb3_silri.common.health import action_churn
 from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics
+
+#: Observations of D_R the policy's churn per publication is measured on.
+CHURN_BATCH = 256
 
 
 class SpacesEnv(gym.Env):
@@ -123,6 +128,8 @@ class Learner:
         self._parameters = self._snapshot()
         self._parameters_version = 0
         self._parameters_requested = False
+        self._churn_observations: Any = None
+        self._churn_actions: th.Tensor | None = None
         self._running = True
         self._trainer = threading.Thread(target=self._train_forever, name="learner", daemon=True)
         self._trainer.start()
@@ -227,9 +234,36 @@ class Learner:
     def _publish(self) -> None:
         """Copy the current policy for the actors (the caller holds the model lock)."""
         snapshot, version = self._snapshot(), self._version
+        self._measure_churn()
         with self._publish_lock:
             self._parameters, self._parameters_version = snapshot, version
             self._parameters_requested = False
+
+    @th.no_grad()
+    def _measure_churn(self) -> None:
+        """
+        How far the policy moved since the last publication: its actions on a fixed set of D_R's observations (drawn
+        once, with a generator of its own) against the last published policy's, kept as the model's
+        ``last_publication_churn`` for the health probe.
+        """
+        model = self.model
+        buffer = model.replay_buffer
+        if self._churn_observations is None:
+            if buffer is None or buffer.size() < CHURN_BATCH:
+                return
+            rows = np.random.default_rng(0).integers(0, buffer.size(), size=CHURN_BATCH)
+            self._churn_observations = buffer._get_samples(rows, env=model._vec_normalize_env).observations
+        actor = model.policy.actor
+        was_training = actor.training
+        actor.train(False)
+        try:
+            deterministic = {"deterministic": True} if "deterministic" in inspect.signature(actor.forward).parameters else {}
+            actions = actor(self._churn_observations, **deterministic)
+        finally:
+            actor.train(was_training)
+        if self._churn_actions is not None:
+            model.last_publication_churn = action_churn(self._churn_actions, actions)
+        self._churn_actions = actions
 
     def _snapshot(self) -> dict[str, np.ndarray]:
         parameters = {key: value.detach().cpu().numpy().copy() for key, value in self.model.policy.state_dict().items()}
@@ -271,6 +305,12 @@ class Learner:
                 "delivered_chunks": dict(self.delivered_chunks),
                 "version": self._version,
             }
+
+    def health(self) -> list[dict[str, float]]:
+        """:return: Each episode's health measurement so far (:class:`~sb3_silri.common.health.HealthProbe`, with the
+        policy's churn per publication), oldest first"""
+        with self._lock:
+            return [dict(entry) for entry in self.callback.health_history]
 
     def buffers(self) -> dict[str, Any]:
         """:return: The filled part of D_R's and D_I's observations and actions (tests, debugging)"""

@@ -139,6 +139,10 @@ class HILSERL(InterventionMixin, SAC):
         refuse any other value
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
+    :param scaling_kwargs: What lets more learner steps per env step help (:mod:`sb3_silri.common.scaling`):
+        ``target_critics`` (REDQ's random subset for the TD target's minimum, with ``policy_kwargs=dict(n_critics=N)``),
+        ``reset_interval`` and ``reset_catch_up`` (resets of the actor and critics, trained back on D_R ∪ D_I before the
+        robot runs them), ``seed``; None: none of them
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
     :param verbose: Verbosity level: 0 no output, 1 info, 2 debug
     :param seed: Seed for the pseudo random generators
@@ -183,6 +187,7 @@ class HILSERL(InterventionMixin, SAC):
         image_augmentation_pad: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
+        scaling_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         verbose: int = 0,
         seed: int | None = None,
@@ -196,6 +201,7 @@ class HILSERL(InterventionMixin, SAC):
             raise ValueError(f"actor_critic_reduction must be one of {CRITIC_REDUCTIONS}, got {actor_critic_reduction!r}")
         validate_max_grad_norm(max_grad_norm)
         validate_discount(gamma)
+        self.scaling_kwargs = scaling_kwargs
         super().__init__(
             policy,
             env,
@@ -242,6 +248,7 @@ class HILSERL(InterventionMixin, SAC):
         self._choose_replay_buffer_class()
         super()._setup_model()
         self._setup_intervention_buffer()
+        self._setup_scaling()
 
     def _temperature(self) -> th.Tensor:
         if self.log_ent_coef is not None:
@@ -252,7 +259,7 @@ class HILSERL(InterventionMixin, SAC):
         discounts = data.discounts if data.discounts is not None else self.gamma
         with th.no_grad():
             next_actions, next_log_prob = self.actor.action_log_prob(data.next_observations)
-            next_q_values = self.critic_target(data.next_observations, next_actions)
+            next_q_values = self.scaling.target_subset(self.critic_target(data.next_observations, next_actions))
         loss = soft_td_loss(
             self.critic(data.observations, data.actions),
             next_q_values,
@@ -301,4 +308,4 @@ class HILSERL(InterventionMixin, SAC):
         self._record_train_stats(stats)
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "intervention_replay", "last_grad_norms"]
+        return [*super()._excluded_save_params(), "intervention_replay", "last_grad_norms", "scaling"]

@@ -196,3 +196,21 @@ def test_the_learner_stores_camera_takeovers_as_references_to_the_frame_once_buf
     finally:
         for learner in learners:
             learner.stop()
+
+
+def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_publication(tmp_path):
+    env = MAKE_ENV()
+    make_model = model_factory(SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0)
+    learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
+    try:
+        actor = RobotActor(MAKE_ENV, make_model, InProcessLink(learner), control_hz=200, chunk_size=25, sync_period=0.1)
+        actor.run(400, seed=0)
+        health = learner.health()
+    finally:
+        learner.stop()
+    assert len(health) == learner.stats()["episodes"] == 8  # FetchReach's 50-step episodes
+    last = health[-1]
+    assert last["env_steps"] == 400 and "q_minus_return" in last and "lambda_mean" in last
+    churned = [entry["policy_churn_per_publication"] for entry in health if "policy_churn_per_publication" in entry]
+    assert churned and all(value >= 0.0 for value in churned) and max(churned) > 0.0
+    assert (tmp_path / "learner_health.jsonl").read_text().count("\n") == 8
