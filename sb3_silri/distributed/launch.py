@@ -139,7 +139,10 @@ def main(argv: list[str] | None = None) -> None:
 
     if args.algo not in ALGORITHMS:
         raise SystemExit(f"unknown algorithm {args.algo!r}; known: {sorted(ALGORITHMS)}")
-    model_kwargs, env_kwargs, budget, normalize = read_config(args.conf_file or default_config(args.algo), args.env)
+    try:
+        model_kwargs, env_kwargs, budget, normalize = read_config(args.conf_file or default_config(args.algo), args.env)
+    except ValueError as error:  # a damaged config: one line naming it
+        raise SystemExit(f"sb3-silri-distributed: {error}") from None
     if normalize is not None and normalize.get("norm_reward", True):
         raise SystemExit(f"{args.env}: the actor-learner split normalises observations only; set norm_reward: False")
     for target, items in ((env_kwargs, args.env_kwargs), (model_kwargs, args.params)):

@@ -57,7 +57,7 @@ def read_yaml(path: str) -> dict[str, Any]:
     """
     :param path: A zoo config
     :return: Its entries (``yaml.safe_load``: no Python tags)
-    :raises SystemExit: Naming the file, line and column of a YAML error, or saying the file holds no mapping
+    :raises ValueError: Naming the file, line and column of a YAML error, or saying the file holds no mapping
     """
     import yaml
 
@@ -68,9 +68,9 @@ def read_yaml(path: str) -> dict[str, Any]:
         mark = getattr(error, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
         problem = getattr(error, "problem", None) or str(error).splitlines()[0]
-        raise SystemExit(f"{path} is not valid YAML{where} ({problem}): fix the file") from None
+        raise ValueError(f"{path} is not valid YAML{where} ({problem}): fix the file") from None
     if not isinstance(configs, dict):
-        raise SystemExit(f"{path} holds a {type(configs).__name__}, not entries by env id: give a zoo config")
+        raise ValueError(f"{path} holds a {type(configs).__name__}, not entries by env id: give a zoo config")
     return configs
 
 

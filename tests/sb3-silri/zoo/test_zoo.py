@@ -261,6 +261,7 @@ def test_a_broken_config_file_is_one_line(tmp_path, capsys):
     assert exit_info.value.code == 1
     (line,) = capsys.readouterr().err.strip().splitlines()
     assert line.startswith("sb3-silri-zoo train: ") and line.endswith("(add --traceback for details)")
+    assert "broken.yml is not valid YAML at line 3, column 1" in line
 
 
 def test_every_configs_policy_kwargs_reads_without_eval_as_rl_zoo3_evaluates_it():
@@ -302,10 +303,10 @@ def test_a_damaged_zoo_config_is_named_with_its_line(tmp_path):
     broken.write_text("silri/FetchReach-v0:\n  n_timesteps: [1\n")
     for read in (lambda: read_config(str(broken), "silri/FetchReach-v0"), lambda: config_callbacks(str(broken), "x")):
         with pytest.raises(
-            SystemExit, match=r"broken\.yml is not valid YAML at line 3, column 1 \(expected ',' or ']'.*fix the file"
+            ValueError, match=r"broken\.yml is not valid YAML at line 3, column 1 \(expected ',' or ']'.*fix the file"
         ):
             read()
     listed = tmp_path / "listed.yml"
     listed.write_text("- 1\n- 2\n")
-    with pytest.raises(SystemExit, match=r"listed\.yml holds a list, not entries by env id"):
+    with pytest.raises(ValueError, match=r"listed\.yml holds a list, not entries by env id"):
         read_config(str(listed), "silri/FetchReach-v0")
