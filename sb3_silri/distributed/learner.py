@@ -17,8 +17,8 @@ from sb3_silri.common.callbacks import HILCheckpointCallback
 from sb3_silri.common.health import action_churn
 from sb3_silri.distributed.chunks import TransitionChunk, pack_statistics
 
-#: Observations of D_R the policy's churn per publication is measured on.
-CHURN_BATCH = 256
+#: Observations of D_R the policy's churn per publication is measured on (drawn once D_R holds CHURN_MIN_ROWS).
+CHURN_BATCH, CHURN_MIN_ROWS = 256, 32
 
 
 class SpacesEnv(gym.Env):
@@ -249,7 +249,7 @@ class Learner:
         model = self.model
         buffer = model.replay_buffer
         if self._churn_observations is None:
-            if buffer is None or buffer.size() < CHURN_BATCH:
+            if buffer is None or buffer.size() < CHURN_MIN_ROWS:
                 return
             rows = np.random.default_rng(0).integers(0, buffer.size(), size=CHURN_BATCH)
             self._churn_observations = buffer._get_samples(rows, env=model._vec_normalize_env).observations

@@ -200,17 +200,22 @@ def test_the_learner_stores_camera_takeovers_as_references_to_the_frame_once_buf
 
 def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_publication(tmp_path):
     env = MAKE_ENV()
-    make_model = model_factory(SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0)
+    # Short pre-training: the learner then publishes within the run's first seconds.
+    make_model = model_factory(
+        SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0,
+        behavior_kwargs=dict(pretrain_steps=20), actor_pretrain_steps=20,
+    )  # fmt: skip
     learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
     try:
-        actor = RobotActor(MAKE_ENV, make_model, InProcessLink(learner), control_hz=200, chunk_size=25, sync_period=0.1)
-        actor.run(400, seed=0)
+        actor = RobotActor(MAKE_ENV, make_model, InProcessLink(learner), control_hz=100, chunk_size=25, sync_period=0.1)
+        actor.run(600, seed=0)
         health = learner.health()
     finally:
         learner.stop()
-    assert len(health) == learner.stats()["episodes"] == 8  # FetchReach's 50-step episodes
-    last = health[-1]
-    assert last["env_steps"] == 400 and "q_minus_return" in last and "lambda_mean" in last
+    steps = [entry["env_steps"] for entry in health]
+    assert len(health) == learner.stats()["episodes"] >= 8  # FetchReach's episodes: 50 steps, or fewer on a success
+    assert steps == sorted(steps) and steps[-1] <= 600
+    assert "q_minus_return" in health[-1] and "lambda_mean" in health[-1]
     churned = [entry["policy_churn_per_publication"] for entry in health if "policy_churn_per_publication" in entry]
     assert churned and all(value >= 0.0 for value in churned) and max(churned) > 0.0
-    assert (tmp_path / "learner_health.jsonl").read_text().count("\n") == 8
+    assert (tmp_path / "learner_health.jsonl").read_text().count("\n") == len(health)
