@@ -11,7 +11,8 @@ Definitions:
   over the transitions of D_R's latest ``return_window`` rows whose episode ended inside the window (Chen et al.,
   REDQ, 2021, report Q bias this way);
 - dormant units: a hidden unit is τ-dormant when its mean |activation| over the batch, divided by the layer's mean of
-  that, is at most τ (Sokar et al., 2023); the fraction over every hidden layer of the critics;
+  that, is at most τ (Sokar et al., 2023); the fraction over every hidden layer of the critics, at τ = 0.1 and at
+  τ = 0 (units that do not fire at all);
 - feature rank: srank_δ of the critic's last hidden layer, the smallest k whose top-k singular values hold a 1 − δ
   share of their sum (Kumar et al., 2021);
 - churn: the mean L2 distance between two policies' actions on the same observations (one publication to the next).
@@ -22,8 +23,8 @@ from typing import Any
 import numpy as np
 import torch as th
 
-#: Sokar et al.'s threshold for a dormant unit, and Kumar et al.'s δ for the effective rank.
-DORMANT_THRESHOLD = 0.0
+#: The threshold for a dormant unit (a tenth of the layer's mean activity), and Kumar et al.'s δ for the effective rank.
+DORMANT_THRESHOLD = 0.1
 RANK_DELTA = 0.01
 
 
@@ -159,6 +160,7 @@ def critic_health(model: Any, rng: np.random.Generator, batch_size: int = 256, r
     hidden = [layer for network in layers for layer in network]
     if hidden:
         stats["critic_dormant_fraction"] = float(np.mean([dormant_fraction(layer) for layer in hidden]))
+        stats["critic_dead_fraction"] = float(np.mean([dormant_fraction(layer, threshold=0.0) for layer in hidden]))
         stats["critic_feature_rank"] = float(np.mean([feature_rank(network[-1]) for network in layers if network]))
     stats["critic_parameter_norm"] = parameter_norm(policy.critic)
     stats["actor_parameter_norm"] = parameter_norm(policy.actor)

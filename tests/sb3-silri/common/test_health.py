@@ -20,6 +20,10 @@ def test_dormant_units_are_those_whose_normalised_mean_activity_is_at_most_tau()
     # Mean |activation| per unit: 0, 2, 2; the layer's mean 4/3; normalised 0, 1.5, 1.5.
     activations = th.tensor([[0.0, 1.0, -2.0], [0.0, 3.0, 2.0]])
     assert dormant_fraction(activations) == pytest.approx(1 / 3)
+    assert dormant_fraction(activations, threshold=0.0) == pytest.approx(1 / 3)
+    # 0.05 against a layer mean of 1.35: 0.037 ≤ 0.1 (dormant, though it fires); 0 of 2 at τ = 0.
+    assert dormant_fraction(th.tensor([[0.05, 2.0, 2.0]])) == pytest.approx(1 / 3)
+    assert dormant_fraction(th.tensor([[0.05, 2.0, 2.0]]), threshold=0.0) == 0.0
     assert dormant_fraction(activations, threshold=1.5) == 1.0
     assert dormant_fraction(th.zeros(4, 3)) == 1.0
 
@@ -81,7 +85,8 @@ def test_the_probe_measures_overestimation_td_error_and_spread_by_hand():
     assert health["q_spread_online"] == pytest.approx(0.0, abs=1e-7) and health["target_q_spread"] == pytest.approx(
         0.0, abs=1e-7
     )
-    assert 0.0 <= health["critic_dormant_fraction"] <= 1.0 and 1 <= health["critic_feature_rank"] <= 256
+    assert 0.0 <= health["critic_dead_fraction"] <= health["critic_dormant_fraction"] <= 1.0
+    assert 1 <= health["critic_feature_rank"] <= 256
     assert health["critic_parameter_norm"] == pytest.approx(parameter_norm(model.critic))
     assert {"lambda_mean", "lambda_max", "behavior_log_std_mean", "behavior_log_std_min"} <= set(health)
     assert "q_intervention_mean" not in health  # D_I is empty

@@ -1,0 +1,99 @@
+"""Issue 38's design pilot: runs at several learner steps per env step, their success and their learner's health.
+
+    python benchmarks/update_ratio_pilot.py RUN_FOLDER [RUN_FOLDER ...] --output benchmarks/results/issue38_pilot/summary.json
+
+Each run folder holds one ``sb3-silri-zoo train`` run (``-params gradient_steps:N``), named
+``<algo>__<task>__<profile>__utd<N>__seed<s>``, with the metrics callback's ``hil_metrics.csv`` and
+``learner_health.jsonl`` somewhere below it. Per run: sliding 10-episode autonomous success at given env steps, env
+steps to the first 10-episode window at ≥ 50 % and ≥ 90 %, and the health statistics (the mean of the measurements
+in each env-step bin).
+"""
+
+import argparse
+import csv
+import json
+import pathlib
+
+import numpy as np
+
+HEALTH_KEYS = (
+    "q_online_mean",
+    "q_minus_return",
+    "monte_carlo_return",
+    "td_error",
+    "target_q_spread",
+    "q_intervention_mean",
+    "critic_dormant_fraction",
+    "critic_dead_fraction",
+    "critic_feature_rank",
+    "critic_parameter_norm",
+    "actor_parameter_norm",
+    "critic_grad_norm",
+    "actor_grad_norm",
+    "lambda_mean",
+    "behavior_log_std_mean",
+)
+
+
+def read_run(folder: pathlib.Path) -> tuple[list[dict], list[dict]]:
+    metrics = next(folder.rglob("hil_metrics.csv"))
+    with open(metrics) as file:
+        episodes = [{key: float(value) for key, value in row.items()} for row in csv.DictReader(file)]
+    with open(next(folder.rglob("learner_health.jsonl"))) as file:
+        health = [json.loads(line) for line in file]
+    return episodes, health
+
+
+def summarize(folder: pathlib.Path, at_steps: list[int], bins: list[int], window: int = 10) -> dict:
+    episodes, health = read_run(folder)
+    success = np.array([row["autonomous_success"] for row in episodes])
+    steps = np.array([row["env_steps"] for row in episodes])
+    sliding = np.array([success[max(0, i - window + 1) : i + 1].mean() for i in range(len(success))])
+    full = np.arange(len(success)) >= window - 1
+
+    def first(threshold: float) -> float | None:
+        reached = np.flatnonzero(full & (sliding >= threshold))
+        return float(steps[reached[0]]) if len(reached) else None
+
+    def success_at(step: int) -> float | None:
+        before = np.flatnonzero(steps <= step)
+        return float(sliding[before[-1]]) if len(before) and steps[-1] >= step else None
+
+    health_steps = np.array([row["env_steps"] for row in health])
+    binned = {}
+    for low, high in zip([0, *bins[:-1]], bins, strict=True):
+        rows = [row for row, step in zip(health, health_steps, strict=True) if low < step <= high]
+        if rows:
+            present = [key for key in HEALTH_KEYS if any(key in row for row in rows)]
+            binned[f"{low}-{high}"] = {key: float(np.mean([row[key] for row in rows if key in row])) for key in present}
+    utd = int(folder.name.split("__utd")[1].split("__")[0])
+    return {
+        "run": folder.name,
+        "learner_steps_per_env_step": utd,
+        "env_steps": int(steps[-1]) if len(steps) else 0,
+        "episodes": len(episodes),
+        "learner_updates": int(episodes[-1]["learner_updates"]) if episodes else 0,
+        "success_at": {str(step): success_at(step) for step in at_steps},
+        "env_steps_to_50": first(0.5),
+        "env_steps_to_90": first(0.9),
+        "best_window": float(sliding[full].max()) if full.any() else None,
+        "health_by_env_steps": binned,
+    }
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=pathlib.Path)
+    parser.add_argument("--at", nargs="+", type=int, default=[2_000, 4_000, 6_000, 12_000])
+    parser.add_argument("--bins", nargs="+", type=int, default=[1_000, 2_000, 3_000, 4_000, 6_000, 8_000, 12_000])
+    parser.add_argument("--output", type=pathlib.Path, required=True)
+    args = parser.parse_args()
+    summaries = [summarize(run, args.at, args.bins) for run in args.runs]
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(json.dumps(summaries, indent=2) + "\n")
+    for summary in summaries:
+        print(json.dumps({key: value for key, value in summary.items() if key != "health_by_env_steps"}))
+
+
+if __name__ == "__main__":
+    main()
