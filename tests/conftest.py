@@ -10,10 +10,33 @@ import torch as th
 
 import silri_envs  # noqa: F401  (registers the Fetch ids)
 from sb3_silri import SiLRI
+from sb3_silri.distributed.actor import LearnerLink
 from silri_envs.copilots import Copilot
 
 # Two cores: one torch thread per test process keeps timings steady and leaves a core for MuJoCo.
 th.set_num_threads(1)
+
+
+class InProcessLink(LearnerLink):
+    """The split's learner link as direct calls: its protocol without a transport (for the tests without Ray)."""
+
+    def __init__(self, learner: Any):
+        self.learner = learner
+
+    def insert(self, chunk):
+        return self.learner.insert(chunk)
+
+    def confirmed(self, stream):
+        return self.learner.confirmed(stream)
+
+    def get_parameters(self, known_version):
+        return self.learner.get_parameters(known_version)
+
+    def request_checkpoint(self):
+        self.learner.checkpoint()
+
+    def reconnect(self):
+        pass
 
 
 class ScheduledCopilot(Copilot):

@@ -7,8 +7,9 @@ import functools
 import numpy as np
 import pytest
 
+from conftest import InProcessLink
 from sb3_silri import SiLRI
-from sb3_silri.distributed.actor import LearnerLink, RobotActor
+from sb3_silri.distributed.actor import RobotActor
 from sb3_silri.distributed.chunks import TransitionChunk
 from sb3_silri.distributed.learner import Learner
 from sb3_silri.distributed.ray_backend import model_factory
@@ -16,26 +17,6 @@ from silri_envs import make_task
 
 MAKE_ENV = functools.partial(make_task, "FetchReach", copilot_profile="unskilled", gating="distance", copilot_seed=0)
 MAKE_MODEL = model_factory(SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0)
-
-
-class InProcessLink(LearnerLink):
-    def __init__(self, learner: Learner):
-        self.learner = learner
-
-    def insert(self, chunk):
-        return self.learner.insert(chunk)
-
-    def confirmed(self, stream):
-        return self.learner.confirmed(stream)
-
-    def get_parameters(self, known_version):
-        return self.learner.get_parameters(known_version)
-
-    def request_checkpoint(self):
-        self.learner.checkpoint()
-
-    def reconnect(self):
-        pass
 
 
 class NeverCheckpointsThenDies(InProcessLink):

@@ -6,35 +6,14 @@ import functools
 import numpy as np
 import pytest
 
+from conftest import InProcessLink
 from sb3_silri import HILSERL, ConRFT, HGDAgger, SiLRI
-from sb3_silri.distributed.actor import LearnerLink, RobotActor
+from sb3_silri.distributed.actor import RobotActor
 from sb3_silri.distributed.learner import Learner
 from sb3_silri.distributed.ray_backend import model_factory
 from silri_envs import make_task
 
 MAKE_ENV = functools.partial(make_task, "FetchReach", copilot_profile="unskilled", gating="distance", copilot_seed=0)
-
-
-class InProcessLink(LearnerLink):
-    """The learner's methods called directly: the split's protocol without a transport."""
-
-    def __init__(self, learner: Learner):
-        self.learner = learner
-
-    def insert(self, chunk):
-        return self.learner.insert(chunk)
-
-    def confirmed(self, stream):
-        return self.learner.confirmed(stream)
-
-    def get_parameters(self, known_version):
-        return self.learner.get_parameters(known_version)
-
-    def request_checkpoint(self):
-        self.learner.checkpoint()
-
-    def reconnect(self):
-        pass
 
 
 @pytest.mark.parametrize("algorithm", [SiLRI, HGDAgger, HILSERL, ConRFT], ids=lambda algorithm: algorithm.__name__)
