@@ -63,6 +63,7 @@ def _trained(algorithm, env_id: str, policy_kwargs: dict):
     return model
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_exported_actor_equals_predict_on_1000_observations(tmp_path, case):
     algorithm, env_id, policy_kwargs = CASES[case]

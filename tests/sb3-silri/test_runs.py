@@ -101,6 +101,7 @@ def test_image_observations(policy):
     assert model.n_behavior_updates > 0 and model._n_updates == 20
 
 
+@pytest.mark.slow
 def test_two_envs():
     env = make_vec_env(lambda: _with_copilot(make_fetch_reach(max_episode_steps=20), [0.1, 0.0, 0.0, 0.0]), n_envs=2)
     model = SiLRI("MultiInputPolicy", env, learning_starts=20, behavior_kwargs=dict(update_interval=4), seed=0)
@@ -110,6 +111,7 @@ def test_two_envs():
     assert model.intervention_buffer.size() == model.n_online_interventions > 0
 
 
+@pytest.mark.slow
 def test_seeded_runs_are_identical():
     def run() -> SiLRI:
         model = SiLRI(

@@ -254,6 +254,7 @@ def test_critic_values_reads_a_real_event_file_and_monitor_and_flags_q_above_the
     assert refused.returncode != 0 and "no TensorBoard event file" in refused.stderr and "Traceback" not in refused.stderr
 
 
+@pytest.mark.slow
 def test_compare_methods_cell_by_cell_from_two_folders(tmp_path):
     def write(folder: pathlib.Path, method: str, seed: int, successes: list[int]) -> None:
         folder.mkdir(exist_ok=True)

@@ -43,6 +43,7 @@ def _model_on_pendulum() -> SiLRI:
     return model
 
 
+@pytest.mark.slow
 def test_probe_reads_the_models_own_constraint_and_a_critic_that_pulls_outward():
     model = _model_on_pendulum()
     model.learn(40)

@@ -217,6 +217,7 @@ def test_new_run_starts_in_a_sub_folder_of_a_used_checkpoint_folder(tmp_path, ca
         prepare_arguments("train", [*base, "--new-run", "--resume"])
 
 
+@pytest.mark.slow
 def test_a_checkpoint_that_cannot_be_written_names_the_folder_and_keeps_the_previous(tmp_path):
     """A real write failure (the OS's file-size limit, as a full disk refuses a write): one line naming the folder and
     the checkpoint still safe, no half-written folder, latest.json unmoved."""

@@ -336,6 +336,7 @@ def test_the_data_files_are_checked_against_the_metadata(tmp_path, damage):
     assert "\n" not in str(raised.value)
 
 
+@pytest.mark.slow
 def test_a_full_disk_keeps_the_episodes_written_before_and_an_unwritable_root_is_one_line(tmp_path):
     """A real write failure (the OS's file-size limit, as a full disk refuses a write) in a real subprocess: one line,
     the episode that failed leaves no file, and the dataset reads with the episodes before it."""

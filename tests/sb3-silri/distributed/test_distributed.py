@@ -23,6 +23,7 @@ def local_cluster():
     ray.shutdown()
 
 
+@pytest.mark.slow
 def test_the_local_cluster_listens_on_loopback_only(local_cluster, tmp_path):
     import psutil
 

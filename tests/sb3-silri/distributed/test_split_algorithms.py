@@ -16,6 +16,7 @@ from silri_envs import make_task
 MAKE_ENV = functools.partial(make_task, "FetchReach", copilot_profile="unskilled", gating="distance", copilot_seed=0)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", [SiLRI, HGDAgger, HILSERL, ConRFT], ids=lambda algorithm: algorithm.__name__)
 def test_each_algorithm_learns_through_the_split(algorithm, tmp_path):
     kwargs = dict(policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, intervention_buffer_size=1_000, seed=0)
@@ -177,6 +178,7 @@ def test_the_learner_stores_camera_takeovers_as_references_to_the_frame_once_buf
             learner.stop()
 
 
+@pytest.mark.slow
 def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_publication(tmp_path):
     env = MAKE_ENV()
     # Short pre-training: the learner then publishes within the run's first seconds.

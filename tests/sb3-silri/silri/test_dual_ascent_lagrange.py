@@ -122,6 +122,7 @@ def test_dual_ascent_moves_lambda_in_proportion_to_the_violation_where_eq_11_und
     assert gradient_whole[0].item() > 5.0 and gradient_tenth[0].item() > 0.9 * gradient_whole[0].item()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("constraint", ["standardized", "spread"])
 def test_dual_ascent_silri_trains_and_logs_lambda_where_violated_and_satisfied(constraint):
     model = SiLRI(

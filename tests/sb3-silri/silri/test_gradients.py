@@ -122,6 +122,7 @@ def test_lambda_is_nonnegative_rises_where_violated_and_falls_where_satisfied():
     assert end[64:].mean() < start[64:].mean() - 0.3
 
 
+@pytest.mark.slow
 def test_beta_learns_a_state_dependent_std():
     """Consistent human in one region (s₀ < 0), noisy human in the other (s₀ > 0)."""
     model = SiLRI("MlpPolicy", gym.make("Pendulum-v1"), intervention_batch_size=128, seed=0)

@@ -55,6 +55,7 @@ def _model(algorithm, env: gym.Env):
     )
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", [SiLRI, HGDAgger])
 def test_three_command_gripper_learns_gym_hil_units(algorithm):
     env = GripperByState()

@@ -28,6 +28,7 @@ def _model(**kwargs) -> SiLRI:
     return model
 
 
+@pytest.mark.slow
 def test_the_actor_weighs_imitation_by_the_proportional_multiplier_of_its_own_action():
     model = _model(**THIRD_VARIANT, constraint_kwargs=dict(proportional_gain=1.0))
     model.learn(40)

@@ -167,6 +167,7 @@ def test_actor_pretraining_moves_the_actor_to_the_human_and_copies_the_target():
         assert th.equal(online, target)
 
 
+@pytest.mark.slow
 def test_actor_pretraining_runs_once_after_the_behavior_pretraining():
     model = quiet(SiLRI("MlpPolicy", "Pendulum-v1", learning_starts=0, seed=0, actor_pretrain_steps=20))
     model.add_demonstrations([pendulum_demonstration()])
@@ -177,6 +178,7 @@ def test_actor_pretraining_runs_once_after_the_behavior_pretraining():
     assert model.n_pretrain_updates == 20
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithm", [SiLRI, HILSERL, ConRFT])
 def test_update_counts_per_env_step_are_exact(algorithm):
     kwargs = {"critic_actor_ratio": 2} if algorithm is HILSERL else {"critic_updates_per_step": 2}
@@ -198,6 +200,7 @@ def test_hg_dagger_counts_only_actor_updates():
     assert model.update_counts["critic_updates"] == 0 and model.update_counts["actor_updates"] == 25
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("schedule", ["learner_step", "critic_step"])
 def test_target_update_schedule(schedule):
     """With τ = 1 the target is a copy at its last update: after the actor's step (Algorithm 1) or before it (released)."""

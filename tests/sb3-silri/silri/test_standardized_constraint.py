@@ -100,6 +100,7 @@ def test_the_papers_constraint_refuses_a_quantile():
         SiLRI("MlpPolicy", gym.make("Pendulum-v1"), constraint_kwargs=dict(quantile=0.5))
 
 
+@pytest.mark.slow
 def test_standardized_silri_trains_and_logs_its_slack():
     model = SiLRI(
         "MlpPolicy",

@@ -127,6 +127,7 @@ def test_distributed_launcher_drives_the_simulated_franka(franky_sim, tmp_path):
     assert latest["num_timesteps"] == 60
 
 
+@pytest.mark.slow
 def test_a_demonstration_recorded_on_the_arm_ends_by_the_persons_success_key(franky_sim, tmp_path, monkeypatch):
     """``python -m silri_envs.record`` on the simulated Franka: the keyboard drives, RETURN keeps the episode."""
     import os
