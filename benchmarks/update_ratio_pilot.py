@@ -57,7 +57,8 @@ def summarize(folder: pathlib.Path, at_steps: list[int], bins: list[int], window
 
     def success_at(step: int) -> float | None:
         before = np.flatnonzero(steps <= step)
-        return float(sliding[before[-1]]) if len(before) and steps[-1] >= step else None
+        # A run that ended within an episode of the budget counts as having reached it.
+        return float(sliding[before[-1]]) if len(before) and steps[-1] >= 0.99 * step else None
 
     health_steps = np.array([row["env_steps"] for row in health])
     binned = {}

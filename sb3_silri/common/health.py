@@ -10,7 +10,7 @@ Definitions:
 - overestimation: Q(s, a) of the first critic minus the discounted Monte-Carlo return G of the same D_R transition,
   over the transitions of D_R's latest ``return_window`` rows whose episode ended inside the window (Chen et al.,
   REDQ, 2021, report Q bias this way);
-- dormant units: a hidden unit is τ-dormant when its mean |activation| over the batch, divided by the layer's mean of
+- dormant units: a hidden unit is τ-dormant when its mean absolute activation over the batch, divided by the layer's mean of
   that, is at most τ (Sokar et al., 2023); the fraction over every hidden layer of the critics, at τ = 0.1 and at
   τ = 0 (units that do not fire at all);
 - feature rank: srank_δ of the critic's last hidden layer, the smallest k whose top-k singular values hold a 1 − δ
@@ -31,7 +31,7 @@ RANK_DELTA = 0.01
 def dormant_fraction(activations: th.Tensor, threshold: float = DORMANT_THRESHOLD) -> float:
     """
     :param activations: One hidden layer's outputs on a batch, shape (batch, units)
-    :param threshold: τ: a unit whose normalised mean |activation| is at most τ is dormant
+    :param threshold: τ: a unit whose normalised mean absolute activation is at most τ is dormant
     :return: The fraction of the layer's units that are dormant
     """
     score = activations.abs().mean(dim=0)

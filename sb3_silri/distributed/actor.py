@@ -452,8 +452,10 @@ class RobotActor:
         return obs
 
     def report(self) -> dict[str, Any]:
-        """:return: Counters, the parameter version, and every recorded transition's observation and action
-        with its intervention flag (for tests and monitoring)"""
+        """
+        :return: Counters, the parameter version, and every recorded transition's observation and action with its
+            intervention flag (for tests and monitoring)
+        """
         transitions = [
             (obs, action, intervened)
             for chunk in self.sent_log

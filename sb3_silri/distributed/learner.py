@@ -307,8 +307,10 @@ class Learner:
             }
 
     def health(self) -> list[dict[str, float]]:
-        """:return: Each episode's health measurement so far (:class:`~sb3_silri.common.health.HealthProbe`, with the
-        policy's churn per publication), oldest first"""
+        """
+        :return: Each episode's health measurement so far (:class:`~sb3_silri.common.health.HealthProbe`, with the
+            policy's churn per publication), oldest first
+        """
         with self._lock:
             return [dict(entry) for entry in self.callback.health_history]
 
