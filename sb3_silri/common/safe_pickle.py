@@ -69,15 +69,27 @@ def _stand_in(qualified: str) -> type[Inert]:
     return _STAND_INS[qualified]
 
 
+#: What a pickled tree of parameters (Flax's, HIL-SERL's released encoder) may name beside dicts, lists and strings.
+ARRAY_TREE_GLOBALS: dict[str, frozenset[str]] = {
+    module: ALLOWED_GLOBALS[module]
+    for module in ("numpy", "numpy.core.multiarray", "numpy._core.multiarray", "numpy.core.numeric", "numpy._core.numeric")
+} | {"collections": frozenset({"OrderedDict"}), "flax.core.frozen_dict": frozenset({"FrozenDict"})}
+
+
 class RefusedName(pickle.UnpicklingError):
     """The pickle names something a VecNormalize's statistics never hold."""
 
 
 class StatisticsUnpickler(pickle.Unpickler):
-    """An unpickler that resolves only the exact names of :data:`ALLOWED_GLOBALS`, each to an inert stand-in."""
+    """An unpickler that resolves only the exact names of ``allowed`` (:data:`ALLOWED_GLOBALS` by default), each to an
+    inert stand-in."""
+
+    def __init__(self, file: Any, allowed: dict[str, frozenset[str]] | None = None):
+        super().__init__(file)
+        self.allowed = ALLOWED_GLOBALS if allowed is None else allowed
 
     def find_class(self, module: str, name: str) -> Any:
-        if "." in name or name not in ALLOWED_GLOBALS.get(module, frozenset()):
+        if "." in name or name not in self.allowed.get(module, frozenset()):
             raise RefusedName(
                 f"the pickle asks for {module}.{name}, which a VecNormalize's statistics never hold: it was not written by "
                 "rl_zoo3 for this run, so it is not read"
@@ -121,6 +133,8 @@ def _plain(value: Any) -> Any:
         return np.frombuffer(bytes(data), dtype=_dtype(dtype))[0]
     if kind == "OrderedDict":
         return {key: _plain(item) for key, item in (value.state or {}).items()}
+    if kind == "FrozenDict":  # Flax pickles a FrozenDict as FrozenDict(its dict)
+        return _plain(value.args[0]) if value.args else {}
     if isinstance(value, dict):
         return {key: _plain(item) for key, item in value.items()}
     if isinstance(value, list | tuple):
@@ -177,3 +191,23 @@ def load_vecnormalize(path: str | pathlib.Path) -> Any:
     normalizer.norm_obs_keys = None if keys is None else [str(key) for key in keys]
     normalizer.training = False
     return normalizer
+
+
+def load_array_tree(path: str | pathlib.Path) -> Any:
+    """
+    Read a pickled tree of numpy arrays (nested dicts, lists and tuples; Flax's FrozenDicts read as dicts), such as
+    HIL-SERL's released ``resnet10_params.pkl``, without running anything the file names.
+
+    :param path: The pickle
+    :return: The tree, with plain dicts and numpy arrays
+    :raises pickle.UnpicklingError: If the file names anything but arrays and those containers, or is damaged
+    """
+    data = pathlib.Path(path).read_bytes()
+    try:
+        tree = StatisticsUnpickler(io.BytesIO(data), ARRAY_TREE_GLOBALS).load()
+    except RefusedName as error:
+        message = str(error).replace("which a VecNormalize's statistics never hold", "which a tree of parameters never holds")
+        raise RefusedName(f"{path}: {message.replace('by rl_zoo3 for this run', 'as a parameter tree')}") from None
+    except Exception as error:
+        raise pickle.UnpicklingError(f"{path} is not a readable pickle ({type(error).__name__}: {error})") from None
+    return _plain(tree)

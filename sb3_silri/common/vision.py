@@ -434,18 +434,18 @@ def augment_observations(observations: Any, image_keys: list[str], pad: int) -> 
 def main(argv: list[str] | None = None) -> None:
     """Convert HIL-SERL's published ResNet-10 weights: ``python -m sb3_silri.common.vision <params.pkl> <out.pth>``."""
     import argparse
-    import pickle
+
+    from sb3_silri.common.safe_pickle import load_array_tree
 
     parser = argparse.ArgumentParser(description="Convert HIL-SERL's ResNet-10 Flax parameters into a .pth state dict.")
     parser.add_argument(
         "params",
         type=pathlib.Path,
-        help="resnet10_params.pkl of HIL-SERL's release (a pickle: only a file from that release, which unpickling trusts)",
+        help="resnet10_params.pkl of HIL-SERL's release (read as a tree of arrays; a pickle naming anything else is refused)",
     )
     parser.add_argument("output", type=pathlib.Path)
     args = parser.parse_args(argv)
-    with open(args.params, "rb") as file:
-        params = pickle.load(file)
+    params = load_array_tree(args.params)
     state = convert_hil_serl_resnet10(params)
     backbone = ResNetBackbone("resnet10")
     backbone.load_state_dict(state)

@@ -341,3 +341,17 @@ def test_hil_serl_resnet10_weights_convert_and_compute_what_hil_serls_encoder_co
         np.testing.assert_allclose(got, expected, rtol=1e-3, atol=1e-4)
     with pytest.raises(ValueError, match="no 'conv_init'"):
         convert_hil_serl_resnet10({"encoder": {}})
+    # A pickle that names a function instead of arrays is refused before it runs.
+    import os
+
+    marker = tmp_path / "the_pickle_ran"
+
+    class Payload:
+        def __reduce__(self):
+            return (os.system, (f"touch {marker}",))
+
+    with open(tmp_path / "crafted.pkl", "wb") as file:
+        pickle.dump({"conv_init": Payload()}, file)
+    with pytest.raises(pickle.UnpicklingError, match=r"asks for posix\.system, which a tree of parameters never holds"):
+        main([str(tmp_path / "crafted.pkl"), str(tmp_path / "crafted.pth")])
+    assert not marker.exists()
