@@ -3,8 +3,12 @@
 Every step of an env wrapped by ``silri_envs.wrappers.InterventionWrapper`` reports in its info whether the executed
 action was the person's (:data:`INTERVENED`) and, when it was, that action in env units (:data:`INTERVENE_ACTION`);
 the last step of an episode carries its statistics (:data:`EPISODE_STATS`). The algorithms also read LeRobot's
-convention (:data:`INTERVENTION_INFO_KEYS`), so gym-hil's envs need no wrapper of ours.
+convention (:data:`INTERVENTION_INFO_KEYS`), so gym-hil's envs need no wrapper of ours. :func:`takeover_action` reads a
+step's takeover under it: the env layer and the algorithms read it the same way.
 """
+
+from collections.abc import Mapping
+from typing import Any
 
 #: Whether the executed action was the person's (or the simulated human's).
 INTERVENED = "intervened"
@@ -24,3 +28,24 @@ INTERVENTION_INFO_KEYS: dict[str, tuple[str, str]] = {
     "hil_serl": (INTERVENED, INTERVENE_ACTION),
     "lerobot": ("is_intervention", "teleop_action"),
 }
+
+
+def takeover_action(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> Any | None:
+    """
+    The action a person executed in this step, if ``info`` reports a takeover.
+
+    :param info: One env step's info
+    :param keys: The (flag, action) pair to read; None reads every convention of :data:`INTERVENTION_INFO_KEYS`
+    :return: The executed action as the env reported it (env units), or None when nobody took over
+    """
+    for flag, action_key in [keys] if keys is not None else INTERVENTION_INFO_KEYS.values():
+        if bool(info.get(flag, False)):
+            if info.get(action_key) is None:
+                # A takeover without its action would be dropped as "nobody took over": the human's step lost.
+                what = "missing" if action_key not in info else "None"
+                raise KeyError(
+                    f"info[{flag!r}] is True but info[{action_key!r}] is {what}: the intervention wrapper must put "
+                    f"the action it executed (env units) under {action_key!r}"
+                )
+            return info[action_key]
+    return None

@@ -19,7 +19,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 
 from sb3_silri.common.buffers import Samples, concatenate_samples, select_env_row
 from sb3_silri.common.frame_buffer import FrameOnceDictReplayBuffer, FrameSharingInterventionBuffer
-from sb3_silri.info_keys import INTERVENTION_INFO_KEYS
+from sb3_silri.info_keys import INTERVENTION_INFO_KEYS, takeover_action
 
 Observation = np.ndarray | dict[str, np.ndarray]
 
@@ -42,27 +42,6 @@ def validate_info_keys(keys: Sequence[str] | None) -> tuple[str, str] | None:
             f"('is_intervention', 'teleop_action'), got {keys!r}"
         )
     return (keys[0], keys[1])
-
-
-def takeover_action(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> Any | None:
-    """
-    The action a person executed in this step, if ``info`` reports a takeover.
-
-    :param info: One env step's info
-    :param keys: The (flag, action) pair to read; None reads every convention of :data:`INTERVENTION_INFO_KEYS`
-    :return: The executed action as the env reported it (env units), or None when nobody took over
-    """
-    for flag, action_key in [keys] if keys is not None else INTERVENTION_INFO_KEYS.values():
-        if bool(info.get(flag, False)):
-            if info.get(action_key) is None:
-                # A takeover without its action would be dropped as "nobody took over": the human's step lost.
-                what = "missing" if action_key not in info else "None"
-                raise KeyError(
-                    f"info[{flag!r}] is True but info[{action_key!r}] is {what}: the intervention wrapper must put "
-                    f"the action it executed (env units) under {action_key!r}"
-                )
-            return info[action_key]
-    return None
 
 
 def unknown_takeover_keys(info: Mapping[str, Any], keys: tuple[str, str] | None = None) -> list[str]:

@@ -9,7 +9,8 @@ import pytest
 
 from conftest import ScheduledCopilot
 from sb3_silri import HILSERL, SiLRI
-from sb3_silri.common.intervention_replay import takeover_action, validate_info_keys
+from sb3_silri.common.intervention_replay import validate_info_keys
+from sb3_silri.info_keys import takeover_action
 from silri_envs.wrappers import InterventionWrapper
 
 HUMAN_TORQUE = np.array([1.5], dtype=np.float32)  # SB3 stores 0.75 on Pendulum's [-2, 2]

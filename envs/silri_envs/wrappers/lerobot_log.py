@@ -6,8 +6,8 @@ from typing import Any, SupportsFloat
 import gymnasium as gym
 import numpy as np
 
-from sb3_silri.common.intervention_replay import takeover_action
 from sb3_silri.common.lerobot_datasets import LeRobotDatasetWriter, LeRobotKeys
+from sb3_silri.info_keys import takeover_action
 from silri_envs.episodes import stack_observations
 
 
