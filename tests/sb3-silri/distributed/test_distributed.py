@@ -146,7 +146,9 @@ def test_transitions_parameters_and_interventions(local_cluster, tmp_path):
     after = ray.get(learner.stats.remote())
     assert after["online_buffer"] == before["online_buffer"] == after["num_timesteps"] >= delivered + 40
     assert after["n_updates"] > before["n_updates"], "the learner stopped training when the actor died"
-    assert after["delivered_chunks"]["robot-2"] >= 4
+    # The learner numbers each actor incarnation's chunks apart: robot-2's under its own stream.
+    (stream,) = [key for key in after["delivered_chunks"] if key.startswith("robot-2@")]
+    assert after["delivered_chunks"][stream] >= 4
     ray.get(learner.checkpoint.remote())
     saved_statistics = ray.get(learner.observation_statistics.remote())
     ray.kill(learner)
@@ -178,8 +180,12 @@ def test_learner_crash_loses_and_duplicates_nothing(local_cluster, tmp_path):
         time.sleep(0.2)
     ray.kill(learner)
     time.sleep(1.0)  # the actor notices, ends its episode and holds
+    # What the restarted learner resumes from: its last checkpoint (the actor resends the rest, and may be done
+    # resending before the new learner first answers, on a loaded machine).
+    import json
+
+    resumed_at = json.loads((tmp_path / "latest.json").read_text())["num_timesteps"]
     restarted = start("learner-crash", tmp_path, checkpoint_every=60, resume=True)
-    resumed_at = ray.get(restarted.stats.remote())["num_timesteps"]
     counters = ray.get(running, timeout=600)
     report = ray.get(actor.report.remote())
     stats = ray.get(restarted.stats.remote())
