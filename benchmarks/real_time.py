@@ -31,6 +31,7 @@ from sb3_silri.analysis.real_time import (
     summarize_run,
 )
 from sb3_silri.common.cli_types import positive_float
+from sb3_silri.distributed.launch import parse_value
 
 METHODS = ("silri", "hil_serl", "hg_dagger", "conrft")
 NAMES = {"silri": "SiLRI as released", "hil_serl": "HIL-SERL", "hg_dagger": "HG-DAgger", "conrft": "ConRFT"}
@@ -110,6 +111,10 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         env_kwargs.update(copilot_profile=args.profile, gating="sop")
     if args.method == "conrft":
         model_kwargs["offline_steps"] = args.conrft_offline_steps
+    for item in args.params:
+        # As sb3-silri-distributed --params: key:JSON over the config (e.g. scaling_kwargs:'{"target_critics": 2}').
+        key, _, value = item.partition(":")
+        model_kwargs[key] = parse_value(value)
     make_model = model_factory(ALGORITHMS[args.method], seed=args.seed, **model_kwargs)
     make_actor_model = model_factory(
         ALGORITHMS[args.method], seed=args.seed, **{**model_kwargs, "buffer_size": 1, "intervention_buffer_size": 1}
@@ -319,6 +324,9 @@ def main() -> None:
         default=None,
         help="hold the learner to this many learner steps per env step (1: the step-based grid's 2 critic + 1 actor "
         "updates); unset, it runs free, as in the declared cells",
+    )
+    parser.add_argument(
+        "--params", nargs="*", default=[], help="key:value (JSON values): model arguments over the config, recorded"
     )
     parser.add_argument("--demonstrations", type=int, default=20, help="episodes recorded before the clock starts")
     parser.add_argument("--conrft-offline-steps", type=int, default=2000)
