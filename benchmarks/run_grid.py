@@ -5,6 +5,8 @@ One JSON per run in ``--output``; runs whose JSON exists are skipped, so an inte
 
     python benchmarks/run_grid.py --quick            # into runs/quick-grid
     python benchmarks/run_grid.py --tasks FetchPush FetchPickAndPlace --seeds 0 1 2 --budget 20000
+    python benchmarks/run_grid.py --methods silri hil_serl --tasks FetchPickAndPlace --profiles unskilled \\
+        --seeds 0 1 --budget 12000 --params gradient_steps:8 --output benchmarks/results/issue38_design/utd8
     python benchmarks/summarize_grid.py benchmarks/results/grid
 """
 
@@ -26,6 +28,9 @@ def main() -> None:
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--conrft-params", nargs="*", default=[], help="-params for ConRFT runs")
     parser.add_argument(
+        "--params", nargs="*", default=[], help="-params for every run, e.g. gradient_steps:8 (give each its own --output)"
+    )
+    parser.add_argument(
         "--output", type=pathlib.Path, default=None, help="default: benchmarks/results/grid (--quick: runs/quick-grid)"
     )
     parser.add_argument(
@@ -42,12 +47,13 @@ def main() -> None:
     runs = grid(args.methods, args.tasks, args.profiles, args.seeds, args.budget)
     if args.print_commands:
         for run in runs:
-            print(" ".join(train_command(run, args.output / "runs" / run.name, args.conrft_params)))
+            print(" ".join(train_command(run, args.output / "runs" / run.name, args.conrft_params, params=args.params)))
         return
     args.output.mkdir(parents=True, exist_ok=True)
     print(f"{len(runs)} runs, {args.workers} at a time, results in {args.output}", flush=True)
     with ThreadPoolExecutor(args.workers) as pool:
-        for message in pool.map(lambda run: execute(run, args.output, args.trials, args.conrft_params), runs):
+        work = lambda run: execute(run, args.output, args.trials, args.conrft_params, params=args.params)  # noqa: E731
+        for message in pool.map(work, runs):
             print(message, flush=True)
 
 

@@ -119,13 +119,18 @@ def grid(methods: list[str], tasks: list[str], profiles: list[str], seeds: list[
 
 
 def train_command(
-    run: Run, folder: pathlib.Path, extra_params: list[str], extra_callbacks: list[Any] | None = None
+    run: Run,
+    folder: pathlib.Path,
+    extra_params: list[str],
+    extra_callbacks: list[Any] | None = None,
+    params: list[str] | None = None,
 ) -> list[str]:
     """
     :param run: The grid cell
     :param folder: The run's folder (logs, TensorBoard)
     :param extra_params: ConRFT's -params, if any
     :param extra_callbacks: Callbacks (rl_zoo3's form: a name, or {name: kwargs}) the run gets beside its config's
+    :param params: ``key:value`` hyperparameters every run of the grid gets (e.g. ``gradient_steps:8``)
     :return: The rl-zoo training command
     """
     if run.method in NO_HUMAN:
@@ -165,8 +170,11 @@ def train_command(
     elif run.method == "conrft":
         # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
         command += ["-params", f"offline_steps:{min(2_000, max(100, run.budget // 5))}"]
+    from sb3_silri.zoo.arguments import with_hyperparameter
+
+    for entry in params or []:
+        command = with_hyperparameter(command, entry)
     if extra_callbacks:
-        from sb3_silri.zoo.arguments import with_hyperparameter
         from sb3_silri.zoo.config import config_callbacks, default_config
 
         # rl_zoo3's -params replaces the config's callback list: repeat the configured ones (metrics, demonstrations).
@@ -229,13 +237,18 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
 
 
 def execute(
-    run: Run, output: pathlib.Path, trials: int, extra_params: list[str], extra_callbacks: list[Any] | None = None
+    run: Run,
+    output: pathlib.Path,
+    trials: int,
+    extra_params: list[str],
+    extra_callbacks: list[Any] | None = None,
+    params: list[str] | None = None,
 ) -> str:
     result_path = output / f"{run.name}.json"
     if result_path.exists():
         return f"skip {run.name} (done)"
     folder = (output / "runs" / run.name).resolve()
-    command = train_command(run, folder, extra_params, extra_callbacks)
+    command = train_command(run, folder, extra_params, extra_callbacks, params)
     started = time.perf_counter()
     env = dict(os.environ, OMP_NUM_THREADS="1", MKL_NUM_THREADS="1", MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     folder.mkdir(parents=True, exist_ok=True)
