@@ -85,7 +85,7 @@ def summarize(folder: pathlib.Path, at_steps: list[int], bins: list[int], window
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=pathlib.Path)
-    parser.add_argument("--at", nargs="+", type=int, default=[2_000, 4_000, 6_000, 12_000])
+    parser.add_argument("--at", nargs="+", type=int, default=[2_000, 4_000, 6_000, 8_000, 10_000, 12_000])
     parser.add_argument("--bins", nargs="+", type=int, default=[1_000, 2_000, 3_000, 4_000, 6_000, 8_000, 12_000])
     parser.add_argument("--output", type=pathlib.Path, required=True)
     args = parser.parse_args()
