@@ -72,7 +72,8 @@ class InterventionTD3(InterventionMixin, TD3):
     :param scaling_kwargs: What lets more learner steps per env step help (:mod:`sb3_silri.common.scaling`):
         ``target_critics`` (REDQ's random subset for the TD target's minimum, with ``policy_kwargs=dict(n_critics=N)``),
         ``reset_interval`` and ``reset_catch_up`` (resets of the actor and critics, trained back on D_R ∪ D_I before the
-        robot runs them), ``seed``; None: none of them
+        robot runs them), ``weight_decay`` (AdamW's decoupled decay of the actor and critics), ``seed``; None: none
+        of them
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
     :param verbose: Verbosity level: 0 no output, 1 info, 2 debug
     :param seed: Seed for the pseudo random generators

@@ -9,7 +9,7 @@ import torch as th
 from stable_baselines3.common.buffers import ReplayBuffer
 
 from sb3_silri.common.buffers import Samples
-from sb3_silri.common.scaling import Scaling, reset_networks
+from sb3_silri.common.scaling import Scaling, decay_weights, reset_networks
 from sb3_silri.common.updates import Statistic, statistic_means
 
 
@@ -52,6 +52,8 @@ class LearnerStepsMixin:
         # The norm before clipping, kept as a tensor (no device sync here): the health probe reads the last one.
         norm = th.nn.utils.clip_grad_norm_(parameters, self.max_grad_norm if self.max_grad_norm is not None else float("inf"))
         self.__dict__.setdefault("last_grad_norms", {})[self._optimizer_name(optimizer)] = norm.detach()
+        if self.scaling.weight_decay and any(optimizer is online.optimizer for online, _ in self._reset_networks()):
+            decay_weights(optimizer, self.scaling.weight_decay)
         optimizer.step()
 
     def _optimizer_name(self, optimizer: th.optim.Optimizer) -> str:
@@ -91,7 +93,7 @@ class LearnerStepsMixin:
                     yield self._critic_steps(critic_steps, batch_size, stats["critic_loss"])
 
     def _setup_scaling(self) -> None:
-        """The target subset and reset schedule of ``scaling_kwargs`` (:mod:`sb3_silri.common.scaling`)."""
+        """The target subset, reset schedule and weight decay of ``scaling_kwargs`` (:mod:`sb3_silri.common.scaling`)."""
         n_critics = getattr(getattr(self.policy, "critic", None), "n_critics", 1)
         self.scaling = Scaling.from_kwargs(self.scaling_kwargs, n_critics, self.seed)
         self.__dict__.setdefault("n_resets", 0)

@@ -8,7 +8,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_silri import HILSERL, SiLRI
 from sb3_silri.common.losses import td_loss
-from sb3_silri.common.scaling import Scaling, reinitialise
+from sb3_silri.common.scaling import Scaling, decay_weights, reinitialise
 
 
 def pendulum_model(algorithm, **kwargs):
@@ -121,3 +121,34 @@ def test_a_reset_is_caught_up_before_the_robot_runs_it(algorithm, tmp_path):
     model.save(tmp_path / "model")
     loaded = algorithm.load(tmp_path / "model")
     assert loaded.n_resets == 2 and loaded.scaling.reset_interval == 40 and loaded.scaling.reset_catch_up == 15
+
+
+def test_decay_shrinks_every_parameter_by_its_groups_learning_rate_times_the_decay():
+    weights = th.nn.Parameter(th.tensor([2.0, -1.0]))
+    optimizer = th.optim.Adam([weights], lr=0.1)
+    decay_weights(optimizer, 0.5)
+    assert weights.detach().tolist() == pytest.approx([2.0 * 0.95, -1.0 * 0.95])
+    with pytest.raises(ValueError, match=r"weight_decay must be >= 0 \(0 switches it off\), got -0.1"):
+        pendulum_model(SiLRI, scaling_kwargs=dict(weight_decay=-0.1))
+
+
+@pytest.mark.parametrize("algorithm", [SiLRI, HILSERL], ids=lambda a: a.__name__)
+def test_weight_decay_acts_on_the_actor_and_critics_steps_and_nothing_else(algorithm):
+    model = pendulum_model(algorithm, scaling_kwargs=dict(weight_decay=2.0), learning_rate=0.01)
+
+    def step_with_zero_gradient(network):
+        # A zero gradient leaves Adam's step at exactly zero: what moves the weights is the decay alone.
+        before = [parameter.detach().clone() for parameter in network.parameters()]
+        model._optimize(sum(parameter.sum() for parameter in network.parameters()) * 0.0, network.optimizer)
+        return before, list(network.parameters())
+
+    for network in (model.actor, model.critic):
+        before, after = step_with_zero_gradient(network)
+        for old, new in zip(before, after, strict=True):
+            assert th.allclose(new, old * (1.0 - 0.01 * 2.0), atol=1e-7)
+    if algorithm is SiLRI:  # λ(s) and β keep their weights
+        for network in (model.policy.lagrange, model.policy.behavior):
+            before, after = step_with_zero_gradient(network)
+            assert all(th.equal(old, new) for old, new in zip(before, after, strict=True))
+    model.learn(30)  # and the schedule runs through learning without a change in shape
+    assert model.scaling.weight_decay == 2.0
