@@ -4,6 +4,7 @@ critic classes rebuilt in that style, the discrete gripper head, and :class:`Int
 actor, twin critics and gripper head that SiLRI, ConRFT and (actor and gripper only) HG-DAgger build on."""
 
 import itertools
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import torch as th
@@ -39,22 +40,40 @@ def hidden_layer_modules(layer_norm: bool) -> list[type[nn.Module]] | None:
     return [nn.LayerNorm] if layer_norm else None
 
 
+def dropout_module(rate: float) -> Callable[[int], nn.Module]:
+    """:return: A ``create_mlp`` post-linear module (called with the layer's width, which dropout does not need)"""
+    return lambda _width: nn.Dropout(rate)
+
+
+def validate_critic_dropout(critic_dropout: float, layer_norm: bool = True) -> float:
+    """:return: ``critic_dropout``, checked :raises ValueError: Out of [0, 1), or without the LayerNorm it needs"""
+    if not 0.0 <= critic_dropout < 1.0:
+        raise ValueError(f"policy_kwargs critic_dropout must be in [0, 1) (DroQ: 0.01), got {critic_dropout}")
+    if critic_dropout and not layer_norm:
+        raise ValueError("policy_kwargs critic_dropout needs layer_norm=True (DroQ's critics): remove layer_norm=False")
+    return float(critic_dropout)
+
+
 class LayerNormContinuousCritic(ContinuousCritic):
     """
     SB3's twin Q-networks with a LayerNorm after every hidden linear layer, as RLPD (Ball et al., 2023), HIL-SERL
     and the SiLRI authors' code build their critics: it keeps Q from diverging when half of every batch is
-    off-policy data.
+    off-policy data. With ``dropout``, DroQ's critics (Hiraoka et al., 2022): Linear → Dropout → LayerNorm →
+    activation, the dropout active in the critic updates and the actor's loss, off in the target networks (SB3 keeps
+    them in eval mode) and wherever the policy is evaluated.
 
+    :param dropout: Dropout rate after every hidden linear layer (0: none; DroQ: 0.01)
     :param kwargs: Every argument of SB3's ``ContinuousCritic`` (keywords)
     """
 
-    def __init__(self, **kwargs: Any):
+    def __init__(self, dropout: float = 0.0, **kwargs: Any):
         super().__init__(**kwargs)
         inputs = kwargs["features_dim"] + get_action_dim(self.action_space)
         activation_fn = kwargs.get("activation_fn", nn.ReLU)
+        post_linear = [dropout_module(dropout), nn.LayerNorm] if dropout else [nn.LayerNorm]
         self.q_networks = []
         for index in range(self.n_critics):
-            layers = create_mlp(inputs, 1, kwargs["net_arch"], activation_fn, post_linear_modules=hidden_layer_modules(True))
+            layers = create_mlp(inputs, 1, kwargs["net_arch"], activation_fn, post_linear_modules=post_linear)
             q_network = nn.Sequential(*layers)
             self.add_module(f"qf{index}", q_network)  # replaces the plain MLP registered under the same name
             self.q_networks.append(q_network)
@@ -247,6 +266,8 @@ class InterventionTD3Policy(LayerNormActorMixin, TD3Policy):
         gripper (0 / 1 / 2 after SB3's unscaling)
     :param layer_norm: Whether every hidden layer of every network is followed by a LayerNorm, as in the SiLRI
         authors' released code (with ``activation_fn=nn.SiLU``: their Linear → LayerNorm → SiLU). False: plain MLPs
+    :param critic_dropout: DroQ's dropout rate in the critics' hidden layers, before their LayerNorm (0: none;
+        DroQ: 0.01); it needs ``layer_norm``
     """
 
     layer_norm_actor_class = LayerNormTD3Actor
@@ -271,6 +292,7 @@ class InterventionTD3Policy(LayerNormActorMixin, TD3Policy):
         discrete_gripper: bool = False,
         gripper_commands: tuple[float, ...] = (-1.0, 1.0),
         layer_norm: bool = True,
+        critic_dropout: float = 0.0,
     ):
         if share_features_extractor:
             raise ValueError(
@@ -283,6 +305,7 @@ class InterventionTD3Policy(LayerNormActorMixin, TD3Policy):
         self.behavior_learning_rate = behavior_learning_rate
         self.discrete_gripper = discrete_gripper
         self.layer_norm = layer_norm
+        self.critic_dropout = validate_critic_dropout(critic_dropout, layer_norm)
         if discrete_gripper and action_space.shape[0] < 2:
             raise ValueError("discrete_gripper=True needs at least one continuous action dimension besides the gripper")
         self.gripper_commands = validate_gripper_commands(gripper_commands)
@@ -317,7 +340,7 @@ class InterventionTD3Policy(LayerNormActorMixin, TD3Policy):
         if not self.layer_norm:
             return super().make_critic(features_extractor)
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return LayerNormContinuousCritic(**critic_kwargs).to(self.device)
+        return LayerNormContinuousCritic(dropout=self.critic_dropout, **critic_kwargs).to(self.device)
 
     def _build(self, lr_schedule: Schedule) -> None:
         super()._build(lr_schedule)
@@ -334,7 +357,14 @@ class InterventionTD3Policy(LayerNormActorMixin, TD3Policy):
             )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        names = ("behavior_net_arch", "behavior_learning_rate", "discrete_gripper", "gripper_commands", "layer_norm")
+        names = (
+            "behavior_net_arch",
+            "behavior_learning_rate",
+            "discrete_gripper",
+            "gripper_commands",
+            "layer_norm",
+            "critic_dropout",
+        )
         return {**super()._get_constructor_parameters(), **attributes(self, *names)}
 
     def with_gripper_command(self, actions: th.Tensor, obs: PyTorchObs) -> th.Tensor:

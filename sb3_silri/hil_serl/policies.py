@@ -8,7 +8,12 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, Combine
 from stable_baselines3.sac.policies import SACPolicy
 from torch import nn
 
-from sb3_silri.common.policies import LayerNormActorMixin, LayerNormContinuousCritic, LayerNormSACActor
+from sb3_silri.common.policies import (
+    LayerNormActorMixin,
+    LayerNormContinuousCritic,
+    LayerNormSACActor,
+    validate_critic_dropout,
+)
 from sb3_silri.common.updates import fused_adam_kwargs
 
 
@@ -21,6 +26,8 @@ class HILSERLPolicy(LayerNormActorMixin, SACPolicy):
 
     :param args: The positional arguments of ``SACPolicy``
     :param layer_norm: Whether the actor's hidden layers are followed by a LayerNorm too
+    :param critic_dropout: DroQ's dropout rate in the critics' hidden layers, before their LayerNorm (0: none;
+        DroQ: 0.01)
     :param activation_fn: Activation function of actor and critics
     :param optimizer_class: Optimizer class of actor and critics
     :param optimizer_kwargs: Its arguments; Adam gets its fused kernel unless ``fused`` or ``foreach`` is given
@@ -33,12 +40,14 @@ class HILSERLPolicy(LayerNormActorMixin, SACPolicy):
         self,
         *args: Any,
         layer_norm: bool = True,
+        critic_dropout: float = 0.0,
         activation_fn: type[nn.Module] = nn.SiLU,
         optimizer_class: type[th.optim.Optimizer] = th.optim.Adam,
         optimizer_kwargs: dict[str, Any] | None = None,
         **kwargs: Any,
     ):
         self.layer_norm = layer_norm
+        self.critic_dropout = validate_critic_dropout(critic_dropout)
         super().__init__(
             *args,
             activation_fn=activation_fn,
@@ -48,11 +57,11 @@ class HILSERLPolicy(LayerNormActorMixin, SACPolicy):
         )
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
-        return {**super()._get_constructor_parameters(), "layer_norm": self.layer_norm}
+        return {**super()._get_constructor_parameters(), "layer_norm": self.layer_norm, "critic_dropout": self.critic_dropout}
 
     def make_critic(self, features_extractor: BaseFeaturesExtractor | None = None) -> ContinuousCritic:
         critic_kwargs = self._update_features_extractor(self.critic_kwargs, features_extractor)
-        return LayerNormContinuousCritic(**critic_kwargs).to(self.device)
+        return LayerNormContinuousCritic(dropout=self.critic_dropout, **critic_kwargs).to(self.device)
 
 
 MlpPolicy = HILSERLPolicy

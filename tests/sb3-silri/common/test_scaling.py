@@ -1,5 +1,6 @@
 """scaling_kwargs' mechanisms: the TD target's minimum over a random subset of the critic ensemble, drawn afresh for
-every update, and resets that are trained back on D_R ∪ D_I before the robot runs them; for SiLRI and HIL-SERL."""
+every update, resets that are trained back on D_R ∪ D_I before the robot runs them, weight decay and DroQ's critic
+dropout; for SiLRI and HIL-SERL."""
 
 import gymnasium as gym
 import pytest
@@ -152,3 +153,29 @@ def test_weight_decay_acts_on_the_actor_and_critics_steps_and_nothing_else(algor
             assert all(th.equal(old, new) for old, new in zip(before, after, strict=True))
     model.learn(30)  # and the schedule runs through learning without a change in shape
     assert model.scaling.weight_decay == 2.0
+
+
+@pytest.mark.parametrize("algorithm", [SiLRI, HILSERL], ids=lambda a: a.__name__)
+def test_critic_dropout_is_droqs_active_in_the_updates_and_off_in_the_targets(algorithm, tmp_path):
+    model = pendulum_model(algorithm, policy_kwargs=dict(critic_dropout=0.5))
+    layers = [type(layer).__name__ for layer in model.critic.q_networks[0]]
+    assert layers[:4] == ["Linear", "Dropout", "LayerNorm", "SiLU"]  # DroQ's order, before the output Linear
+    assert all(layer.p == 0.5 for layer in model.critic.modules() if isinstance(layer, th.nn.Dropout))
+    observations = th.randn(64, 3)
+    actions = th.zeros(64, 1)
+    model.learn(30)  # train() puts the critic in training mode; the target network stays in eval mode
+    model.policy.set_training_mode(True)
+    assert model.critic.training and not model.critic_target.training
+    assert not th.equal(model.critic(observations, actions)[0], model.critic(observations, actions)[0])
+    assert th.equal(model.critic_target(observations, actions)[0], model.critic_target(observations, actions)[0])
+    model.policy.set_training_mode(False)
+    assert th.equal(model.critic(observations, actions)[0], model.critic(observations, actions)[0])
+    model.save(tmp_path / "model")
+    assert algorithm.load(tmp_path / "model").policy.critic_dropout == 0.5
+    with pytest.raises(ValueError, match=r"critic_dropout must be in \[0, 1\) \(DroQ: 0.01\), got 1.0"):
+        pendulum_model(algorithm, policy_kwargs=dict(critic_dropout=1.0))
+
+
+def test_critic_dropout_needs_the_layer_norm_critics():
+    with pytest.raises(ValueError, match="critic_dropout needs layer_norm=True"):
+        pendulum_model(SiLRI, policy_kwargs=dict(critic_dropout=0.01, layer_norm=False))
