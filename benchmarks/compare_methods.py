@@ -8,7 +8,7 @@ Mann–Whitney test on the seeds (:func:`sb3_silri.analysis.metrics.censored_ran
 trials; and the updates every run received, so that a comparison on unequal compute shows.
 
     python benchmarks/compare_methods.py benchmarks/results/issue15_verdict benchmarks/results/grid_v2 \\
-        benchmarks/results/gym_hil --method silri_spread_dual_ascent-proportional \\
+        benchmarks/results/gym_hil --method silri_spread_dual_ascent_proportional \\
         --against hil_serl silri_released silri silri_spread_dual_ascent --output benchmarks/results/issue15_fifth.json
 """
 

@@ -94,6 +94,7 @@ def rule(summaries: list[dict], high: int = 8, low: int = 2, tolerance: float = 
     per env step are no worse than ``low`` if they reach 50 % no later (or neither does) and end with a final success
     at least ``low``'s minus ``tolerance``.
     """
+
     def key(summary: dict) -> tuple[str, str, str, int]:
         # <method>__<task>__<profile>__utd<N>[__<remedy>]__seed<s>: a remedy's run at ``high`` is held to the plain run
         # at ``low``.

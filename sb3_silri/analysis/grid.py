@@ -20,71 +20,21 @@ from typing import Any
 from sb3_silri.analysis.metrics import find_runs, read_metrics
 from sb3_silri.silri.presets import PRINTED_PIECES, SILRI_PRESETS
 
-#: Every method of the comparison (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human) with
+#: The baselines beside SiLRI (zoo algorithm names); "tqc" is the pure-RL reference (TQC + HER, no human) with
 #: rl-zoo's published hyperparameters, "tqc_small" the same at the HIL methods' size (zoo_configs/tqc_her_small.yml).
+BASELINES = ("hil_serl", "hg_dagger", "conrft", "tqc", "tqc_small")
+#: Every method of the comparison, as the zoo launcher names it: SiLRI, each of its presets (``silri_<preset>``), the
+#: "w/o RL" ablation, the baselines, and issue 12's isolation runs, SiLRI as released with one of the paper's printed
+#: choices put back (``silri_released-<piece>``, :data:`~sb3_silri.silri.presets.PRINTED_PIECES`). Every SiLRI
+#: setting comes from the preset table: no variant is written here.
 METHODS = (
     "silri",
-    "silri_printed",
-    "silri_released",
-    "hil_serl",
-    "hg_dagger",
-    "conrft",
-    "silri_no_bc",
-    "silri_no_imitation",
+    *(f"silri_{name}" for name in SILRI_PRESETS),
     "silri_no_rl",
-    "silri_constant_lambda",
-    "silri_standardized",
-    "silri_standardized_dual_ascent",
-    "silri_spread_dual_ascent",
-    "tqc",
-    "tqc_small",
+    *BASELINES,
+    *(f"silri_released-{piece}" for piece in PRINTED_PIECES),
 )
 NO_HUMAN = frozenset({"tqc", "tqc_small"})
-#: The policy settings a ``policy_kwargs`` given as ``-params`` must repeat: it replaces the zoo config's (silri.yml's
-#: net_arch) and SiLRIPolicy's released defaults, where the preset table merges.
-_RELEASED_POLICY = {"net_arch": [256, 256], "layer_norm": True, "activation_fn": "SiLU", "lagrange_output_init": "orthogonal"}
-
-
-def _as_params(setting: dict[str, Any]) -> dict[str, Any]:
-    """A preset piece as rl-zoo ``-params``: a ``policy_kwargs`` becomes the expression rl_zoo3 evaluates (with nn)."""
-    params = dict(setting)
-    if "policy_kwargs" in params:
-        policy = {**_RELEASED_POLICY, **params["policy_kwargs"]}
-        policy = {key: getattr(value, "__name__", value) for key, value in policy.items()}
-        rendered = ", ".join(
-            f"{key}=nn.{value}" if key == "activation_fn" else f"{key}={value!r}" for key, value in policy.items()
-        )
-        params["policy_kwargs"] = f"dict({rendered})"
-    return params
-
-
-def _preset_difference(base: str, variant: str) -> dict[str, Any]:
-    """:return: What the preset ``variant`` sets beyond ``base`` (its ``*_kwargs`` entries key by key)"""
-    difference: dict[str, Any] = {}
-    for key, value in SILRI_PRESETS[variant].items():
-        if isinstance(value, dict):
-            extra = {k: v for k, v in value.items() if SILRI_PRESETS[base].get(key, {}).get(k) != v}
-            if extra:
-                difference[key] = extra
-        elif SILRI_PRESETS[base].get(key) != value:
-            difference[key] = value
-    return difference
-
-
-#: Issue 12's isolation: SiLRI as released with one of the paper's printed choices put back (method
-#: ``silri_released-<piece>``, the pieces of :data:`~sb3_silri.silri.presets.PRINTED_PIECES`).
-RELEASED_WITHOUT: dict[str, dict[str, Any]] = {name: _as_params(piece) for name, piece in PRINTED_PIECES.items()}
-#: Issue 15's fourth and fifth variants as the presets write them, over the third (their grid names predate the presets).
-SPREAD_DUAL_ASCENT_WITH: dict[str, dict[str, Any]] = {
-    "bounded_step": _preset_difference("spread_dual_ascent", "spread_dual_ascent_bounded"),
-    "proportional": _preset_difference("spread_dual_ascent", "spread_dual_ascent_proportional"),
-}
-#: The hyperparameters each ``<algorithm>-<name>`` method puts over its algorithm's zoo config.
-VARIANT_OVERRIDES: dict[str, dict[str, dict[str, Any]]] = {
-    "silri_released": RELEASED_WITHOUT,
-    "silri_spread_dual_ascent": SPREAD_DUAL_ASCENT_WITH,
-}
-METHODS = METHODS + tuple(f"{algorithm}-{name}" for algorithm, variants in VARIANT_OVERRIDES.items() for name in variants)
 #: silri_envs' Fetch tasks (the object disturbance exists only for them, also as <task>Image and <task>Features);
 #: "PandaPickCube" is gym-hil's (needs the gym-hil extra).
 FETCH_TASKS = ("FetchReach", "FetchPush", "FetchPickAndPlace")
@@ -99,11 +49,6 @@ class Run:
     profile: str
     seed: int
     budget: int
-
-    @property
-    def algorithm(self) -> str:
-        """The zoo algorithm (a variant's, ``<algorithm>-<name>``, is the part before the dash)."""
-        return self.method.split("-")[0]
 
     @property
     def name(self) -> str:
@@ -158,7 +103,7 @@ def train_command(
         "sb3_silri.zoo",
         "train",
         "--algo",
-        run.algorithm,
+        run.method,
         "--env",
         f"silri/{run.task}-v0",
         "--seed",
@@ -176,11 +121,7 @@ def train_command(
         "--env-kwargs",
         *env_kwargs,
     ]
-    if run.method != run.algorithm:
-        # -params values are Python expressions; a policy_kwargs string is evaluated again by rl_zoo3 (with nn).
-        overrides = VARIANT_OVERRIDES[run.algorithm][run.method.split("-", 1)[1]]
-        command += ["-params", *(f"{key}:{value!r}" for key, value in overrides.items())]
-    elif run.method == "conrft" and extra_params:
+    if run.method == "conrft" and extra_params:
         command += ["-params", *extra_params]
     elif run.method == "conrft":
         # ConRFT's offline stage scaled to the grid's budget (at most its config's 2,000 steps).
@@ -193,7 +134,7 @@ def train_command(
         from sb3_silri.zoo.config import config_callbacks, default_config
 
         # rl_zoo3's -params replaces the config's callback list: repeat the configured ones (metrics, demonstrations).
-        callbacks = [*config_callbacks(default_config(run.algorithm), f"silri/{run.task}-v0"), *extra_callbacks]
+        callbacks = [*config_callbacks(default_config(run.method), f"silri/{run.task}-v0"), *extra_callbacks]
         command = with_hyperparameter(command, f"callback:{callbacks!r}")
     return command
 
@@ -230,9 +171,7 @@ def robustness(run: Run, folder: pathlib.Path, trials: int) -> tuple[dict[str, f
         # One critic and one actor step per gradient step; SB3 does not time its learner.
         counts = {"critic_updates": model._n_updates, "actor_updates": model._n_updates, "pretrain_updates": 0}
     else:
-        model = load_weights_only(
-            ALGORITHMS[run.algorithm], model_path, gym.make(f"silri/{run.task}-v0", copilot_profile=None)
-        )
+        model = load_weights_only(ALGORITHMS[run.method], model_path, gym.make(f"silri/{run.task}-v0", copilot_profile=None))
         counts = model.update_counts
     statistics = glob.glob(str(folder / "logs" / "**" / "vecnormalize.pkl"), recursive=True)
     normalize_obs = None

@@ -17,6 +17,7 @@ import numpy as np
 from sb3_silri.analysis import metrics
 from sb3_silri.analysis.grid import Run
 from sb3_silri.analysis.metrics import TARGET, WINDOW, censored_median, censored_rank_test, sliding_mean
+from sb3_silri.silri.presets import HEADLINE_PRESETS, PAPER_ABLATIONS
 
 
 def time_to_target(result: dict) -> tuple[float | None, float | None]:
@@ -29,9 +30,10 @@ def final(result: dict, key: str) -> float:
     return metrics.final(result["episodes"], key)
 
 
-ABLATIONS = ("silri", "silri_no_bc", "silri_no_rl", "silri_constant_lambda")
+#: SiLRI and the paper's ablations of it (RQ3), as the grid names them: the ablation presets and the "w/o RL" class.
+ABLATIONS = ("silri", *(f"silri_{name}" for name in PAPER_ABLATIONS), "silri_no_rl")
 #: Every SiLRI setting whose steps to 90 % the headline divides by HIL-SERL's.
-SILRI_VARIANTS = ("silri", "silri_printed", "silri_released")
+SILRI_VARIANTS = ("silri", *(f"silri_{name}" for name in HEADLINE_PRESETS))
 
 
 def spread(values: list[float], digits: int = 2) -> str:

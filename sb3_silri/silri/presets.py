@@ -22,7 +22,7 @@ PRINTED_PIECES: dict[str, dict[str, Any]] = {
 }
 
 
-def _merged(*settings: dict[str, Any]) -> dict[str, Any]:
+def merged(*settings: dict[str, Any]) -> dict[str, Any]:
     """:return: The settings one over the other, their ``*_kwargs`` dicts merged key by key"""
     merged: dict[str, Any] = {}
     for setting in settings:
@@ -46,7 +46,7 @@ def _merged(*settings: dict[str, Any]) -> dict[str, Any]:
 #: The "w/o RL" ablation drops a term of the actor's loss and is a class: :class:`~sb3_silri.silri.ablations.SiLRIWithoutRL`.
 SILRI_PRESETS: dict[str, dict[str, Any]] = {
     "released": {},
-    "printed": _merged(*PRINTED_PIECES.values()),
+    "printed": merged(*PRINTED_PIECES.values()),
     "no_bc": dict(lagrange_update="constant", constraint_kwargs=dict(value=0.0)),
     "no_imitation": dict(lagrange_update="constant", constraint_kwargs=dict(value=0.0), actor_pretrain_steps=0),
     "constant_lambda": dict(lagrange_update="constant", constraint_kwargs=dict(value=0.5)),
@@ -79,3 +79,10 @@ def preset(name: str, **overrides: Any) -> dict[str, Any]:
         else:
             arguments[key] = value
     return arguments
+
+
+#: The presets that are the paper's ablations of SiLRI (RQ3; its "w/o RL" drops a term and is a class); every other
+#: preset is SiLRI as a whole, set one way or another.
+PAPER_ABLATIONS = ("no_bc", "constant_lambda")
+#: The presets the paper's headline ratio is taken for beside plain SiLRI: the paper as printed and as released.
+HEADLINE_PRESETS = ("printed", "released")

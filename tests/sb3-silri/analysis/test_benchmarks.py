@@ -6,7 +6,9 @@ import pathlib
 import subprocess
 import sys
 
+import gymnasium as gym
 import pytest
+import torch as th
 
 from sb3_silri.analysis import grid as run_grid
 from sb3_silri.analysis import metrics, tables
@@ -120,74 +122,57 @@ def test_pure_rl_reference_learns_fetch_reach(tmp_path):
     assert result["robustness"]["without_disturbance"] >= 0.7
 
 
-def test_leave_one_out_variants_reach_the_model_as_rl_zoo_evaluates_them():
-    import torch as th
-    from rl_zoo3.utils import StoreDict
+def test_every_variant_is_a_zoo_algorithm_built_from_the_preset_table():
+    from sb3_silri.silri.presets import PRINTED_PIECES, SILRI_PRESETS
+    from sb3_silri.zoo.algorithms import ALGORITHMS
 
+    # No variant is written in the grid: every SiLRI method is a preset, or released with one printed piece back.
+    assert {f"silri_{name}" for name in SILRI_PRESETS} | {f"silri_released-{p}" for p in PRINTED_PIECES} <= set(
+        run_grid.METHODS
+    )
+    assert set(run_grid.METHODS) - set(run_grid.BASELINES) <= set(ALGORITHMS)
     run = run_grid.Run("silri_released-plain_mlp", "FetchReach", "unskilled", 0, 100)
     command = run_grid.train_command(run, pathlib.Path("/tmp/unused"), [])
-    assert command[command.index("--algo") + 1] == "silri_released"
-    namespace = type("N", (), {})()
-    StoreDict(["-params"], "params", nargs="+")(None, namespace, command[command.index("-params") + 1 :])
-    # rl_zoo3 evaluates the policy_kwargs string a second time, with torch's nn in scope.
-    policy_kwargs = eval(namespace.params["policy_kwargs"], {"nn": th.nn})
-    assert policy_kwargs["layer_norm"] is False and policy_kwargs["activation_fn"] is th.nn.ReLU
-    assert policy_kwargs["lagrange_output_init"] == "orthogonal"
-    no_clip = run_grid.train_command(
-        run_grid.Run("silri_released-no_clip", "FetchReach", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
-    )
-    StoreDict(["-params"], "params", nargs="+")(None, namespace, no_clip[no_clip.index("-params") + 1 :])
-    assert namespace.params == {"max_grad_norm": None}
-    squared = run_grid.train_command(
-        run_grid.Run("silri_released-squared_distance", "FetchReach", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
-    )
-    StoreDict(["-params"], "params", nargs="+")(None, namespace, squared[squared.index("-params") + 1 :])
-    assert namespace.params == {"constraint": "squared", "constraint_kwargs": {"relaxation": 0.1}}
-    bounded = run_grid.train_command(
-        run_grid.Run("silri_spread_dual_ascent-bounded_step", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
-    )
-    assert bounded[bounded.index("--algo") + 1] == "silri_spread_dual_ascent"
-    StoreDict(["-params"], "params", nargs="+")(None, namespace, bounded[bounded.index("-params") + 1 :])
-    assert namespace.params == {"constraint_kwargs": {"step_bound": 1.0}}
-    proportional = run_grid.train_command(
-        run_grid.Run("silri_spread_dual_ascent-proportional", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), []
-    )
-    StoreDict(["-params"], "params", nargs="+")(None, namespace, proportional[proportional.index("-params") + 1 :])
-    assert namespace.params == {"constraint_kwargs": {"proportional_gain": 1.0}}
+    # The variant is the algorithm rl_zoo3 builds: no setting travels as a string for it to evaluate.
+    assert command[command.index("--algo") + 1] == "silri_released-plain_mlp" and "-params" not in command
+    env = gym.make("silri/FetchReach-v0", copilot_profile=None)
+    config_policy = dict(net_arch=[256, 256])  # silri.yml's, merged under the piece's
+    plain = ALGORITHMS["silri_released-plain_mlp"]("MultiInputPolicy", env, policy_kwargs=config_policy)
+    assert plain.policy.layer_norm is False and plain.policy.activation_fn is th.nn.ReLU
+    assert plain.policy.net_arch == [256, 256] and plain.policy.lagrange_output_init == "orthogonal"
+    assert ALGORITHMS["silri_released-no_clip"]("MultiInputPolicy", env).max_grad_norm is None
+    squared = ALGORITHMS["silri_released-squared_distance"]("MultiInputPolicy", env)
+    assert squared.constraint_name == "squared" and squared.constraint.relaxation == 0.1
+    bounded = ALGORITHMS["silri_spread_dual_ascent_bounded"]("MultiInputPolicy", env)
+    assert bounded.constraint_kwargs["step_bound"] == 1.0 and bounded.lagrange_update_name == "dual_ascent"
 
 
-def test_an_extra_callback_joins_the_configured_ones_and_the_variants_params():
+def test_an_extra_callback_joins_the_configured_ones():
     from rl_zoo3.utils import StoreDict
 
     probe = {"sb3_silri.analysis.lagrange_probe.LagrangeProbe": {"states": "/s.npz", "output": "/o.npz", "every": 250}}
     command = run_grid.train_command(
-        run_grid.Run("silri_spread_dual_ascent-bounded_step", "FetchPush", "unskilled", 0, 100),
+        run_grid.Run("silri_spread_dual_ascent_bounded", "FetchPush", "unskilled", 0, 100),
         pathlib.Path("/tmp/u"),
         [],
         [probe],
     )
-    # One -params: rl_zoo3 keeps only the last of several, which would drop the variant's bound or the callback.
+    # One -params: rl_zoo3 keeps only the last of several.
     assert command.count("-params") == 1
     namespace = type("N", (), {})()
     StoreDict(["-params"], "params", nargs="+")(None, namespace, command[command.index("-params") + 1 :])
-    assert namespace.params["constraint_kwargs"] == {"step_bound": 1.0}
+    assert list(namespace.params) == ["callback"]
     # -params replaces the config's callback list, so the configured metrics and demonstrations come first.
     assert namespace.params["callback"] == [
         "sb3_silri.common.callbacks.HILMetricsCallback",
         {"silri_envs.callbacks.InitialDemonstrations": {"n_episodes": 20}},
         probe,
     ]
-    plain = run_grid.train_command(
-        run_grid.Run("silri_spread_dual_ascent", "FetchPush", "unskilled", 0, 100), pathlib.Path("/tmp/u"), [], [probe]
-    )
-    StoreDict(["-params"], "params", nargs="+")(None, namespace, plain[plain.index("-params") + 1 :])
-    assert list(namespace.params) == ["callback"] and namespace.params["callback"][-1] == probe
 
 
 def test_run_names_read_back_and_a_foreign_name_is_refused():
     run = run_grid.Run("silri_released-no_clip", "FetchPickAndPlace", "skilled", 3, 20_000)
     assert run_grid.Run.parse(f"/some/folder/{run.name}", budget=20_000) == run
-    assert run.algorithm == "silri_released"
     with pytest.raises(ValueError, match="is not a grid run name"):
         run_grid.Run.parse("silri-FetchPush-v0_1")
 
@@ -197,7 +182,7 @@ def test_print_commands_lists_every_run_and_runs_nothing(tmp_path):
     command += ["--tasks", "FetchReach", "--seeds", "0", "1", "--profiles", "unskilled", "--output", str(tmp_path / "g")]
     printed = subprocess.run([*command, "--print-commands"], check=True, capture_output=True, text=True, timeout=120)
     lines = [line for line in printed.stdout.splitlines() if "sb3_silri.zoo train" in line]
-    assert len(lines) == 4 and sum("max_grad_norm:None" in line for line in lines) == 2
+    assert len(lines) == 4 and sum("--algo silri_released-no_clip" in line for line in lines) == 2
     assert not (tmp_path / "g" / "runs").exists()
 
 
