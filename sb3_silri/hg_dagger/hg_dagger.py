@@ -60,11 +60,6 @@ class HGDAgger(InterventionTD3):
         (observations and next observations); 0 switches it off, and state-only observations refuse any other value
     :param stats_window_size: Window size for the rollout logging
     :param tensorboard_log: The log location for TensorBoard (if None, no logging)
-    :param scaling_kwargs: What lets more learner steps per env step help (:mod:`sb3_silri.common.scaling`):
-        ``target_critics`` (REDQ's random subset for the TD target's minimum, with ``policy_kwargs=dict(n_critics=N)``),
-        ``reset_interval`` and ``reset_catch_up`` (resets of the actor and critics, trained back on D_R ∪ D_I before the
-        robot runs them), ``weight_decay`` (AdamW's decoupled decay of the actor and critics), ``seed``; None: none
-        of them
     :param policy_kwargs: Additional arguments to be passed to the policy on creation
     :param verbose: Verbosity level: 0 no output, 1 info, 2 debug
     :param seed: Seed for the pseudo random generators
@@ -110,7 +105,6 @@ class HGDAgger(InterventionTD3):
         image_augmentation_pad: int = 0,
         stats_window_size: int = 100,
         tensorboard_log: str | None = None,
-        scaling_kwargs: dict[str, Any] | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         verbose: int = 0,
         seed: int | None = None,
@@ -147,7 +141,7 @@ class HGDAgger(InterventionTD3):
             image_augmentation_pad=image_augmentation_pad,
             stats_window_size=stats_window_size,
             tensorboard_log=tensorboard_log,
-            scaling_kwargs=scaling_kwargs,
+            scaling_kwargs=None,  # no critic: the target subset, resets and decay have nothing to act on
             policy_kwargs=policy_kwargs,
             verbose=verbose,
             seed=seed,
@@ -161,6 +155,7 @@ class HGDAgger(InterventionTD3):
         OffPolicyAlgorithm._setup_model(self)
         self._create_aliases()
         self._setup_human_side()
+        self._setup_scaling()
 
     def _create_aliases(self) -> None:
         self.actor = self.policy.actor

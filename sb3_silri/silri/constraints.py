@@ -199,10 +199,6 @@ class PaperConstraint(Constraint):
     def tolerance(self, behavior_std: th.Tensor) -> th.Tensor:
         return self.kappa * behavior_std.mean(dim=1, keepdim=True) + self.relaxation
 
-    def slack(self, distance: th.Tensor, behavior_std: th.Tensor, tolerance: th.Tensor | float) -> th.Tensor:
-        # Eq. (11)'s order of operations, d − κσ̄ − c: the λ loss sees c only through this slack.
-        return distance - self.kappa * behavior_std.mean(dim=1, keepdim=True) - self.relaxation
-
 
 class QuantileConstraint(Constraint):
     """

@@ -6,6 +6,11 @@
     git worktree add /tmp/reference 57b5380
     PYTHONPATH=/tmp/reference:/tmp/reference/envs python tests/data/make_learner_traces.py
 
+The ``SiLRI`` trace was recorded again, with this script's :func:`trace` on the package's reference path
+(``trace("SiLRI", {"fused": False})``), when the paper's constraint got one formula for its slack, d − (κσ̄β + c)
+in the λ loss as in the logged statistic (issue 40; it had been d − κσ̄β − c, one rounding apart: 1.6·10⁻⁷ relative in
+a weight's sum after 30 learner steps). The other traces are the reference commit's.
+
 ``test_fast_path.py`` runs :func:`trace` on the current package and compares. Bit-identity holds only on the machine
 that wrote the file: the CPU picks the kernels' rounding (the first file, written on another host, differs from this
 one's by up to 2·10⁻⁶ relative in a loss and 5·10⁻⁶ in a weight's sum after 30 learner steps). So each file records

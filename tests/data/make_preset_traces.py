@@ -7,6 +7,10 @@ arguments of that time (:data:`BEFORE`), with this script run against that tree:
     git worktree add /tmp/before-presets c40f29b
     PYTHONPATH=/tmp/before-presets:/tmp/before-presets/envs python tests/data/make_preset_traces.py
 
+The ``released`` and ``no_rl`` traces were recorded again from :data:`AFTER` on the package when the paper's
+constraint got one formula for its slack, d − (κσ̄β + c) (issue 40; the λ loss had used d − κσ̄β − c, one rounding
+apart). The other presets' traces are c40f29b's, unchanged.
+
 ``test_presets.py`` runs :data:`AFTER` on the current package and compares (bit-identically on the machine that wrote
 the file, see ``make_learner_traces.py``).
 """

@@ -19,19 +19,12 @@ OTHER_MACHINE = (
 )
 
 
-#: Since issue 28 the logged slack is the λ loss's own, d − κσ̄β − c, where it was d − (κσ̄β + c): one rounding apart.
-ROUNDED_STATISTICS = {"train/constraint_slack"}
-
-
 def _largest_relative_differences(reference: dict, new: dict) -> tuple[float, float]:
     losses = 0.0
     assert len(reference["steps"]) == len(new["steps"]) == make_learner_traces.STEPS
     for old_step, new_step in zip(reference["steps"], new["steps"], strict=True):
         assert set(old_step) == set(new_step)  # the same statistics, logged at the same steps
         for key, value in old_step.items():
-            if key in ROUNDED_STATISTICS:
-                assert new_step[key] == pytest.approx(value, rel=1e-6, abs=1e-7), key
-                continue
             losses = max(losses, abs(new_step[key] - value) / max(abs(value), 1e-8))
     assert set(reference["weights"]) == set(new["weights"])
     weights = max(

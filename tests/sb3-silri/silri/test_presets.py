@@ -15,8 +15,6 @@ from sb3_silri.zoo.config import default_config
 DATA = pathlib.Path(__file__).resolve().parents[2] / "data"
 
 REFERENCE, SAME_MACHINE = read_traces(DATA / "preset_traces.json")
-#: The logged slack is now the λ loss's own, d − κσ̄β − c, where it was d − (κσ̄β + c): the same value but for rounding.
-ROUNDED_STATISTICS = {"train/constraint_slack"}
 
 
 def test_every_preset_has_a_reference_trace():
@@ -37,10 +35,7 @@ def test_each_preset_learns_bit_identically_to_its_spelling_before_the_table(nam
         # "w/o BC" is λ ≡ 0 now, so its steps also log the constraint's statistics; nothing it logged before is gone.
         assert set(old_step) <= set(new_step)
         for key, value in old_step.items():
-            if key in ROUNDED_STATISTICS:
-                assert new_step[key] == pytest.approx(value, rel=max(loss_tolerance, 1e-6), abs=1e-7), key
-            else:
-                assert new_step[key] == pytest.approx(value, rel=loss_tolerance, abs=0.0), key
+            assert new_step[key] == pytest.approx(value, rel=loss_tolerance, abs=0.0), key
 
 
 def test_preset_merges_the_callers_kwargs_key_by_key():
