@@ -142,6 +142,8 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         make_actor_model,
         RayLearnerLink("learner"),
         control_hz=args.control_hz,
+        sync_period=args.sync_period,
+        sync_each_episode=not args.no_episode_sync,
         normalize=normalize,
         realtime_priority=True,
     )
@@ -184,6 +186,9 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "learner_threads": args.learner_threads,
         "max_updates_per_transition": args.max_updates_per_transition,
         "minutes_requested": args.minutes,
+        # The policy's lag: how often the actor fetched the learner's weights, and the learner steps between loads.
+        "sync_period_s": args.sync_period,
+        "sync_each_episode": not args.no_episode_sync,
         "online_seconds": online_seconds,
         "demonstrations": {"episodes": args.demonstrations, "transitions": n_demonstration_transitions},
         "counted": not verdict["busy"],
@@ -318,6 +323,14 @@ def main() -> None:
         default=None,
         help="hold the learner to this many learner steps per env step (1: the step-based grid's 2 critic + 1 actor "
         "updates); unset, it runs free, as in the declared cells",
+    )
+    parser.add_argument(
+        "--sync-period", type=positive_float, default=2.0, help="seconds between the actor's weight fetches in an episode"
+    )
+    parser.add_argument(
+        "--no-episode-sync",
+        action="store_true",
+        help="fetch only every --sync-period, not also at each episode's end (the policy's lag, measured alone)",
     )
     parser.add_argument(
         "--params", nargs="*", default=[], help="key:value (JSON values): model arguments over the config, recorded"

@@ -49,6 +49,8 @@ class RobotActor:
     :param control_hz: Control rate
     :param chunk_size: Longest chunk, in steps
     :param sync_period: Seconds between parameter fetches within an episode
+    :param sync_each_episode: Whether the actor also fetches at the end of every episode; False leaves the policy's lag
+        to ``sync_period`` alone (to measure what the lag costs)
     :param retry_period: Seconds between reconnection attempts
     :param keep_log: Keep every recorded chunk for :meth:`report` (tests, debugging); off on a long run,
         where it would grow without bound
@@ -72,6 +74,7 @@ class RobotActor:
         control_hz: float = 10.0,
         chunk_size: int = 50,
         sync_period: float = 2.0,
+        sync_each_episode: bool = True,
         retry_period: float = 0.5,
         keep_log: bool = False,
         normalize: dict[str, Any] | None = None,
@@ -93,6 +96,7 @@ class RobotActor:
         self.period = 1.0 / control_hz
         self.chunk_size = chunk_size
         self.sync_period = sync_period
+        self.sync_each_episode = sync_each_episode
         self.retry_period = retry_period
         self.outbox: deque[TransitionChunk] = deque()
         # Per stream, the last sequence number the current learner has received.
@@ -338,9 +342,10 @@ class RobotActor:
             if terminated or truncated:
                 self.counters["episodes"] += 1
                 chunk = self._seal(chunk)
-                self._load_fetched()
-                self._want_parameters.set()
-                last_sync = time.monotonic()
+                if self.sync_each_episode:
+                    self._load_fetched()
+                    self._want_parameters.set()
+                    last_sync = time.monotonic()
                 obs = self._timed_reset()
                 # The next episode's first period starts after the reset.
                 next_tick, last_tick = time.monotonic(), None

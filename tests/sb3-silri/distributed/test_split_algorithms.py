@@ -200,3 +200,27 @@ def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_pu
     churned = [entry["policy_churn_per_publication"] for entry in health if "policy_churn_per_publication" in entry]
     assert churned and all(value >= 0.0 for value in churned) and max(churned) > 0.0
     assert (tmp_path / "learner_health.jsonl").read_text().count("\n") == len(health)
+
+
+@pytest.mark.slow
+def test_without_the_episode_sync_the_policy_lags_by_the_sync_period_alone(tmp_path):
+    env = MAKE_ENV()
+    make_model = model_factory(
+        SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0,
+        behavior_kwargs=dict(pretrain_steps=5), actor_pretrain_steps=5,
+    )  # fmt: skip
+    loads = {}
+    for each_episode, sync_period in ((True, 1000.0), (False, 1000.0), (False, 0.1)):
+        learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path / f"{each_episode}{sync_period}"))
+        try:
+            actor = RobotActor(
+                MAKE_ENV, make_model, InProcessLink(learner), control_hz=100, chunk_size=25,
+                sync_period=sync_period, sync_each_episode=each_episode,
+            )  # fmt: skip
+            loads[each_episode, sync_period] = actor.run(400, seed=0)["parameter_updates"]
+        finally:
+            learner.stop()
+    # 400 steps are at least 8 episodes of FetchReach: fetched at their ends, or only by the clock.
+    assert loads[True, 1000.0] >= 2
+    assert loads[False, 1000.0] <= 1  # the fetch when the run starts, at most
+    assert loads[False, 0.1] > loads[False, 1000.0]
