@@ -356,7 +356,6 @@ def load_labelled_frames(path: pathlib.Path) -> tuple[dict[str, np.ndarray], np.
 def main(argv: list[str] | None = None) -> None:
     import gymnasium as gym
 
-
     parser = argparse.ArgumentParser(description="Train a success classifier from labelled frames of a task.")
     parser.add_argument("--env-id", default="silri/FetchReachImage-v0")
     parser.add_argument("--profile", default="unskilled")

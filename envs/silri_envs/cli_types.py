@@ -66,7 +66,7 @@ def keyword_arguments(items: list[str] | str | None) -> dict[str, Any]:
         if not colon or not key.isidentifier():
             raise argparse.ArgumentTypeError(
                 f"{word!r} is neither key:value nor a JSON object: write hostname:'\"172.16.0.2\"' or "
-                "'{\"hostname\": \"172.16.0.2\"}'"
+                '\'{"hostname": "172.16.0.2"}\''
             )
         arguments[key] = keyword_value(value)
     return arguments
