@@ -178,14 +178,18 @@ def test_the_learner_stores_camera_takeovers_as_references_to_the_frame_once_buf
             learner.stop()
 
 
+def quickly_publishing_silri(pretrain_steps: int):
+    """:return: A SiLRI factory with short pre-training: its learner publishes within a run's first seconds"""
+    return model_factory(
+        SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0,
+        behavior_kwargs=dict(pretrain_steps=pretrain_steps), actor_pretrain_steps=pretrain_steps,
+    )  # fmt: skip
+
+
 @pytest.mark.slow
 def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_publication(tmp_path):
     env = MAKE_ENV()
-    # Short pre-training: the learner then publishes within the run's first seconds.
-    make_model = model_factory(
-        SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0,
-        behavior_kwargs=dict(pretrain_steps=20), actor_pretrain_steps=20,
-    )  # fmt: skip
+    make_model = quickly_publishing_silri(20)
     learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
     try:
         actor = RobotActor(MAKE_ENV, make_model, InProcessLink(learner), control_hz=100, chunk_size=25, sync_period=0.1)
@@ -205,10 +209,7 @@ def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_pu
 @pytest.mark.slow
 def test_without_the_episode_sync_the_policy_lags_by_the_sync_period_alone(tmp_path):
     env = MAKE_ENV()
-    make_model = model_factory(
-        SiLRI, policy="MultiInputPolicy", learning_starts=0, buffer_size=2_000, seed=0,
-        behavior_kwargs=dict(pretrain_steps=5), actor_pretrain_steps=5,
-    )  # fmt: skip
+    make_model = quickly_publishing_silri(5)
     loads = {}
     for each_episode, sync_period in ((True, 1000.0), (False, 1000.0), (False, 0.1)):
         learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path / f"{each_episode}{sync_period}"))
