@@ -92,12 +92,12 @@ def rule(summaries: list[dict], high: int = 8, low: int = 2, tolerance: float = 
     """
     The design sweep's declared rule, per method and seed, with 50 % for the censored 90 %: ``high`` learner steps
     per env step are no worse than ``low`` if they reach 50 % no later (or neither does) and end with a final success
-    at least ``low``'s minus ``tolerance``.
+    at least ``low``'s minus ``tolerance``. A remedy's run at ``high`` is held to the plain run at ``low``, and to the
+    same remedy's run at ``low`` where there is one.
     """
 
     def key(summary: dict) -> tuple[str, str, str, int]:
-        # <method>__<task>__<profile>__utd<N>[__<remedy>]__seed<s>: a remedy's run at ``high`` is held to the plain run
-        # at ``low``.
+        # <method>__<task>__<profile>__utd<N>[__<remedy>]__seed<s>
         parts = summary["run"].split("__")
         remedy = "+".join(part for part in parts[4:] if not part.startswith("seed"))
         return parts[0], remedy, parts[-1].removeprefix("seed"), summary["learner_steps_per_env_step"]
@@ -105,21 +105,28 @@ def rule(summaries: list[dict], high: int = 8, low: int = 2, tolerance: float = 
     by_key = {key(summary): summary for summary in summaries}
     verdicts = {}
     for (method, remedy, seed, utd), fast in sorted(by_key.items()):
-        slow = by_key.get((method, "", seed, low))
-        if utd != high or slow is None:
+        if utd != high:
             continue
-        name = f"{method}{f' with {remedy}' if remedy else ''} seed {seed}"
-        censored = lambda value: float("inf") if value is None else value  # noqa: E731
-        sooner = censored(fast["env_steps_to_50"]) <= censored(slow["env_steps_to_50"])
-        holds = fast["final_success"] >= slow["final_success"] - tolerance
-        verdicts[name] = {
-            f"to_50_at_{high}": fast["env_steps_to_50"],
-            f"to_50_at_{low}": slow["env_steps_to_50"],
-            f"final_at_{high}": fast["final_success"],
-            f"final_at_{low}": slow["final_success"],
-            "collapse": fast["collapse"] or slow["collapse"],
-            "no_worse": bool(sooner and holds and not fast["collapse"]),
-        }
+        # A remedy's run at ``high`` is held to the plain run at ``low`` and, where it ran, to the same remedy at ``low``
+        # (which tells the remedy's share of a gain from the compute's).
+        for against in dict.fromkeys(("", remedy)):
+            slow = by_key.get((method, against, seed, low))
+            if slow is None:
+                continue
+            name = f"{method}{f' with {remedy}' if remedy else ''} seed {seed}"
+            if against:
+                name += f" against {against} at {low}"
+            censored = lambda value: float("inf") if value is None else value  # noqa: E731
+            sooner = censored(fast["env_steps_to_50"]) <= censored(slow["env_steps_to_50"])
+            holds = fast["final_success"] >= slow["final_success"] - tolerance
+            verdicts[name] = {
+                f"to_50_at_{high}": fast["env_steps_to_50"],
+                f"to_50_at_{low}": slow["env_steps_to_50"],
+                f"final_at_{high}": fast["final_success"],
+                f"final_at_{low}": slow["final_success"],
+                "collapse": fast["collapse"] or slow["collapse"],
+                "no_worse": bool(sooner and holds and not fast["collapse"]),
+            }
     return verdicts
 
 
