@@ -23,12 +23,12 @@ PRINTED_PIECES: dict[str, dict[str, Any]] = {
 
 
 def merged(*settings: dict[str, Any]) -> dict[str, Any]:
-    """:return: The settings one over the other, their ``*_kwargs`` dicts merged key by key"""
-    merged: dict[str, Any] = {}
+    """:return: The settings one over the other, their ``*_kwargs`` dicts merged key by key (None: nothing to add)"""
+    result: dict[str, Any] = {}
     for setting in settings:
         for key, value in setting.items():
-            merged[key] = {**merged.get(key, {}), **value} if key.endswith("_kwargs") else value
-    return merged
+            result[key] = {**(result.get(key) or {}), **(value or {})} if key.endswith("_kwargs") else value
+    return result
 
 
 #: Each preset is the constructor arguments it sets over :class:`~sb3_silri.silri.silri.SiLRI`'s defaults.

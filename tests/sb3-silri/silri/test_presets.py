@@ -67,3 +67,11 @@ def test_preset_flag_is_the_aliased_algorithm():
         prepare_arguments("train", ["--algo", "silri", "--preset", "fastest"])
     with pytest.raises(SystemExit, match="give --algo silri with it"):
         prepare_arguments("train", ["--algo", "hil_serl", "--preset", "printed"])
+
+
+def test_an_isolation_run_keeps_its_piece_when_the_caller_gives_none():
+    import gymnasium as gym
+
+    env = gym.make("silri/FetchReach-v0", copilot_profile=None)
+    model = ALGORITHMS["silri_released-squared_distance"]("MultiInputPolicy", env, constraint_kwargs=None)
+    assert model.constraint_name == "squared" and model.constraint.relaxation == 0.1
