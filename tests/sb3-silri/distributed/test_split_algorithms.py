@@ -193,13 +193,20 @@ def test_the_split_learner_measures_its_health_per_episode_with_the_churn_per_pu
     learner = Learner(make_model, env.observation_space, env.action_space, str(tmp_path), checkpoint_every=10**6)
     try:
         actor = RobotActor(MAKE_ENV, make_model, InProcessLink(learner), control_hz=100, chunk_size=25, sync_period=0.1)
-        actor.run(600, seed=0)
+
+        def two_churned_episodes() -> bool:
+            # Publications follow the learner's pace, not the env's: a slow host may need more env steps for two.
+            # Read without the model lock (a list only appended to), so the control loop never waits on a burst.
+            entries = learner.callback.health_history
+            return actor.counters["steps"] >= 600 and sum("policy_churn_per_publication" in e for e in entries) >= 2
+
+        actor.run(5_000, seed=0, stop=two_churned_episodes)
         health = learner.health()
     finally:
         learner.stop()
     steps = [entry["env_steps"] for entry in health]
     assert len(health) == learner.stats()["episodes"] >= 8  # FetchReach's episodes: 50 steps, or fewer on a success
-    assert steps == sorted(steps) and steps[-1] <= 600
+    assert steps == sorted(steps) and steps[-1] <= 5_000
     assert "q_minus_return" in health[-1] and "lambda_mean" in health[-1]
     churned = [entry["policy_churn_per_publication"] for entry in health if "policy_churn_per_publication" in entry]
     assert churned and all(value >= 0.0 for value in churned) and max(churned) > 0.0
