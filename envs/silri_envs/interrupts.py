@@ -44,6 +44,14 @@ def install(what: str = "stopping after the current step with a checkpoint") -> 
     global _what
     reset()
     _what = what
+    restore()
+
+
+def restore() -> None:
+    """
+    Put the handlers back, keeping any request already made: for after a library replaced them (``ray.init``
+    installs its own SIGTERM handler, which exits without a checkpoint). Call in the main thread.
+    """
     for stop_signal in STOP_SIGNALS:
         signal.signal(stop_signal, _handler)
 

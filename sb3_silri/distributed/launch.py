@@ -191,11 +191,16 @@ def main(argv: list[str] | None = None) -> None:
     make_actor_model = model_factory(
         ALGORITHMS[args.algo], seed=args.seed, **{**actor_kwargs, "buffer_size": 1, "intervention_buffer_size": 1}
     )
+    # Ctrl-C or SIGTERM: the actor finishes its control step, and every step so far reaches a learner checkpoint.
+    # Installed before anything starts, so that a stop while the learner starts or a killed predecessor's steps are
+    # sent is kept for the control loop (which then takes no step).
+    interrupts.install("finishing the control step, then sending every step to the learner's checkpoint")
     env = gym.make(args.env, **env_kwargs)
     if args.address is None:
         init_local()
     else:
         ray.init(address=args.address, namespace=NAMESPACE)
+    interrupts.restore()  # ray.init replaced the SIGTERM handler with one that exits at once
     try:
         learner = ray.get_actor(args.learner_name, namespace=NAMESPACE)
         print(f"sb3-silri-distributed: joining the running learner {args.learner_name!r}")
@@ -233,9 +238,8 @@ def main(argv: list[str] | None = None) -> None:
     done = ray.get(learner.stats.remote())["num_timesteps"]
     if done:
         print(f"sb3-silri-distributed: {done} env steps already with the learner, {max(total - done, 0)} to go")
-    # Ctrl-C or SIGTERM: the actor finishes its control step, and every step so far reaches a learner checkpoint.
-    interrupts.install("finishing the control step, then sending every step to the learner's checkpoint")
-    counters = actor.run(max(total - done, 0), seed=args.seed, stop=lambda: interrupts.requested() is not None)
+    to_go = 0 if interrupts.requested() is not None else max(total - done, 0)
+    counters = actor.run(to_go, seed=args.seed, stop=lambda: interrupts.requested() is not None)
     print(f"sb3-silri-distributed: control loop scheduling {actor.scheduling}")
     print(f"sb3-silri-distributed: learner {json.dumps(ray.get(learner.stats.remote()))}")
     print(f"sb3-silri-distributed: {json.dumps(counters)}")

@@ -40,6 +40,27 @@ def test_first_signal_asks_for_a_stop_and_the_second_exits_at_once():
     assert "SIGTERM: stopping after the current step with a checkpoint" in result.stderr
 
 
+def test_restore_takes_the_signals_back_from_a_library_and_keeps_the_request():
+    # What ray.init does: a handler of its own for SIGTERM, installed after ours.
+    code = textwrap.dedent(
+        """
+        import os, signal, time
+        from silri_envs import interrupts
+        interrupts.install()
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.2)
+        signal.signal(signal.SIGTERM, lambda signum, frame: os._exit(99))
+        interrupts.restore()
+        print("kept", interrupts.requested(), flush=True)
+        os.kill(os.getpid(), signal.SIGTERM)  # the second signal, now ours again: exits at once with 128 + 15
+        time.sleep(5)
+        """
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert result.stdout.splitlines() == [f"kept {int(signal.SIGINT)}"]
+    assert result.returncode == 128 + signal.SIGTERM, result.stderr[-2000:]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("stop_signal", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_training_with_a_final_checkpoint_of_every_step(tmp_path, stop_signal):

@@ -277,6 +277,37 @@ def test_a_signal_to_the_split_stops_it_with_every_step_checkpointed(tmp_path, s
 
 
 @pytest.mark.slow
+def test_a_signal_while_the_split_starts_stops_it_before_its_first_step(tmp_path):
+    """SIGTERM the moment the learner is up (the actor still being built): before, ray.init's own handler took it and
+    the launcher died without its checkpoint or its message; now the control loop takes no step and exits as a stop."""
+    import json
+    import signal
+    import subprocess
+    import sys
+
+    command = [
+        sys.executable, "-m", "sb3_silri.distributed.launch", "--algo", "silri", "--env", "silri/FetchReach-v0",
+        "--params", "buffer_size:5000", "--steps", "100000", "--checkpoint-every", "100000",
+        "--checkpoint-dir", str(tmp_path / "run"),
+    ]  # fmt: skip
+    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in process.stdout:
+            if "checkpoints in" in line:
+                process.send_signal(signal.SIGTERM)
+                break
+        stdout, stderr = process.communicate(timeout=180)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 128 + signal.SIGTERM, stderr[-2000:]
+    (line,) = [line for line in stderr.splitlines() if "stopped by" in line]
+    assert "stopped by SIGTERM after 0 env steps" in line and "--resume" in line
+    counters = json.loads(stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
+    assert counters["steps"] == counters["stored_transitions"] == 0
+
+
+@pytest.mark.slow
 def test_the_split_stopped_and_resumed_keeps_every_step_of_the_actors_and_the_human(tmp_path):
     """The issue's fault, with real signals to the real launcher: SIGTERM (and SIGKILL) then the documented --resume
     stored a fraction of the resumed session's steps. The soak's short form: the final checkpoint's D_R and D_I against
