@@ -238,48 +238,13 @@ def test_an_address_that_is_not_a_ray_head_fails_within_the_connect_timeout():
     assert time.monotonic() - started < 5
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("stop_signal", ["SIGTERM", "SIGINT"])
-def test_a_signal_to_the_split_stops_it_with_every_step_checkpointed(tmp_path, stop_signal):
-    """A real signal to the real launcher process (what docker stop / a scheduler / Ctrl-C send): the actor finishes
-    its control step, the learner checkpoints every step sent, and the exit names what was saved."""
-    import json
-    import os
-    import signal
-    import subprocess
-    import sys
+def signal_the_launcher(tmp_path, stop_signal: str, delay: float) -> tuple[str, dict]:
+    """
+    Start the real launcher, send it a real signal ``delay`` seconds after its learner is up (the actor steps right
+    after), and wait for its exit.
 
-    command = [
-        sys.executable, "-m", "sb3_silri.distributed.launch", "--algo", "silri", "--env", "silri/FetchReach-v0",
-        "--params", "buffer_size:5000", "--steps", "100000", "--checkpoint-every", "100000",
-        "--checkpoint-dir", str(tmp_path / "run"),
-    ]  # fmt: skip
-    process = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    try:
-        for line in process.stdout:  # the actor starts stepping right after this line
-            if "checkpoints in" in line:
-                break
-        time.sleep(8)
-        process.send_signal(getattr(signal, stop_signal))
-        stdout, stderr = process.communicate(timeout=180)
-    finally:
-        if process.poll() is None:
-            process.kill()
-    assert process.returncode == 128 + getattr(signal, stop_signal), stderr[-2000:]
-    (line,) = [line for line in stderr.splitlines() if "stopped by" in line]
-    steps = int(line.split(" after ")[1].split(" env steps")[0])
-    assert steps > 0 and f"stopped by {stop_signal}" in line and "--resume" in line
-    counters = json.loads(stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
-    assert counters["steps"] == counters["stored_transitions"] == steps
-    latest = json.loads((tmp_path / "run" / "latest.json").read_text())
-    assert latest["num_timesteps"] == steps  # every step the actor took is in the checkpoint
-    assert os.path.isdir(tmp_path / "run" / latest["checkpoint"])
-
-
-@pytest.mark.slow
-def test_a_signal_while_the_split_starts_stops_it_before_its_first_step(tmp_path):
-    """SIGTERM the moment the learner is up (the actor still being built): before, ray.init's own handler took it and
-    the launcher died without its checkpoint or its message; now the control loop takes no step and exits as a stop."""
+    :return: The line of its stop message and its final counters (its exit code checked)
+    """
     import json
     import signal
     import subprocess
@@ -294,16 +259,42 @@ def test_a_signal_while_the_split_starts_stops_it_before_its_first_step(tmp_path
     try:
         for line in process.stdout:
             if "checkpoints in" in line:
-                process.send_signal(signal.SIGTERM)
                 break
+        time.sleep(delay)
+        process.send_signal(getattr(signal, stop_signal))
         stdout, stderr = process.communicate(timeout=180)
     finally:
         if process.poll() is None:
             process.kill()
-    assert process.returncode == 128 + signal.SIGTERM, stderr[-2000:]
+    assert process.returncode == 128 + getattr(signal, stop_signal), stderr[-2000:]
     (line,) = [line for line in stderr.splitlines() if "stopped by" in line]
-    assert "stopped by SIGTERM after 0 env steps" in line and "--resume" in line
     counters = json.loads(stdout.strip().splitlines()[-1].split("sb3-silri-distributed: ", 1)[1])
+    return line, counters
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stop_signal", ["SIGTERM", "SIGINT"])
+def test_a_signal_to_the_split_stops_it_with_every_step_checkpointed(tmp_path, stop_signal):
+    """A real signal to the real launcher process (what docker stop / a scheduler / Ctrl-C send): the actor finishes
+    its control step, the learner checkpoints every step sent, and the exit names what was saved."""
+    import json
+    import os
+
+    line, counters = signal_the_launcher(tmp_path, stop_signal, delay=8)
+    steps = int(line.split(" after ")[1].split(" env steps")[0])
+    assert steps > 0 and f"stopped by {stop_signal}" in line and "--resume" in line
+    assert counters["steps"] == counters["stored_transitions"] == steps
+    latest = json.loads((tmp_path / "run" / "latest.json").read_text())
+    assert latest["num_timesteps"] == steps  # every step the actor took is in the checkpoint
+    assert os.path.isdir(tmp_path / "run" / latest["checkpoint"])
+
+
+@pytest.mark.slow
+def test_a_signal_while_the_split_starts_stops_it_before_its_first_step(tmp_path):
+    """SIGTERM the moment the learner is up (the actor still being built): before, ray.init's own handler took it and
+    the launcher died without its checkpoint or its message; now the control loop takes no step and exits as a stop."""
+    line, counters = signal_the_launcher(tmp_path, "SIGTERM", delay=0)
+    assert "stopped by SIGTERM after 0 env steps" in line and "--resume" in line
     assert counters["steps"] == counters["stored_transitions"] == 0
 
 
