@@ -88,6 +88,11 @@ def summarize(folder: pathlib.Path, at_steps: list[int], bins: list[int], window
     }
 
 
+def censored(env_steps: float | None) -> float:
+    """:return: The env steps to a success rate, infinite for a run that never reached it"""
+    return float("inf") if env_steps is None else env_steps
+
+
 def rule(summaries: list[dict], high: int = 8, low: int = 2, tolerance: float = 0.1) -> dict[str, dict]:
     """
     The design sweep's declared rule, per method and seed, with 50 % for the censored 90 %: ``high`` learner steps
@@ -109,17 +114,14 @@ def rule(summaries: list[dict], high: int = 8, low: int = 2, tolerance: float = 
             continue
         # A remedy's run at ``high`` is held to the plain run at ``low`` and, where it ran, to the same remedy at ``low``
         # (which tells the remedy's share of a gain from the compute's).
+        name = f"{method}{f' with {remedy}' if remedy else ''} seed {seed}"
         for against in dict.fromkeys(("", remedy)):
             slow = by_key.get((method, against, seed, low))
             if slow is None:
                 continue
-            name = f"{method}{f' with {remedy}' if remedy else ''} seed {seed}"
-            if against:
-                name += f" against {against} at {low}"
-            censored = lambda value: float("inf") if value is None else value  # noqa: E731
             sooner = censored(fast["env_steps_to_50"]) <= censored(slow["env_steps_to_50"])
             holds = fast["final_success"] >= slow["final_success"] - tolerance
-            verdicts[name] = {
+            verdicts[name + (f" against {against} at {low}" if against else "")] = {
                 f"to_50_at_{high}": fast["env_steps_to_50"],
                 f"to_50_at_{low}": slow["env_steps_to_50"],
                 f"final_at_{high}": fast["final_success"],
