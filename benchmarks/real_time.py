@@ -1,5 +1,6 @@
 """Online training in real time: the actor–learner split on this machine, the actor at 10 Hz by the clock with the
-simulated human, the learner free-running (no cap on updates per transition). One run per call; its JSON holds every
+simulated human, the learner on the split's defaults (``sb3-silri-distributed``'s learner cap unless
+``--max-updates-per-transition`` says otherwise; ``none``: it runs free). One run per call; its JSON holds every
 episode (seconds since online training began, env steps, the learner's update counters, autonomous success, steps the
 human drove), the machine's load while it ran, and whether it counts (a run that shared the machine does not).
 
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 
 from sb3_silri.analysis.real_time import compare, merge_rows, summarize_run
+from sb3_silri.distributed.launch import DEFAULT_LEARNER_CAP, learner_cap
 from sb3_silri.distributed.real_time import CountingLearner, EpisodeClock, MachineMonitor
 from silri_envs.cli_types import keyword_value, positive_float
 
@@ -319,10 +321,10 @@ def main() -> None:
     parser.add_argument("--learner-threads", type=int, default=2, help="torch threads of the learner")
     parser.add_argument(
         "--max-updates-per-transition",
-        type=float,
-        default=None,
-        help="hold the learner to this many learner steps per env step (1: the step-based grid's 2 critic + 1 actor "
-        "updates); unset, it runs free, as in the declared cells",
+        type=learner_cap,
+        default=DEFAULT_LEARNER_CAP,
+        help=f"hold the learner to this many learner steps per env step (default {DEFAULT_LEARNER_CAP:g}, the split's; 1: "
+        "the step-based grid's 2 critic + 1 actor updates; none: it runs free, as in issue 27's declared cells)",
     )
     parser.add_argument(
         "--sync-period", type=positive_float, default=2.0, help="seconds between the actor's weight fetches in an episode"
