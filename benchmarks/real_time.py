@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from sb3_silri.analysis.real_time import compare, merge_rows, summarize_run
-from sb3_silri.distributed.launch import DEFAULT_LEARNER_CAP, learner_cap
+from sb3_silri.distributed.launch import DEFAULT_LEARNER_CAP, LEARNER_CAPS, learner_cap, split_settings
 from sb3_silri.distributed.real_time import CountingLearner, EpisodeClock, MachineMonitor
 from silri_envs.cli_types import keyword_value, positive_float
 
@@ -111,6 +111,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         # As sb3-silri-distributed --params: key:JSON over the config (e.g. scaling_kwargs:'{"target_critics": 2}').
         key, _, value = item.partition(":")
         model_kwargs[key] = keyword_value(value)
+    cap, model_kwargs = split_settings(args.method, args.max_updates_per_transition, model_kwargs)
     make_model = model_factory(ALGORITHMS[args.method], seed=args.seed, **model_kwargs)
     make_actor_model = model_factory(
         ALGORITHMS[args.method], seed=args.seed, **{**model_kwargs, "buffer_size": 1, "intervention_buffer_size": 1}
@@ -135,7 +136,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
             checkpoint_every=10**9,
             normalize=normalize,
             torch_threads=args.learner_threads,
-            max_updates_per_transition=args.max_updates_per_transition,
+            max_updates_per_transition=cap,
         )
     )
     ray.get(learner.stats.remote())
@@ -186,7 +187,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
         "seed": args.seed,
         "control_hz": args.control_hz,
         "learner_threads": args.learner_threads,
-        "max_updates_per_transition": args.max_updates_per_transition,
+        "max_updates_per_transition": cap,
         "minutes_requested": args.minutes,
         # The policy's lag: how often the actor fetched the learner's weights, and the learner steps between loads.
         "sync_period_s": args.sync_period,
@@ -322,9 +323,11 @@ def main() -> None:
     parser.add_argument(
         "--max-updates-per-transition",
         type=learner_cap,
-        default=DEFAULT_LEARNER_CAP,
-        help=f"hold the learner to this many learner steps per env step (default {DEFAULT_LEARNER_CAP:g}, the split's; 1: "
-        "the step-based grid's 2 critic + 1 actor updates; none: it runs free, as in issue 27's declared cells)",
+        default=None,
+        help="hold the learner to this many learner steps per env step (default: the split's, "
+        + ", ".join(f"{cap:g} for {method}" for method, cap in LEARNER_CAPS.items())
+        + f", {DEFAULT_LEARNER_CAP:g} otherwise; 1: the step-based grid's 2 critic + 1 actor updates; none: it runs "
+        "free, as in issue 27's declared cells)",
     )
     parser.add_argument(
         "--sync-period", type=positive_float, default=2.0, help="seconds between the actor's weight fetches in an episode"

@@ -14,10 +14,12 @@ one already running under that name, and then drives the robot in this process.
 
 import argparse
 import json
+import math
 import os
 import signal
 import socket
 import sys
+from typing import Any
 
 from sb3_silri.distributed.actor import RobotActor
 from sb3_silri.distributed.ray_backend import (
@@ -84,14 +86,41 @@ def _read_some(connection: socket.socket, n_bytes: int) -> bytes:
     return answer
 
 
-#: The split's learner cap by default, in learner steps per env step received: the design sweep of issue 38
-#: (docs/results.md) measured 8 worse than 2 for SiLRI and HIL-SERL, and a free-running CPU learner reaches 7 to 14.
+#: The split's learner cap, in learner steps per env step received, for a method without its own in LEARNER_CAPS.
 DEFAULT_LEARNER_CAP = 2.0
+#: The methods whose cap issue 38's design rule chose (docs/results.md): with DroQ's critic dropout, 8 learner steps
+#: per env step reached success sooner than 2 on three seeds; without it, 8 was the worst setting measured, so the
+#: methods that rule did not measure keep DEFAULT_LEARNER_CAP.
+LEARNER_CAPS = {"silri": 8.0, "hil_serl": 8.0}
+#: policy_kwargs entries the split sets for a method where its config and --params leave them unset.
+SPLIT_POLICY_KWARGS = {"silri": {"critic_dropout": 0.01}, "hil_serl": {"critic_dropout": 0.01}}
 
 
-def learner_cap(text: str) -> float | None:
-    """:return: ``text`` as a cap > 0 (:func:`~silri_envs.cli_types.positive_float`), or None for ``none``"""
-    return None if text.strip().lower() == "none" else positive_float(text)
+def learner_cap(text: str) -> float:
+    """:return: ``text`` as a cap > 0 (:func:`~silri_envs.cli_types.positive_float`), or infinity for ``none``"""
+    return math.inf if text.strip().lower() == "none" else positive_float(text)
+
+
+def split_settings(algo: str, cap: float | None, model_kwargs: dict[str, Any]) -> tuple[float | None, dict[str, Any]]:
+    """
+    The split's defaults for ``algo``: its learner cap and the policy_kwargs entries of :data:`SPLIT_POLICY_KWARGS`.
+
+    :param algo: The zoo algorithm's name
+    :param cap: The cap asked for (infinity: none), or None for the method's (:data:`LEARNER_CAPS`)
+    :param model_kwargs: The model's arguments from the config and the command line (not changed)
+    :return: The cap (None: none, as :class:`~sb3_silri.distributed.learner.Learner` takes it) and the model's
+        arguments, with each split default the config and command line left unset
+    """
+    if cap is None:
+        cap = LEARNER_CAPS.get(algo, DEFAULT_LEARNER_CAP)
+    elif math.isinf(cap):
+        cap = None
+    given = model_kwargs.get("policy_kwargs") or {}
+    defaults = dict(SPLIT_POLICY_KWARGS.get(algo, {}))
+    if given.get("layer_norm") is False:  # DroQ's dropout comes before a LayerNorm: critics without one keep no dropout
+        defaults.pop("critic_dropout", None)
+    policy_kwargs = {**defaults, **given}
+    return cap, {**model_kwargs, "policy_kwargs": policy_kwargs} if policy_kwargs else dict(model_kwargs)
 
 
 def arguments_parser() -> argparse.ArgumentParser:
@@ -122,8 +151,10 @@ def arguments_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--max-updates-per-transition",
         type=learner_cap,
-        default=DEFAULT_LEARNER_CAP,
-        help=f"learner steps per received env step at most (default {DEFAULT_LEARNER_CAP:g}; none: the learner runs free)",
+        default=None,
+        help="learner steps per received env step at most (default: the method's, "
+        + ", ".join(f"{cap:g} for {algo}" for algo, cap in LEARNER_CAPS.items())
+        + f", {DEFAULT_LEARNER_CAP:g} otherwise; none: the learner runs free)",
     )
     parser.add_argument(
         "--learner-restarts", type=int, default=3, help="restarts of a learner whose process dies (each from its checkpoint)"
@@ -183,6 +214,11 @@ def main(argv: list[str] | None = None) -> None:
             )
         else:
             model_kwargs["demonstrations"] = args.demonstrations
+    cap, model_kwargs = split_settings(args.algo, args.max_updates_per_transition, model_kwargs)
+    print(
+        f"sb3-silri-distributed: {args.algo}, at most {'any' if cap is None else f'{cap:g}'} learner steps per env step "
+        f"(--max-updates-per-transition), policy_kwargs {model_kwargs.get('policy_kwargs', {})}"
+    )
     make_model = model_factory(ALGORITHMS[args.algo], seed=args.seed, **model_kwargs)
     # The actor uses the policy only: no need for buffers of the learner's size on the robot's computer.
     actor_kwargs = {
@@ -218,7 +254,7 @@ def main(argv: list[str] | None = None) -> None:
             detached=args.address is not None,
             max_restarts=args.learner_restarts,
             normalize=normalize,
-            max_updates_per_transition=args.max_updates_per_transition,
+            max_updates_per_transition=cap,
         )
         print(f"sb3-silri-distributed: learner {args.learner_name!r} started, checkpoints in {args.checkpoint_dir}")
     actor = RobotActor(
