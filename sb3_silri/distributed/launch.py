@@ -88,9 +88,9 @@ def _read_some(connection: socket.socket, n_bytes: int) -> bytes:
 
 #: The split's learner cap, in learner steps per env step received, for a method without its own in LEARNER_CAPS.
 DEFAULT_LEARNER_CAP = 2.0
-#: The methods whose cap issue 38's design rule chose (docs/results.md): with DroQ's critic dropout, 8 learner steps
-#: per env step reached success sooner than 2 on three seeds; without it, 8 was the worst setting measured, so the
-#: methods that rule did not measure keep DEFAULT_LEARNER_CAP.
+#: The methods whose cap issue 38's declared design rule chose (docs/results.md): with DroQ's critic dropout, 8
+#: learner steps per env step reached 50 % no later than 2 on three seeds, and ended no more than 0.1 lower; without
+#: it, 8 was the worst setting measured, so the methods that rule did not measure keep DEFAULT_LEARNER_CAP.
 LEARNER_CAPS = {"silri": 8.0, "hil_serl": 8.0}
 #: policy_kwargs entries the split sets for a method where its config and --params leave them unset.
 SPLIT_POLICY_KWARGS = {"silri": {"critic_dropout": 0.01}, "hil_serl": {"critic_dropout": 0.01}}
