@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from sb3_silri.analysis.real_time import compare, merge_rows, summarize_run
-from sb3_silri.distributed.launch import DEFAULT_LEARNER_CAP, LEARNER_CAPS, learner_cap, split_settings
+from sb3_silri.distributed.launch import default_caps, learner_cap, split_settings
 from sb3_silri.distributed.real_time import CountingLearner, EpisodeClock, MachineMonitor
 from silri_envs.cli_types import keyword_value, positive_float
 
@@ -324,10 +324,8 @@ def main() -> None:
         "--max-updates-per-transition",
         type=learner_cap,
         default=None,
-        help="hold the learner to this many learner steps per env step (default: the split's, "
-        + ", ".join(f"{cap:g} for {method}" for method, cap in LEARNER_CAPS.items())
-        + f", {DEFAULT_LEARNER_CAP:g} otherwise; 1: the step-based grid's 2 critic + 1 actor updates; none: it runs "
-        "free, as in issue 27's declared cells)",
+        help=f"hold the learner to this many learner steps per env step (default: the split's, {default_caps()}; 1: the "
+        "step-based grid's 2 critic + 1 actor updates; none: it runs free, as in issue 27's declared cells)",
     )
     parser.add_argument(
         "--sync-period", type=positive_float, default=2.0, help="seconds between the actor's weight fetches in an episode"

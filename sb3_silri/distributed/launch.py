@@ -96,6 +96,12 @@ LEARNER_CAPS = {"silri": 8.0, "hil_serl": 8.0}
 SPLIT_POLICY_KWARGS = {"silri": {"critic_dropout": 0.01}, "hil_serl": {"critic_dropout": 0.01}}
 
 
+def default_caps() -> str:
+    """:return: The learner caps by default, in words, for a command line's help"""
+    per_method = ", ".join(f"{cap:g} for {algo}" for algo, cap in LEARNER_CAPS.items())
+    return f"{per_method}, {DEFAULT_LEARNER_CAP:g} otherwise"
+
+
 def learner_cap(text: str) -> float:
     """:return: ``text`` as a cap > 0 (:func:`~silri_envs.cli_types.positive_float`), or infinity for ``none``"""
     return math.inf if text.strip().lower() == "none" else positive_float(text)
@@ -152,9 +158,8 @@ def arguments_parser() -> argparse.ArgumentParser:
         "--max-updates-per-transition",
         type=learner_cap,
         default=None,
-        help="learner steps per received env step at most (default: the method's, "
-        + ", ".join(f"{cap:g} for {algo}" for algo, cap in LEARNER_CAPS.items())
-        + f", {DEFAULT_LEARNER_CAP:g} otherwise; none: the learner runs free)",
+        help=f"learner steps per received env step at most (default: the method's, {default_caps()}; none: the learner "
+        "runs free)",
     )
     parser.add_argument(
         "--learner-restarts", type=int, default=3, help="restarts of a learner whose process dies (each from its checkpoint)"
