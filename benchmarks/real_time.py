@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from sb3_silri.analysis.real_time import compare, merge_rows, summarize_run
+from sb3_silri.analysis.real_time import collapsed, compare, merge_rows, summarize_run
 from sb3_silri.distributed.launch import default_caps, learner_cap, split_settings
 from sb3_silri.distributed.real_time import CountingLearner, EpisodeClock, MachineMonitor
 from silri_envs.cli_types import keyword_value, positive_float
@@ -244,11 +244,15 @@ def summarize(folder: pathlib.Path) -> dict[str, Any]:
             "critic_updates_per_env_step": [s["critic_updates_per_env_step"] for s in summaries],
             "final_autonomous_success": [s["final_autonomous_success"] for s in summaries],
             "copilot_free_trials": [(r.get("copilot_free_trials") or {}).get("success_rate") for r in runs],
+            "learner_steps_per_weight_load": [_learner_steps_per_load(r) for r in runs],
+            "collapsed": [collapsed(s) for s in summaries],
         }
         print(
             f"  {NAMES.get(method, method):18s} minutes to 90 % {_cells(table[method]['minutes_to_90'])}  "
             f"human minutes {_cells(table[method]['human_minutes_to_90'])}  "
-            f"critic updates/env step {_cells(table[method]['critic_updates_per_env_step'])}"
+            f"critic updates/env step {_cells(table[method]['critic_updates_per_env_step'])}  "
+            f"learner steps/weight load {_cells(table[method]['learner_steps_per_weight_load'])}  "
+            f"collapsed {sum(table[method]['collapsed'])} of {len(runs)}"
         )
     comparisons = {}
     if "silri" in by_method:
@@ -273,9 +277,9 @@ def run_rows(results: list[dict[str, Any]]) -> list[str]:
     """:return: A markdown table with one row per run (refused runs too, with the reason)"""
     lines = [
         "| method | seed | counted | minutes to 90 % | operator minutes to 90 % | env steps to 90 % | critic updates / env "
-        "step at 90 % | over the run | learner steps / env step | learner steps / s | final success | episodes | control "
-        "period p99 (s) | other processes (cores, mean) | copilot-free trials |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "step at 90 % | over the run | learner steps / env step | learner steps / s | learner steps / weight load | final "
+        "success | episodes | control period p99 (s) | other processes (cores, mean) | copilot-free trials |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
 
     def cell(value: float | None, digits: int = 2) -> str:
@@ -288,6 +292,7 @@ def run_rows(results: list[dict[str, Any]]) -> list[str]:
             f"| {NAMES.get(r['method'], r['method'])} | {r['seed']} | {counted} | {cell(to['minutes'])} | "
             f"{cell(to['human_minutes'])} | {cell(to['env_steps'], 0)} | {cell(to['critic_updates_per_env_step'], 1)} | "
             f"{s['critic_updates_per_env_step']:.1f} | {s['learner_steps_per_env_step']:.1f} | {_learner_speed(r)} | "
+            f"{_cells([_learner_steps_per_load(r)])} | "
             f"{s['final_autonomous_success']:.2f} | {s['episodes']} | {r['control_loop']['period_p99_s']:.4f} | "
             f"{r['machine']['other_cores_mean']:.3f} | {_trials(r)} |"
         )
@@ -299,6 +304,13 @@ def _learner_speed(result: dict[str, Any]) -> str:
     last = result["episodes"][-1] if result.get("episodes") else {}
     seconds = last.get("learner_seconds") or 0.0
     return f"{last['n_updates'] / seconds:.1f}" if seconds > 0 and "n_updates" in last else "—"
+
+
+def _learner_steps_per_load(result: dict[str, Any]) -> float | None:
+    """:return: Learner steps per weight load by the actor over the run (the policy's lag, in updates)"""
+    loads = (result.get("actor_counters") or {}).get("parameter_updates") or 0
+    steps = (result.get("learner_totals") or {}).get("n_updates")
+    return steps / loads if loads and steps is not None else None
 
 
 def _trials(result: dict[str, Any]) -> str:

@@ -65,6 +65,19 @@ def summarize_run(rows: list[dict[str, float]], control_period: float, window: i
     }
 
 
+#: Final success below which a run that reached the target counts as collapsed (issue 38's declared verdict)
+COLLAPSE_BELOW = 0.5
+
+
+def collapsed(summary: dict[str, Any], below: float = COLLAPSE_BELOW) -> bool:
+    """
+    :param summary: A run's :func:`summarize_run`
+    :param below: Final success under which a run that reached the target has lost it
+    :return: Whether the run reached the target and then ended with its final window's success below ``below``
+    """
+    return summary["to_target"]["minutes"] is not None and summary["final_autonomous_success"] < below
+
+
 def compare(first: Iterable[dict[str, Any]], second: Iterable[dict[str, Any]], key: str) -> dict[str, Any]:
     """
     :param first: One method's run summaries (:func:`summarize_run`), refused runs left out

@@ -19,7 +19,7 @@ import os
 import signal
 import socket
 import sys
-from typing import Any
+from typing import Any, NamedTuple
 
 from sb3_silri.distributed.actor import RobotActor
 from sb3_silri.distributed.ray_backend import (
@@ -86,20 +86,31 @@ def _read_some(connection: socket.socket, n_bytes: int) -> bytes:
     return answer
 
 
-#: The split's learner cap, in learner steps per env step received, for a method without its own in LEARNER_CAPS.
-DEFAULT_LEARNER_CAP = 2.0
-#: The methods whose cap issue 38's declared design rule chose (docs/results.md): with DroQ's critic dropout, 8
+class SplitDefault(NamedTuple):
+    """What the split runs a method with where the config and the command line say nothing."""
+
+    #: Learner steps per env step received (:class:`~sb3_silri.distributed.learner.Learner`'s cap)
+    learner_cap: float
+    #: policy_kwargs entries, each kept only where the config and --params leave it unset
+    policy_kwargs: dict[str, Any]
+
+
+#: The split's defaults for a method without its own entry in SPLIT_DEFAULTS.
+DEFAULT_SPLIT = SplitDefault(learner_cap=2.0, policy_kwargs={})
+DEFAULT_LEARNER_CAP = DEFAULT_SPLIT.learner_cap
+#: The methods whose defaults issue 38's declared design rule chose (docs/results.md): with DroQ's critic dropout, 8
 #: learner steps per env step reached 50 % no later than 2 on three seeds, and ended no more than 0.1 lower; without
-#: it, 8 was the worst setting measured, so the methods that rule did not measure keep DEFAULT_LEARNER_CAP.
-LEARNER_CAPS = {"silri": 8.0, "hil_serl": 8.0}
-#: policy_kwargs entries the split sets for a method where its config and --params leave them unset.
-SPLIT_POLICY_KWARGS = {"silri": {"critic_dropout": 0.01}, "hil_serl": {"critic_dropout": 0.01}}
+#: it, 8 was the worst setting measured, so the methods that rule did not measure keep DEFAULT_SPLIT.
+SPLIT_DEFAULTS = {
+    "silri": SplitDefault(learner_cap=8.0, policy_kwargs={"critic_dropout": 0.01}),
+    "hil_serl": SplitDefault(learner_cap=8.0, policy_kwargs={"critic_dropout": 0.01}),
+}
 
 
 def default_caps() -> str:
     """:return: The learner caps by default, in words, for a command line's help"""
-    per_method = ", ".join(f"{cap:g} for {algo}" for algo, cap in LEARNER_CAPS.items())
-    return f"{per_method}, {DEFAULT_LEARNER_CAP:g} otherwise"
+    per_method = ", ".join(f"{default.learner_cap:g} for {algo}" for algo, default in SPLIT_DEFAULTS.items())
+    return f"{per_method}, {DEFAULT_SPLIT.learner_cap:g} otherwise"
 
 
 def learner_cap(text: str) -> float:
@@ -109,20 +120,21 @@ def learner_cap(text: str) -> float:
 
 def split_settings(algo: str, cap: float | None, model_kwargs: dict[str, Any]) -> tuple[float | None, dict[str, Any]]:
     """
-    The split's defaults for ``algo``: its learner cap and the policy_kwargs entries of :data:`SPLIT_POLICY_KWARGS`.
+    The split's defaults for ``algo`` (:data:`SPLIT_DEFAULTS`): its learner cap and policy_kwargs entries.
 
     :param algo: The zoo algorithm's name
-    :param cap: The cap asked for (infinity: none), or None for the method's (:data:`LEARNER_CAPS`)
+    :param cap: The cap asked for (infinity: none), or None for the method's
     :param model_kwargs: The model's arguments from the config and the command line (not changed)
     :return: The cap (None: none, as :class:`~sb3_silri.distributed.learner.Learner` takes it) and the model's
         arguments, with each split default the config and command line left unset
     """
+    default = SPLIT_DEFAULTS.get(algo, DEFAULT_SPLIT)
     if cap is None:
-        cap = LEARNER_CAPS.get(algo, DEFAULT_LEARNER_CAP)
+        cap = default.learner_cap
     elif math.isinf(cap):
         cap = None
     given = model_kwargs.get("policy_kwargs") or {}
-    defaults = dict(SPLIT_POLICY_KWARGS.get(algo, {}))
+    defaults = dict(default.policy_kwargs)
     if given.get("layer_norm") is False:  # DroQ's dropout comes before a LayerNorm: critics without one keep no dropout
         defaults.pop("critic_dropout", None)
     policy_kwargs = {**defaults, **given}

@@ -282,3 +282,21 @@ def test_compare_methods_cell_by_cell_from_two_folders(tmp_path):
         text=True,
     )
     assert refused.returncode != 0 and "no runs of 'silri'" in refused.stderr and "hil_serl" in refused.stderr
+
+
+def test_the_real_time_summary_finds_issue_27s_collapse_and_its_published_ratio(tmp_path):
+    # The committed PandaPickCube cell (free-running, issue 27): docs/results.md reports SiLRI / HIL-SERL 0.11 in
+    # minutes to 90 % (20 of 25 pairs, p = 0.15) and one collapse, SiLRI's seed 3 (90 % at 0.57 minutes, final 0.00).
+    cell = ROOT / "benchmarks" / "results" / "real_time" / "PandaPickCube_unskilled"
+    for path in [*cell.glob("silri__*.json"), *cell.glob("hil_serl__*.json")]:
+        (tmp_path / path.name).write_bytes(path.read_bytes())
+    script = ROOT / "benchmarks" / "real_time.py"
+    subprocess.run([sys.executable, str(script), "--summarize", str(tmp_path)], check=True, timeout=300)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    silri, hil_serl = summary["methods"]["silri"], summary["methods"]["hil_serl"]
+    assert dict(zip(silri["seeds"], silri["collapsed"], strict=True)) == {0: False, 1: False, 2: False, 3: True, 4: False}
+    assert not any(hil_serl["collapsed"])
+    assert all(steps is not None and steps > 1 for steps in silri["learner_steps_per_weight_load"])
+    minutes = summary["silri_against"]["hil_serl"]["minutes"]
+    assert round(minutes["ratio"], 2) == 0.11 and minutes["first_faster_pairs"] == 20 and round(minutes["p"], 2) == 0.15
+    assert "learner steps / weight load" in (tmp_path / "runs.md").read_text()

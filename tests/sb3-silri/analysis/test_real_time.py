@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from sb3_silri.analysis.real_time import compare, merge_rows, summarize_run, time_to_target
+from sb3_silri.analysis.real_time import collapsed, compare, merge_rows, summarize_run, time_to_target
 from sb3_silri.distributed.real_time import EpisodeClock, MachineMonitor, descendants
 from silri_envs.info_keys import EPISODE_STATS
 
@@ -107,6 +107,18 @@ def test_summary_reports_the_update_to_data_ratio_reached():
     assert summary["learner_steps_per_env_step"] == pytest.approx(4.0)
     assert summary["episodes"] == 12 and summary["final_autonomous_success"] == 1.0
     assert summary["minutes"] == pytest.approx(1.2)
+
+
+def test_a_collapse_is_a_run_that_reached_90_percent_and_ended_below_half():
+    reached_then_lost = summarize_run(_rows([1] * 12 + [0] * 6, [0] * 18), control_period=0.1)
+    assert reached_then_lost["to_target"]["minutes"] is not None
+    assert reached_then_lost["final_autonomous_success"] == pytest.approx(0.4)  # the last 10: four successes
+    assert collapsed(reached_then_lost)
+    assert not collapsed(reached_then_lost, below=0.4)  # 0.4 is not below 0.4
+    held = summarize_run(_rows([1] * 12 + [0] * 5, [0] * 17), control_period=0.1)
+    assert held["final_autonomous_success"] == pytest.approx(0.5) and not collapsed(held)
+    never_reached = summarize_run(_rows([1] * 8 + [0] * 10, [0] * 18), control_period=0.1)
+    assert never_reached["final_autonomous_success"] == 0.0 and not collapsed(never_reached)
 
 
 def test_merge_takes_the_learner_counters_in_episode_order():
