@@ -18,21 +18,9 @@ import time
 
 import numpy as np
 import torch as th
+from health_cost import filled_model  # benchmarks/ is the script's own folder, first on sys.path
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-
-
-def filled_model(algorithm: type, steps: int, seed: int, policy_kwargs: dict) -> object:
-    import gymnasium as gym
-
-    import silri_envs  # noqa: F401
-
-    env = gym.make("silri/FetchPickAndPlace-v0", copilot_profile="unskilled", gating="sop", copilot_seed=seed)
-    model = algorithm(
-        "MultiInputPolicy", env, learning_starts=steps + 1, buffer_size=steps, seed=seed, policy_kwargs=policy_kwargs
-    )
-    model.learn(steps)  # only collects: learning starts after the budget
-    return model
 
 
 def main() -> None:

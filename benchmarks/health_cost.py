@@ -22,13 +22,16 @@ import torch as th
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
-def filled_model(algorithm: type, steps: int, seed: int) -> object:
+def filled_model(algorithm: type, steps: int, seed: int, policy_kwargs: dict | None = None) -> object:
+    """:return: ``algorithm`` on FetchPickAndPlace with D_R (and D_I) filled by ``steps`` env steps, untrained"""
     import gymnasium as gym
 
     import silri_envs  # noqa: F401
 
     env = gym.make("silri/FetchPickAndPlace-v0", copilot_profile="unskilled", gating="sop", copilot_seed=seed)
-    model = algorithm("MultiInputPolicy", env, learning_starts=steps + 1, buffer_size=steps, seed=seed)
+    model = algorithm(
+        "MultiInputPolicy", env, learning_starts=steps + 1, buffer_size=steps, seed=seed, policy_kwargs=policy_kwargs
+    )
     model.learn(steps)  # only collects: learning starts after the budget
     return model
 
