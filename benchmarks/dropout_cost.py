@@ -3,10 +3,11 @@
     python benchmarks/dropout_cost.py --output benchmarks/results/dropout_cost.json
 
 SiLRI as released and HIL-SERL on FetchPickAndPlace's spaces ([256, 256] networks, batches of 128 from D_R + 128 from
-D_I, D_R and D_I filled from the simulated human), each once with its zoo policy and once with the split's default
-``critic_dropout=0.01`` (:data:`sb3_silri.distributed.launch.SPLIT_DEFAULTS`), built from the same seed. Rounds
-alternate the four models, so that machine noise falls on all alike; the result is each model's median learner steps
-per second and the dropout model's rate over its plain twin's.
+D_I, D_R and D_I filled from the simulated human), each once with its class's default policy (LayerNorm and SiLU, as
+its zoo config) and once with the split's default ``critic_dropout=0.01``
+(:data:`sb3_silri.distributed.launch.SPLIT_DEFAULTS`), built from the same seed. Rounds alternate the four models, so
+that machine noise falls on all alike; the result is each model's median learner steps per second and the dropout
+model's rate over its plain twin's.
 """
 
 import argparse

@@ -97,7 +97,6 @@ class SplitDefault(NamedTuple):
 
 #: The split's defaults for a method without its own entry in SPLIT_DEFAULTS.
 DEFAULT_SPLIT = SplitDefault(learner_cap=2.0, policy_kwargs={})
-DEFAULT_LEARNER_CAP = DEFAULT_SPLIT.learner_cap
 #: The methods whose defaults issue 38's declared design rule chose (docs/results.md): with DroQ's critic dropout, 8
 #: learner steps per env step reached 50 % no later than 2 on three seeds, and ended no more than 0.1 lower; without
 #: it, 8 was the worst setting measured, so the methods that rule did not measure keep DEFAULT_SPLIT.

@@ -8,7 +8,7 @@ import pathlib
 import pytest
 
 from sb3_silri.common.checkpoint_folder import RUN_IDENTITY, new_run_folder
-from sb3_silri.distributed.launch import DEFAULT_LEARNER_CAP, arguments_parser, main, split_settings
+from sb3_silri.distributed.launch import DEFAULT_SPLIT, arguments_parser, main, split_settings
 
 
 def test_new_run_checkpoints_into_a_sub_folder_of_a_held_one(tmp_path):
@@ -46,7 +46,8 @@ def test_the_learner_cap_is_the_methods_unless_asked_and_none_runs_free():
     with pytest.raises(SystemExit):
         parsed("--max-updates-per-transition", "0")
     assert split_settings("silri", None, {})[0] == split_settings("hil_serl", None, {})[0] == 8.0
-    assert split_settings("conrft", None, {})[0] == split_settings("silri_printed", None, {})[0] == DEFAULT_LEARNER_CAP == 2.0
+    unmeasured = split_settings("conrft", None, {})[0], split_settings("silri_printed", None, {})[0]
+    assert unmeasured == (DEFAULT_SPLIT.learner_cap, DEFAULT_SPLIT.learner_cap) and DEFAULT_SPLIT.learner_cap == 2.0
     assert split_settings("silri", math.inf, {})[0] is None  # the Learner's "no bound"
     assert split_settings("hil_serl", 3.0, {})[0] == 3.0
 
