@@ -170,13 +170,26 @@ def headline(groups: dict, profile: str = "unskilled") -> list[str]:
 
 
 def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") -> list[str]:
-    """Round 1 against round 2, per task and method (a new SiLRI variant against round 1's ``silri``)."""
+    """
+    An earlier grid (old) against this one (new), per task and method (a new SiLRI variant against the old
+    ``silri``): censored-median steps to 90 %, their ratio new / old (:func:`median_ratio`) with the exact rank test
+    (:func:`metrics.censored_rank_test`), final success and copilot-free trials.
+    """
     lines = table_head(
         "What changed: the earlier grid (old) against this one (new)",
-        "task | method (new) | old method | seeds old / new | steps to 90 % old → new | final success old → new "
-        "| trials without disturbance old → new",
-        "Steps to 90 %: censored median over seeds (a seed that did not reach 90 % counts as slower than the budget).",
+        "task | method (new) | old method | seeds old / new | steps to 90 % old → new | new / old (rank test) "
+        "| final success old → new | trials without disturbance old → new",
+        "Steps to 90 %: censored median over seeds (a seed that did not reach 90 % counts as slower than the budget); "
+        "the rank test counts the seed pairs where new is faster, with its exact two-sided p.",
     )
+
+    def ratio_cell(runs: list[dict], old_runs: list[dict]) -> str:
+        new_steps = [time_to_target(run)[0] for run in runs]
+        old_steps = [time_to_target(run)[0] for run in old_runs]
+        relation, value = median_ratio(new_steps, old_steps, max(run["budget"] for run in runs + old_runs))
+        ratio = "undefined" if value is None else f"{value:.2f}" if relation == "=" else f"{relation} {value:.2f}"
+        faster, p_value = censored_rank_test(new_steps, old_steps)
+        return f"{ratio} (faster in {faster:g} of {len(new_steps) * len(old_steps)} pairs, p = {p_value:.2f})"
 
     def median_steps(runs: list[dict]) -> str:
         value = censored_median([time_to_target(run)[0] for run in runs])
@@ -194,7 +207,7 @@ def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") ->
             continue
         lines.append(
             f"| {task} | {method} | {old_method} | {len(old_runs)} / {len(runs)} | "
-            f"{median_steps(old_runs)} → {median_steps(runs)} | "
+            f"{median_steps(old_runs)} → {median_steps(runs)} | {ratio_cell(runs, old_runs)} | "
             f"{median_of(old_runs, lambda r: final(r, 'autonomous_success'))} → "
             f"{median_of(runs, lambda r: final(r, 'autonomous_success'))} | "
             f"{median_of(old_runs, lambda r: r['robustness']['without_disturbance'])} → "

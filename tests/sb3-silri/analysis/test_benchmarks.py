@@ -78,7 +78,14 @@ def test_compute_and_old_against_new_cells_by_hand():
     assert tables.compute_cell([{"episodes": episodes([1])}]) == "not recorded"
     old = {("FetchReach", "silri", "unskilled"): [run([0] * 15 + [1] * 10, 250, 250)]}
     lines = tables.changes_table({("FetchReach", "silri_released", "unskilled"): new}, old)
-    assert "| FetchReach | silri_released | silri | 1 / 2 | 240 → 140 | 1.00 → 1.00 | 0.50 → 0.50 |" in lines
+    # 140 / 240; both new seeds beat the old one (2 of 2 pairs). Of the 3 ways to split {140, 140, 240} into 2 and 1,
+    # only the observed one lies as far from the centre (U = 2 against 0.5, 0.5): p = 1/3.
+    row = "| FetchReach | silri_released | silri | 1 / 2 | 240 → 140 | 0.58 (faster in 2 of 2 pairs, p = 0.33) |"
+    assert f"{row} 1.00 → 1.00 | 0.50 → 0.50 |" in lines
+    never = [run([0] * 25, 250, 250)]
+    lines = tables.changes_table({("FetchReach", "silri_released", "unskilled"): never}, old)
+    # The new median never reached 90 % in 300 steps: new / old is above 300 / 240, and the old seed wins the pair.
+    assert "| > 1.25 (faster in 0 of 1 pairs, p = 1.00) |" in "\n".join(lines)
     headline = "\n".join(
         tables.headline(
             {**old, ("FetchReach", "silri_released", "unskilled"): new, ("FetchReach", "hil_serl", "unskilled"): new}
