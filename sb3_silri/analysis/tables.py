@@ -187,7 +187,8 @@ def changes_table(groups: dict, old_groups: dict, profile: str = "unskilled") ->
         new_steps = [time_to_target(run)[0] for run in runs]
         old_steps = [time_to_target(run)[0] for run in old_runs]
         relation, value = median_ratio(new_steps, old_steps, max(run["budget"] for run in runs + old_runs))
-        ratio = "undefined" if value is None else f"{value:.2f}" if relation == "=" else f"{relation} {value:.2f}"
+        bound = "" if relation == "=" else f"{relation} "  # "> " or "< " where a median seed did not reach 90 %
+        ratio = "undefined" if value is None else f"{bound}{value:.2f}"
         faster, p_value = censored_rank_test(new_steps, old_steps)
         return f"{ratio} (faster in {faster:g} of {len(new_steps) * len(old_steps)} pairs, p = {p_value:.2f})"
 
